@@ -1,0 +1,52 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""``roadmetry grid``: the surface grid in the road frame (GeoTIFF + CSV)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from roadmetry.cli.frame_cmd import _count
+from roadmetry.cli.options import (CellS, CellT, Cloud, Columns, ConfigFile, Crs, DropInvalid,
+                                   HalfWidth, Overwrite, PathFormat, PathOpt, PerPass, Set,
+                                   Timestamps, Units, ZUnits, build_config, parse_columns,
+                                   point_progress, reported_errors)
+
+
+def grid_options(crs, units, z_units, drop_invalid, half_width, cell_s, cell_t, per_pass):
+    return {"read.crs": crs, "read.units": units, "read.z_units": z_units,
+            "read.drop_invalid": drop_invalid or None, "frame.half_width_m": half_width,
+            "grid.cell_s_m": cell_s, "grid.cell_t_m": cell_t, "grid.per_pass": per_pass}
+
+
+def grid(cloud: Cloud,
+         output: Annotated[Path, typer.Option("--output", "-o", help="output folder")],
+         path: PathOpt = None, path_format: PathFormat = None, timestamps: Timestamps = None,
+         crs: Crs = None, units: Units = None, z_units: ZUnits = None, columns: Columns = None,
+         half_width: HalfWidth = None, cell_s: CellS = None, cell_t: CellT = None,
+         per_pass: PerPass = None, config: ConfigFile = None, set_: Set = None,
+         overwrite: Overwrite = False, drop_invalid: DropInvalid = False):
+    """Grid the road surface: count, mean, median, std, min, max of z per cell.
+
+    Writes OUTPUT/grid.tif (road frame, a band per statistic), OUTPUT/grid.csv and
+    OUTPUT/config.yaml.
+
+    Example: roadmetry grid street.laz --path centreline.geojson -o out/grid --cell-t 0.05
+    """
+    from roadmetry.pipeline import run
+
+    with reported_errors():
+        cfg = build_config(config, set_, **grid_options(crs, units, z_units, drop_invalid,
+                                                        half_width, cell_s, cell_t, per_pass))
+        with point_progress(_count(cloud, cfg, columns), "grid") as advance:
+            result = run(cloud, path, output, cfg, overwrite=overwrite, path_format=path_format,
+                         timestamps=timestamps, columns=parse_columns(columns),
+                         progress=advance, with_summary=False)
+    s = result.summary
+    typer.echo(f"{s['cells_filled']:,} cells filled of {s['cells_total']:,} -> {output}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("grid")(grid)

@@ -1,0 +1,108 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""Options shared by the subcommands, error rendering and the progress bar."""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+Cloud = Annotated[Path, typer.Argument(help="point cloud: LAS/LAZ, PLY, PCD, E57, XYZ/CSV/TXT",
+                                       show_default=False)]
+PathOpt = Annotated[Optional[Path], typer.Option(
+    "--path", "-p", help="trajectory (TUM, KITTI, CSV with t) or centreline (GeoJSON, GPKG, CSV); "
+    "derived from the points when left out")]
+PathFormat = Annotated[Optional[str], typer.Option(
+    "--path-format", help="tum, kitti, csv or vector (default: from the extension)")]
+Timestamps = Annotated[Optional[Path], typer.Option(
+    "--timestamps", help="KITTI times file, one time a line")]
+Crs = Annotated[Optional[str], typer.Option("--crs", help="CRS of a cloud without one, "
+                                            "e.g. EPSG:7415")]
+Units = Annotated[Optional[str], typer.Option("--units", help="horizontal units: m, mm, ft, us-ft "
+                                              "(default: from the CRS)")]
+ZUnits = Annotated[Optional[str], typer.Option("--z-units", help="vertical units (default: the "
+                                               "CRS's, else the horizontal)")]
+Columns = Annotated[Optional[str], typer.Option(
+    "--columns", help="text columns, e.g. 'x=E,y=N,z=H,intensity=4'")]
+ConfigFile = Annotated[Optional[Path], typer.Option("--config", "-c",
+                                                    help="YAML configuration file")]
+Set = Annotated[Optional[list[str]], typer.Option(
+    "--set", help="override a setting, e.g. --set grid.cell_t_m=0.1 (repeatable)")]
+Overwrite = Annotated[bool, typer.Option("--overwrite", help="replace existing outputs")]
+DropInvalid = Annotated[bool, typer.Option("--drop-invalid",
+                                           help="skip points with NaN/inf coordinates")]
+HalfWidth = Annotated[Optional[float], typer.Option("--half-width", help="frame half-width W, "
+                                                    "m (default 10)")]
+CellS = Annotated[Optional[float], typer.Option("--cell-s", help="cell length along the road, m "
+                                                "(default 1.0)")]
+CellT = Annotated[Optional[float], typer.Option("--cell-t", help="cell width across the road, m "
+                                                "(default 0.05)")]
+PerPass = Annotated[Optional[bool], typer.Option("--per-pass/--no-per-pass",
+                                                 help="also grid each pass apart")]
+
+
+def parse_columns(text: str | None) -> dict[str, str] | None:
+    """``'x=E,y=N'`` -> ``{'x': 'E', 'y': 'N'}``."""
+    if not text:
+        return None
+    out = {}
+    for part in text.split(","):
+        key, sep, value = part.partition("=")
+        if not sep or not key.strip() or not value.strip():
+            raise typer.BadParameter(f"{part!r}: write NAME=COLUMN, e.g. x=Easting",
+                                     param_hint="--columns")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def build_config(config_file, sets, **named):
+    """The configuration: file, then ``--set`` items, then the named options."""
+    import yaml
+
+    from roadmetry.config import load_config
+
+    overrides = {}
+    for item in sets or []:
+        key, sep, value = item.partition("=")
+        if not sep or "." not in key:
+            raise typer.BadParameter(f"{item!r}: write SECTION.NAME=VALUE", param_hint="--set")
+        overrides[key.strip()] = yaml.safe_load(value)
+    overrides.update({k: v for k, v in named.items() if v is not None})
+    return load_config(config_file, overrides)
+
+
+@contextlib.contextmanager
+def reported_errors():
+    """Render roadmetry's errors as one line on stderr and exit with code 2."""
+    from roadmetry.errors import RoadmetryError
+
+    try:
+        yield
+    except RoadmetryError as exc:
+        print(f"roadmetry: error: {exc}", file=sys.stderr)
+        raise typer.Exit(2) from None
+    except PermissionError as exc:
+        print(f"roadmetry: error: {exc.filename}: permission denied; choose a writable place",
+              file=sys.stderr)
+        raise typer.Exit(2) from None
+
+
+@contextlib.contextmanager
+def point_progress(total: int, label: str):
+    """A rich progress bar over points (hidden when stderr is not a terminal or with -q)."""
+    import logging
+
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, \
+        TimeRemainingColumn
+
+    console = Console(stderr=True)
+    quiet = logging.getLogger("roadmetry").getEffectiveLevel() > logging.WARNING
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TimeRemainingColumn(), console=console, transient=True,
+                  disable=quiet or not console.is_terminal) as bar:
+        task = bar.add_task(label, total=total)
+        yield lambda n: bar.advance(task, n)

@@ -1,0 +1,96 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""The surface grid as a GeoTIFF in the road frame and as CSV.
+
+GeoTIFF layout: one float32 band per statistic (band descriptions are the
+statistic names, ``count`` first), columns along the station s (column 0 at the
+grid's first station), rows across the road with row 0 at the left edge t = +W.
+The geotransform therefore maps (column, row) to (s, t):
+``s = s0 + (col + 0.5) ds``, ``t = W - (row + 0.5) dt`` at cell centres. No CRS is
+set: s and t are engineering coordinates along the path, drawn back onto a map
+through :meth:`roadmetry.frame.RoadFrame.to_world`. Empty cells are NaN (nodata).
+
+CSV: one row per non-empty cell, ``s_m,t_m`` (cell centre) then the statistics.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from roadmetry.grid import GridSpec, SurfaceGrid
+
+
+class GridTiffWriter:
+    """Write a road-length grid window by window (a column range at a time)."""
+
+    def __init__(self, path, spec: GridSpec, names: tuple[str, ...], *, tags: dict | None = None):
+        import rasterio
+        from rasterio.transform import from_origin
+
+        self.spec = spec
+        self.names = names
+        profile = dict(driver="GTiff", width=spec.n_s, height=spec.n_t, count=len(names),
+                       dtype="float32", nodata=np.nan, compress="deflate", predictor=3,
+                       transform=from_origin(spec.s0_m, spec.t0_m + spec.n_t * spec.cell_t_m,
+                                             spec.cell_s_m, spec.cell_t_m))
+        if spec.n_s >= 256 and spec.n_t >= 16:
+            profile.update(tiled=True, blockxsize=256, blockysize=16 * (min(spec.n_t, 256) // 16))
+        self._ds = rasterio.open(path, "w", **profile)
+        for k, name in enumerate(names, start=1):
+            self._ds.set_band_description(k, name)
+        self._ds.update_tags(FRAME="road frame: x = station s (m), y = offset t (m, left +)",
+                             **(tags or {}))
+
+    def write(self, grid: SurfaceGrid):
+        from rasterio.windows import Window
+
+        col0 = int(round((grid.spec.s0_m - self.spec.s0_m) / self.spec.cell_s_m))
+        window = Window(col0, 0, grid.spec.n_s, self.spec.n_t)
+        for k, name in enumerate(self.names, start=1):
+            band = grid.stats[name].astype(np.float32)
+            if name == "count":
+                band = np.where(band > 0, band, np.nan).astype(np.float32)
+            # (n_s, n_t) with t rising -> rows from t = +W down: transpose and flip.
+            self._ds.write(band.T[::-1], k, window=window)
+
+    def close(self):
+        self._ds.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def read_grid_tiff(path) -> SurfaceGrid:
+    """Read a grid GeoTIFF written by :class:`GridTiffWriter` back into a SurfaceGrid."""
+    import rasterio
+
+    with rasterio.open(path) as ds:
+        tr = ds.transform
+        spec = GridSpec(tr.c, tr.a, ds.width, tr.f + tr.e * ds.height, -tr.e, ds.height)
+        stats = {}
+        for k, name in enumerate(ds.descriptions, start=1):
+            band = ds.read(k).astype(np.float64)[::-1].T
+            if name == "count":
+                band = np.nan_to_num(band, nan=0.0).astype(np.int32)
+            stats[name] = band
+    return SurfaceGrid(spec, stats)
+
+
+def csv_header(names: tuple[str, ...], *, with_pass: bool = False) -> str:
+    return ",".join((["pass"] if with_pass else []) + ["s_m", "t_m"] + list(names)) + "\n"
+
+
+def write_grid_csv(fh, grid: SurfaceGrid, names: tuple[str, ...], *, pass_id=None) -> int:
+    """Append CSV rows of a grid's non-empty cells to the open text file ``fh``."""
+    i, j = np.nonzero(grid.stats["count"] > 0)
+    cols = [grid.spec.s_centres_m[i], grid.spec.t_centres_m[j]]
+    cols += [grid.stats[n][i, j] for n in names]
+    fmt = ["%.3f", "%.3f"] + ["%d" if n == "count" else "%.5f" for n in names]
+    if pass_id is not None:
+        cols.insert(0, np.full(len(i), pass_id))
+        fmt.insert(0, "%d")
+    if len(i):
+        np.savetxt(fh, np.column_stack(cols), fmt=fmt, delimiter=",")
+    return len(i)

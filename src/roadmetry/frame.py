@@ -1,0 +1,366 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""The straightened road frame: station s along the path, offset t across it (left +).
+
+Method: the car-roof study's piecewise affine transform (eqs. 1-6). Between
+consecutive path nodes c_i, c_i+1 the quad l_i r_i l_i+1 r_i+1, with l, r at +-W
+across the path, is split into the triangles (l_i, r_i, l_i+1) and (r_i, l_i+1,
+r_i+1), each mapped affinely onto the strip [s_i, s_i+1] x [-W, W]; s_i is the
+cumulative segment length (the study's eq. 6 prints '+' where differences are meant).
+
+Two departures, both for accuracy:
+
+* Nodes. Poses 1.5 m apart on a 50 m radius put the chord 5.6 mm inside the arc,
+  more than the frame's 5 mm budget. A trajectory is therefore interpolated by a
+  cubic spline through its kept poses and re-sampled every ``node_spacing_m``
+  (0.25 m: 0.16 mm chord error on a 50 m radius). A digitised centreline is
+  followed vertex to vertex (``interpolation="linear"``), densified likewise.
+* Normals. l_i and r_i lie along the path's normal *at the node* (the spline's,
+  or the bisector at a polyline vertex) instead of the normal of the chord
+  c_i -> c_i+1, so neighbouring quads share their edge: no wedge of the outside of
+  a curve is left uncovered and no point is mapped twice there.
+
+Assignment rule: on the inside of a curve tighter than W the quads fold over one
+another; a point covered by several triangles takes the one giving the smallest
+|t| (the nearest stretch of road), ties to the lowest station. A point in no
+triangle (beyond the path's ends or further than W) is outside the frame; points
+are kept up to W + 5 mm (the frame's accuracy budget) so that the mapping's own
+sub-millimetre error never drops a point that lies within W.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from roadmetry.errors import ConfigError, PathError
+
+_EPS = 1e-9
+#: How far the quads reach beyond W (covers the outer chords' sagitta, 1.6 mm at 0.25 m
+#: node spacing on a 5 m radius).
+_MARGIN_M = 0.01
+#: Points are kept up to W + this, the frame's accuracy budget, so that its own mapping
+#: error (under 1 mm on a 50 m radius) never drops a point lying within W.
+_KEEP_TOL_M = 0.005
+
+
+@dataclass(frozen=True)
+class RoadFrame:
+    """Nodes, normals and the lookup structure of a straightened road.
+
+    Build with :meth:`from_path`; map with :meth:`to_road` and :meth:`to_world`.
+    """
+
+    nodes: np.ndarray  # (n, 2) metres
+    normals: np.ndarray  # (n, 2) unit, pointing left
+    station_m: np.ndarray  # (n,)
+    half_width_m: float
+    tri: np.ndarray  # (n-1, 2, 12) per-triangle affine data
+    lookup: tuple  # (origin, cell_m, shape, table_keys, table_vals, offsets, items)
+
+    @classmethod
+    def from_path(cls, xy, *, half_width_m: float = 10.0, node_spacing_m: float = 0.25,
+                  interpolation: str = "spline", lookup_cell_m: float = 0.5) -> "RoadFrame":
+        """A frame along the polyline ``xy`` (metres, at least 2 distinct vertices).
+
+        Examples
+        --------
+        >>> f = RoadFrame.from_path(np.array([[0.0, 0.0], [100.0, 0.0]]), interpolation="linear")
+        >>> s, t, ok = f.to_road(np.array([30.0]), np.array([2.5]))
+        >>> float(s[0]), float(t[0]), bool(ok[0])
+        (30.0, 2.5, True)
+        """
+        if half_width_m <= 0 or node_spacing_m <= 0 or lookup_cell_m <= 0:
+            raise ConfigError("frame.half_width_m, frame.node_spacing_m and frame.lookup_cell_m "
+                              "must be positive")
+        xy = np.asarray(xy, dtype=np.float64)
+        if interpolation == "spline":
+            nodes, tangents = _spline_nodes(xy, node_spacing_m)
+        elif interpolation == "linear":
+            nodes, tangents = _polyline_nodes(xy, node_spacing_m)
+        else:
+            raise ConfigError(f"frame.interpolation {interpolation!r}: use 'spline' or 'linear'")
+        normals = np.column_stack([-tangents[:, 1], tangents[:, 0]])
+        station = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(nodes, axis=0).T))])
+        # The quads reach _MARGIN_M beyond W so that the chords of their outer edges do not
+        # cut off points lying within W of a curved path; points beyond W are then dropped.
+        w_quad = half_width_m + _MARGIN_M
+        tri = _triangles(nodes, normals, station, w_quad)
+        lookup = _build_lookup(nodes, normals, w_quad, lookup_cell_m)
+        return cls(nodes, normals, station, float(half_width_m), tri, lookup)
+
+    @property
+    def length_m(self) -> float:
+        return float(self.station_m[-1])
+
+    def to_road(self, x, y):
+        """World (x, y) in metres -> (s, t, inside). Outside points get NaN."""
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        y = np.ascontiguousarray(y, dtype=np.float64)
+        origin, cell, shape, keys, vals, offsets, items = self.lookup
+        s, t = _forward(x, y, origin[0], origin[1], cell, shape[0], shape[1], keys, vals,
+                        offsets, items, self.tri, self.half_width_m + _KEEP_TOL_M)
+        return s, t, np.isfinite(s)
+
+    def to_world(self, s, t):
+        """Road (s, t) in metres -> world (x, y); NaN outside [0, length] x [-W, W]."""
+        s = np.asarray(s, dtype=np.float64)
+        t = np.asarray(t, dtype=np.float64)
+        W = self.half_width_m + _MARGIN_M
+        st = self.station_m
+        i = np.clip(np.searchsorted(st, s, side="right") - 1, 0, len(st) - 2)
+        u = (s - st[i]) / (st[i + 1] - st[i])  # 0..1 along the strip
+        v = (W - t) / (2 * W)  # 0 at l (t = +W), 1 at r (t = -W)
+        in_a = u + v <= 1.0  # triangle (l_i, r_i, l_i+1): the upper-left half of the strip
+        L0 = self.nodes[i] + W * self.normals[i]
+        R0 = self.nodes[i] - W * self.normals[i]
+        L1 = self.nodes[i + 1] + W * self.normals[i + 1]
+        R1 = self.nodes[i + 1] - W * self.normals[i + 1]
+        # Barycentric weights in the strip, then the same weights on the world triangle.
+        ua, va = u[:, None], v[:, None]
+        pa = L0 + va * (R0 - L0) + ua * (L1 - L0)
+        pb = R1 + (1 - ua) * (R0 - R1) + (1 - va) * (L1 - R1)
+        out = np.where(in_a[:, None], pa, pb)
+        bad = (s < -_EPS) | (s > st[-1] + 1e-6) | (np.abs(t) > self.half_width_m + _KEEP_TOL_M) \
+            | ~np.isfinite(s + t)
+        out[bad] = np.nan
+        return out[:, 0], out[:, 1]
+
+
+# --------------------------------------------------------------------------- nodes
+
+
+def _distinct(xy: np.ndarray) -> np.ndarray:
+    step = np.hypot(*np.diff(xy, axis=0).T)
+    keep = np.concatenate([[True], step > 1e-9])
+    out = xy[keep]
+    if len(out) < 2:
+        raise PathError("the path has fewer than 2 distinct vertices; give a path along the road")
+    return out
+
+
+def _spline_nodes(xy: np.ndarray, spacing: float):
+    from scipy.interpolate import CubicSpline
+
+    xy = _distinct(xy)
+    if len(xy) < 3:
+        return _polyline_nodes(xy, spacing)
+    u = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    spline = CubicSpline(u, xy)  # not-a-knot ends: no false straightening there
+    # Arc length of the spline on a fine parameter grid, inverted to place nodes evenly.
+    fine = np.linspace(0, u[-1], max(int(u[-1] / spacing) * 8, 16) + 1)
+    pts = spline(fine)
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+    count = max(int(np.ceil(arc[-1] / spacing)), 1)
+    target = np.linspace(0.0, arc[-1], count + 1)
+    uu = np.interp(target, arc, fine)
+    nodes = spline(uu)
+    tangent = spline(uu, 1)
+    tangent /= np.hypot(tangent[:, 0], tangent[:, 1])[:, None]
+    return nodes, tangent
+
+
+def _polyline_nodes(xy: np.ndarray, spacing: float):
+    xy = _distinct(xy)
+    seg = np.diff(xy, axis=0)
+    seg_len = np.hypot(seg[:, 0], seg[:, 1])
+    seg_dir = seg / seg_len[:, None]
+    nodes, tangents = [xy[:1]], [seg_dir[:1]]
+    for k in range(len(seg)):
+        m = max(int(np.ceil(seg_len[k] / spacing)), 1)
+        f = np.arange(1, m + 1)[:, None] / m
+        nodes.append(xy[k] + f * seg[k])
+        tan = np.repeat(seg_dir[k:k + 1], m, axis=0)
+        if k + 1 < len(seg):  # the vertex between two segments takes their bisector
+            b = seg_dir[k] + seg_dir[k + 1]
+            nb = np.hypot(*b)
+            tan[-1] = b / nb if nb > 1e-9 else seg_dir[k]
+        tangents.append(tan)
+    return np.vstack(nodes), np.vstack(tangents)
+
+
+def _triangles(nodes, normals, station, W):
+    """Per segment and triangle: world origin P0, inverse edge matrix, strip origin and edges."""
+    L = nodes + W * normals
+    R = nodes - W * normals
+    n = len(nodes) - 1
+    out = np.zeros((n, 2, 12))
+    sl, sr = np.column_stack([station, np.full_like(station, W)]), \
+        np.column_stack([station, np.full_like(station, -W)])
+    worlds = [(L[:-1], R[:-1], L[1:]), (R[:-1], L[1:], R[1:])]
+    strips = [(sl[:-1], sr[:-1], sl[1:]), (sr[:-1], sl[1:], sr[1:])]
+    for k in range(2):
+        P0, P1, P2 = worlds[k]
+        Q0, Q1, Q2 = strips[k]
+        a, b = P1 - P0, P2 - P0
+        det = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = np.column_stack([b[:, 1], -b[:, 0], -a[:, 1], a[:, 0]]) / det[:, None]
+        inv[np.abs(det) < 1e-12] = np.nan  # degenerate triangle: never matches
+        out[:, k, 0:2] = P0
+        out[:, k, 2:6] = inv
+        out[:, k, 6:8] = Q0
+        out[:, k, 8:10] = Q1 - Q0
+        out[:, k, 10:12] = Q2 - Q0
+    return out
+
+
+# --------------------------------------------------------------------------- lookup
+
+
+def _build_lookup(nodes, normals, W, cell):
+    """Cells of ``cell`` metres listing the quads that touch them, in an open-addressing hash."""
+    L = nodes + W * normals
+    R = nodes - W * normals
+    allpts = np.vstack([L, R])
+    origin = allpts.min(axis=0) - cell
+    shape = (np.ceil((allpts.max(axis=0) - origin) / cell).astype(np.int64) + 2)
+    cell_keys, quad_ids = _quad_cells(L, R, origin[0], origin[1], cell, shape[1])
+    order = np.argsort(cell_keys, kind="stable")
+    cell_keys, quad_ids = cell_keys[order], quad_ids[order].astype(np.int32)
+    uniq, start = np.unique(cell_keys, return_index=True)
+    offsets = np.append(start, len(cell_keys)).astype(np.int64)
+    size = 1 << int(np.ceil(np.log2(max(2 * len(uniq), 16))))
+    keys, vals = _hash_build(uniq, size)
+    return origin, float(cell), (int(shape[0]), int(shape[1])), keys, vals, offsets, quad_ids
+
+
+@numba.njit(cache=True)
+def _hash_slot(key, size):
+    h = (key * 0x9E3779B97F4A7C15) & 0x7FFFFFFFFFFFFFFF
+    return h & (size - 1)
+
+
+@numba.njit(cache=True)
+def _hash_build(uniq, size):
+    keys = np.full(size, -1, dtype=np.int64)
+    vals = np.full(size, -1, dtype=np.int64)
+    for j in range(uniq.shape[0]):
+        k = uniq[j]
+        slot = _hash_slot(k, size)
+        while keys[slot] != -1:
+            slot = (slot + 1) & (size - 1)
+        keys[slot] = k
+        vals[slot] = j
+    return keys, vals
+
+
+@numba.njit(cache=True)
+def _hash_find(keys, vals, key):
+    size = keys.shape[0]
+    slot = _hash_slot(key, size)
+    while True:
+        k = keys[slot]
+        if k == key:
+            return vals[slot]
+        if k == -1:
+            return -1
+        slot = (slot + 1) & (size - 1)
+
+
+@numba.njit(cache=True)
+def _tri_box_overlap(ax, ay, bx, by, cx, cy, x0, y0, x1, y1):
+    # Separating axis test: the box's two axes, then the triangle's three edge normals.
+    if max(ax, bx, cx) < x0 or min(ax, bx, cx) > x1:
+        return False
+    if max(ay, by, cy) < y0 or min(ay, by, cy) > y1:
+        return False
+    px = (ax, bx, cx)
+    py = (ay, by, cy)
+    for e in range(3):
+        ex = px[(e + 1) % 3] - px[e]
+        ey = py[(e + 1) % 3] - py[e]
+        nx, ny = -ey, ex
+        tmin = 1e300
+        tmax = -1e300
+        for k in range(3):
+            v = nx * px[k] + ny * py[k]
+            tmin = min(tmin, v)
+            tmax = max(tmax, v)
+        bmin = 1e300
+        bmax = -1e300
+        for cxk, cyk in ((x0, y0), (x1, y0), (x0, y1), (x1, y1)):
+            v = nx * cxk + ny * cyk
+            bmin = min(bmin, v)
+            bmax = max(bmax, v)
+        if tmax < bmin or bmax < tmin:
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def _quad_cells(L, R, ox, oy, cell, ny):
+    n = L.shape[0] - 1
+    cap = 64 * n + 64
+    keys = np.empty(cap, dtype=np.int64)
+    ids = np.empty(cap, dtype=np.int64)
+    m = 0
+    for i in range(n):
+        tris = ((L[i], R[i], L[i + 1]), (R[i], L[i + 1], R[i + 1]))
+        xs = (L[i, 0], R[i, 0], L[i + 1, 0], R[i + 1, 0])
+        ys = (L[i, 1], R[i, 1], L[i + 1, 1], R[i + 1, 1])
+        ix0 = int(np.floor((min(xs) - ox) / cell))
+        ix1 = int(np.floor((max(xs) - ox) / cell))
+        iy0 = int(np.floor((min(ys) - oy) / cell))
+        iy1 = int(np.floor((max(ys) - oy) / cell))
+        for ix in range(ix0, ix1 + 1):
+            for iy in range(iy0, iy1 + 1):
+                bx0 = ox + ix * cell
+                by0 = oy + iy * cell
+                hit = False
+                for tr in tris:
+                    if _tri_box_overlap(tr[0][0], tr[0][1], tr[1][0], tr[1][1], tr[2][0],
+                                        tr[2][1], bx0, by0, bx0 + cell, by0 + cell):
+                        hit = True
+                        break
+                if hit:
+                    if m == cap:
+                        cap *= 2
+                        k2 = np.empty(cap, dtype=np.int64)
+                        i2 = np.empty(cap, dtype=np.int64)
+                        k2[:m] = keys[:m]
+                        i2[:m] = ids[:m]
+                        keys, ids = k2, i2
+                    keys[m] = ix * ny + iy
+                    ids[m] = i
+                    m += 1
+    return keys[:m], ids[:m]
+
+
+@numba.njit(parallel=True, cache=True)
+def _forward(x, y, ox, oy, cell, nx, ny, keys, vals, offsets, items, tri, half_width):
+    n = x.shape[0]
+    s_out = np.full(n, np.nan)
+    t_out = np.full(n, np.nan)
+    tol = -1e-9
+    for p in numba.prange(n):
+        ix = int(np.floor((x[p] - ox) / cell))
+        iy = int(np.floor((y[p] - oy) / cell))
+        if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
+            continue
+        j = _hash_find(keys, vals, ix * ny + iy)
+        if j < 0:
+            continue
+        best = 1e300
+        bs = np.nan
+        bt = np.nan
+        for q in range(offsets[j], offsets[j + 1]):
+            seg = items[q]
+            for k in range(2):
+                d = tri[seg, k]
+                dx = x[p] - d[0]
+                dy = y[p] - d[1]
+                b1 = d[2] * dx + d[3] * dy
+                b2 = d[4] * dx + d[5] * dy
+                if b1 >= tol and b2 >= tol and 1.0 - b1 - b2 >= tol:
+                    s = d[6] + b1 * d[8] + b2 * d[10]
+                    t = d[7] + b1 * d[9] + b2 * d[11]
+                    if abs(t) < best - 1e-12:
+                        best = abs(t)
+                        bs = s
+                        bt = t
+        if best <= half_width:
+            s_out[p] = bs
+            t_out[p] = bt
+    return s_out, t_out

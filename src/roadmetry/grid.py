@@ -1,0 +1,196 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""The surface grid: cells of ds x dt in the road frame with statistics of z.
+
+The car-roof study divides the straightened map into 1 m (along) x 5 cm (across)
+cells and takes the mean height of each; here every cell also gets the count,
+median, standard deviation (population, ddof = 0), minimum and maximum of z, and
+the mean intensity and colour of its points. Empty cells are NaN, never 0. Cells
+are aligned to station 0 and to offset -W, so grids of separate station windows
+fit together column for column.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+
+from roadmetry.errors import ConfigError
+
+#: Statistics of z per cell, in the order of the GeoTIFF bands.
+Z_STATS = ("count", "z_mean_m", "z_median_m", "z_std_m", "z_min_m", "z_max_m")
+#: Mean attributes per cell (when the points carry them).
+ATTR_STATS = ("intensity_mean", "red_mean", "green_mean", "blue_mean")
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """Cell layout: column i covers s in [s0 + i ds, s0 + (i+1) ds), row j t in [t0 + j dt, ...)."""
+
+    s0_m: float
+    cell_s_m: float
+    n_s: int
+    t0_m: float
+    cell_t_m: float
+    n_t: int
+
+    @classmethod
+    def for_road(cls, s_min_m: float, s_max_m: float, half_width_m: float, *,
+                 cell_s_m: float = 1.0, cell_t_m: float = 0.05) -> "GridSpec":
+        """Cells covering stations [s_min, s_max] and offsets [-W, W], aligned to s = 0.
+
+        >>> GridSpec.for_road(0.0, 10.0, 1.0, cell_s_m=1.0, cell_t_m=0.5)
+        GridSpec(s0_m=0.0, cell_s_m=1.0, n_s=10, t0_m=-1.0, cell_t_m=0.5, n_t=4)
+        """
+        if cell_s_m <= 0 or cell_t_m <= 0:
+            raise ConfigError(f"grid cell sizes must be positive (cell_s_m={cell_s_m}, "
+                              f"cell_t_m={cell_t_m})")
+        i0 = int(np.floor(s_min_m / cell_s_m + 1e-9))
+        i1 = max(int(np.ceil(s_max_m / cell_s_m - 1e-9)), i0 + 1)
+        n_t = int(np.ceil(2 * half_width_m / cell_t_m - 1e-9))
+        return cls(i0 * cell_s_m, cell_s_m, i1 - i0, -half_width_m, cell_t_m, n_t)
+
+    def columns(self, i0: int, i1: int) -> "GridSpec":
+        """The spec of columns i0..i1-1."""
+        return GridSpec(self.s0_m + i0 * self.cell_s_m, self.cell_s_m, i1 - i0, self.t0_m,
+                        self.cell_t_m, self.n_t)
+
+    @property
+    def s_centres_m(self) -> np.ndarray:
+        return self.s0_m + (np.arange(self.n_s) + 0.5) * self.cell_s_m
+
+    @property
+    def t_centres_m(self) -> np.ndarray:
+        return self.t0_m + (np.arange(self.n_t) + 0.5) * self.cell_t_m
+
+    def cell_index(self, s, t) -> np.ndarray:
+        """Flat index ``i_s * n_t + i_t`` of each point's cell; -1 outside the grid."""
+        i = np.floor((np.asarray(s) - self.s0_m) / self.cell_s_m)
+        j = np.floor((np.asarray(t) - self.t0_m) / self.cell_t_m)
+        ok = (i >= 0) & (i < self.n_s) & (j >= 0) & (j < self.n_t)
+        return np.where(ok, i * self.n_t + j, -1).astype(np.int64)
+
+
+@dataclass(frozen=True)
+class SurfaceGrid:
+    """Per-cell statistics, each an (n_s, n_t) array (station along axis 0)."""
+
+    spec: GridSpec
+    stats: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.stats[name]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(self.stats)
+
+
+def grid_points(s, t, z, *, spec: GridSpec, intensity=None, rgb=None,
+                group=None, n_groups: int = 1) -> list[SurfaceGrid]:
+    """Cell statistics of points (s, t, z), one :class:`SurfaceGrid` per group.
+
+    Parameters
+    ----------
+    s, t, z : (n,) arrays, metres
+    spec : GridSpec
+    intensity : (n,) array, optional
+    rgb : (n, 3) array, optional
+    group : (n,) int array, optional
+        A group number 0..n_groups-1 per point (e.g. the pass); points with a
+        negative group are left out. Without it all points form group 0.
+
+    Examples
+    --------
+    >>> spec = GridSpec.for_road(0, 2, 0.1, cell_s_m=1.0, cell_t_m=0.1)
+    >>> g = grid_points(np.array([0.2, 0.4, 0.6, 1.5]), np.array([0.05, 0.05, 0.02, -0.05]),
+    ...                 np.array([1.0, 2.0, 6.0, 3.0]), spec=spec)[0]
+    >>> g["count"].tolist(), g["z_median_m"][0].tolist()
+    ([[0, 3], [1, 0]], [nan, 2.0])
+    """
+    s = np.asarray(s, dtype=np.float64)
+    cells = spec.cell_index(s, t)
+    n_cells = spec.n_s * spec.n_t
+    if group is not None:
+        group = np.asarray(group, dtype=np.int64)
+        cells = np.where((cells >= 0) & (group >= 0) & (group < n_groups),
+                         group * n_cells + cells, -1)
+    attrs = []
+    names = []
+    if intensity is not None:
+        attrs.append(np.asarray(intensity, dtype=np.float64))
+        names.append("intensity_mean")
+    if rgb is not None:
+        rgb = np.asarray(rgb, dtype=np.float64)
+        for k, name in enumerate(("red_mean", "green_mean", "blue_mean")):
+            attrs.append(rgb[:, k])
+            names.append(name)
+    amat = np.column_stack(attrs) if attrs else np.zeros((len(s), 0))
+    count, zstats, amean = _cell_stats(cells, n_cells * n_groups, np.asarray(z, np.float64), amat)
+    shape = (n_groups, spec.n_s, spec.n_t)
+    out = []
+    for g in range(n_groups):
+        stats = {"count": count.reshape(shape)[g]}
+        for k, name in enumerate(Z_STATS[1:]):
+            stats[name] = zstats[:, k].reshape(shape)[g]
+        for k, name in enumerate(names):
+            stats[name] = amean[:, k].reshape(shape)[g]
+        out.append(SurfaceGrid(spec, stats))
+    return out
+
+
+@numba.njit(cache=True)
+def _cell_stats(cells, n_groups, z, attrs):
+    n = cells.shape[0]
+    na = attrs.shape[1]
+    count = np.zeros(n_groups, dtype=np.int32)
+    for p in range(n):
+        if cells[p] >= 0:
+            count[cells[p]] += 1
+    start = np.zeros(n_groups + 1, dtype=np.int64)
+    for g in range(n_groups):
+        start[g + 1] = start[g] + count[g]
+    fill = start[:-1].copy()
+    order = np.empty(start[n_groups], dtype=np.int64)
+    for p in range(n):  # counting sort by cell
+        c = cells[p]
+        if c >= 0:
+            order[fill[c]] = p
+            fill[c] += 1
+    zs = np.full((n_groups, 5), np.nan)
+    am = np.full((n_groups, na), np.nan)
+    buf = np.empty(64, dtype=np.float64)
+    for g in range(n_groups):
+        k = count[g]
+        if k == 0:
+            continue
+        if k > buf.shape[0]:
+            buf = np.empty(2 * k, dtype=np.float64)
+        total = 0.0
+        lo = np.inf
+        hi = -np.inf
+        for q in range(k):
+            v = z[order[start[g] + q]]
+            buf[q] = v
+            total += v
+            lo = min(lo, v)
+            hi = max(hi, v)
+        mean = total / k
+        var = 0.0
+        for q in range(k):
+            d = buf[q] - mean
+            var += d * d
+        vals = np.sort(buf[:k])
+        med = vals[k // 2] if k % 2 == 1 else 0.5 * (vals[k // 2 - 1] + vals[k // 2])
+        zs[g, 0] = mean
+        zs[g, 1] = med
+        zs[g, 2] = np.sqrt(var / k)
+        zs[g, 3] = lo
+        zs[g, 4] = hi
+        for a in range(na):
+            acc = 0.0
+            for q in range(k):
+                acc += attrs[order[start[g] + q], a]
+            am[g, a] = acc / k
+    return count, zs, am

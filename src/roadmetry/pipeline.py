@@ -1,0 +1,365 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""The orchestrator: one step per stage, in the order of the method.
+
+``run`` reads the cloud and path, builds the road frame, maps the points into it
+chunk by chunk, buckets them into station windows and grids each window, then
+writes the grid (GeoTIFF + CSV), the reference line, a summary and the resolved
+configuration. Later stages (profiles, rutting, IRI, deformation, sections) add
+their steps here.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from roadmetry import __version__
+from roadmetry.config import RoadmetryConfig, dump_config
+from roadmetry.errors import CRSError, PathError
+from roadmetry.frame import RoadFrame
+from roadmetry.grid import ATTR_STATS, Z_STATS, GridSpec, grid_points
+from roadmetry.io import CloudReader, iter_points, open_cloud
+from roadmetry.io.crs import crs_label, crs_units_m, same_crs
+from roadmetry.path import CleanPath, RoadPath, assign_passes, clean_path, read_path
+from roadmetry.windows import RECORD, WindowStore
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Survey:
+    """What the first steps establish: the cloud, its header, the cleaned path and the frame."""
+
+    reader: CloudReader
+    info: object
+    path: CleanPath
+    reference: RoadPath  # metres
+    frame: RoadFrame
+
+
+@dataclass
+class RunResult:
+    outputs: dict[str, Path] = field(default_factory=dict)
+    summary: dict = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------- steps
+
+
+def open_survey_cloud(cloud, config: RoadmetryConfig, *, columns=None) -> CloudReader:
+    r = config.read
+    return open_cloud(cloud, crs=r.crs, units=r.units, z_units=r.z_units, columns=columns)
+
+
+def load_path(path_file, info, config: RoadmetryConfig, *, path_format=None, timestamps=None,
+              reader: CloudReader | None = None) -> CleanPath:
+    """Read and clean the path, in metres; derive a centreline when no path file is given."""
+    if path_file is None:
+        raw = derive_path(reader, config)
+    else:
+        raw = read_path(path_file, fmt=path_format, timestamps=timestamps)
+        if raw.crs is not None and info.crs is not None and not same_crs(raw.crs, info.crs):
+            raise CRSError(f"{path_file}: the path is in {crs_label(raw.crs)} but the cloud in "
+                           f"{crs_label(info.crs)}; reproject the path to the cloud's CRS "
+                           f"(e.g. ogr2ogr -t_srs {crs_label(info.crs)})")
+        factor = crs_units_m(raw.crs)[0] if raw.crs is not None else info.xy_unit_m
+        raw = raw.scaled(factor)
+    p = config.path
+    return clean_path(raw, min_spacing_m=p.min_pose_spacing_m,
+                      reversal_angle_deg=p.reversal_angle_deg, turn_length_m=p.turn_length_m,
+                      gap_distance_m=p.gap_distance_m, gap_time_s=p.gap_time_s,
+                      min_pass_length_m=p.min_pass_length_m)
+
+
+def derive_path(reader: CloudReader, config: RoadmetryConfig) -> RoadPath:
+    """A centreline from the points' occupancy (one pass over the cloud)."""
+    from roadmetry.centreline import derive_centreline
+
+    c = config.centreline
+    keys, counts, origin = [], [], None
+    for chunk in iter_points(reader, chunk_points=config.read.chunk_points,
+                             drop_invalid=config.read.drop_invalid):
+        if origin is None:
+            origin = (np.floor(chunk.x.min()) - 1e4 * c.cell_m, np.floor(chunk.y.min())
+                      - 1e4 * c.cell_m)
+        ij = np.column_stack([np.floor((chunk.x - origin[0]) / c.cell_m),
+                              np.floor((chunk.y - origin[1]) / c.cell_m)]).astype(np.int64)
+        k, n = np.unique(ij, axis=0, return_counts=True)
+        keys.append(k)
+        counts.append(n)
+    allk = np.vstack(keys)
+    uniq, inv = np.unique(allk, axis=0, return_inverse=True)
+    total = np.bincount(inv.ravel(), weights=np.concatenate(counts)).astype(np.int64)
+    line = derive_centreline(uniq, total, origin=origin, cell_m=c.cell_m,
+                             min_points_per_cell=c.min_points_per_cell, step_m=c.step_m,
+                             max_other_fraction=c.max_other_fraction)
+    return RoadPath(line.xy, kind="centreline", crs=None, source=f"derived from {reader.path}")
+
+
+def build_frame(reference: RoadPath, config: RoadmetryConfig) -> RoadFrame:
+    f = config.frame
+    interpolation = f.interpolation
+    if interpolation == "auto":
+        interpolation = "spline" if reference.kind == "trajectory" else "linear"
+    return RoadFrame.from_path(reference.xy, half_width_m=f.half_width_m,
+                               node_spacing_m=f.node_spacing_m, interpolation=interpolation,
+                               lookup_cell_m=f.lookup_cell_m)
+
+
+def check_overlap(info, frame: RoadFrame, source) -> None:
+    """Refuse a path whose corridor misses the cloud's extent (header bounds)."""
+    if info.mins is None:
+        return
+    W = frame.half_width_m
+    lo = frame.nodes.min(axis=0) - W
+    hi = frame.nodes.max(axis=0) + W
+    if hi[0] < info.mins[0] or lo[0] > info.maxs[0] or hi[1] < info.mins[1] or \
+            lo[1] > info.maxs[1]:
+        raise PathError(
+            f"{source}: the path does not overlap the cloud (path x {lo[0]:.1f}..{hi[0]:.1f}, "
+            f"y {lo[1]:.1f}..{hi[1]:.1f} m; cloud x {info.mins[0]:.1f}..{info.maxs[0]:.1f}, "
+            f"y {info.mins[1]:.1f}..{info.maxs[1]:.1f} m); check that both use the same CRS "
+            "and units")
+
+
+def prepare(cloud, path_file, config: RoadmetryConfig, *, path_format=None, timestamps=None,
+            columns=None) -> Survey:
+    """Open the cloud, read and clean the path, build the frame; all checks before work."""
+    reader = open_survey_cloud(cloud, config, columns=columns)
+    info = reader.info()
+    if info.point_count == 0:
+        from roadmetry.errors import InputError
+
+        raise InputError(f"{cloud}: the cloud holds no points; give a non-empty cloud")
+    cleaned = load_path(path_file, info, config, path_format=path_format,
+                        timestamps=timestamps, reader=reader)
+    k = config.path.reference_pass
+    if k >= len(cleaned.passes):
+        from roadmetry.errors import ConfigError
+
+        raise ConfigError(f"path.reference_pass = {k}, but the path has {len(cleaned.passes)} "
+                          "pass(es)")
+    reference = cleaned.passes[k]
+    frame = build_frame(reference, config)
+    check_overlap(info, frame, path_file or cloud)
+    return Survey(reader, info, cleaned, reference, frame)
+
+
+def pass_ids(chunk, survey: Survey, source: str) -> np.ndarray:
+    """Each point's pass: from the trajectory's passes by time, or from point_source_id."""
+    n = len(chunk)
+    passes = survey.path.passes
+    timed = len(passes) > 1 and all(p.time_s is not None for p in passes)
+    if source in ("auto", "trajectory") and timed and "gps_time" in chunk.attrs:
+        return assign_passes(chunk.attrs["gps_time"], passes).astype(np.int32)
+    if source == "trajectory":
+        raise PathError("grid.pass_source = trajectory needs a timed path with several passes "
+                        "and points with gps_time")
+    if source in ("auto", "point_source_id") and "point_source_id" in chunk.attrs:
+        return chunk.attrs["point_source_id"].astype(np.int32)
+    return np.zeros(n, dtype=np.int32)
+
+
+def to_records(chunk, s, t, passes) -> np.ndarray:
+    rec = np.empty(len(chunk), dtype=RECORD)
+    rec["s"], rec["t"], rec["z"] = s, t, chunk.z
+    rec["intensity"] = chunk.attrs.get("intensity", np.full(len(chunk), np.nan))
+    for c in ("red", "green", "blue"):
+        rec[c] = chunk.attrs[c] if c in chunk.attrs else 0
+    rec["pass"] = passes
+    return rec
+
+
+def frame_chunks(survey: Survey, config: RoadmetryConfig, progress=None):
+    """Yield (chunk inside the frame, s, t) for every chunk of the cloud."""
+    total = inside = 0
+    for chunk in iter_points(survey.reader, chunk_points=config.read.chunk_points,
+                             drop_invalid=config.read.drop_invalid):
+        s, t, ok = survey.frame.to_road(chunk.x, chunk.y)
+        total += len(chunk)
+        inside += int(ok.sum())
+        if progress is not None:
+            progress(len(chunk))
+        if ok.any():
+            yield chunk.select(ok), s[ok], t[ok]
+    if inside == 0:
+        raise PathError(f"{survey.reader.path}: none of its {total} points lies within "
+                        f"{survey.frame.half_width_m:g} m of the path; check that path and cloud "
+                        "use the same CRS and units, or widen frame.half_width_m")
+
+
+# --------------------------------------------------------------------------- jobs
+
+
+def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress=None) -> dict:
+    """Map, bucket and grid the cloud; write grid.tif, grid.csv (and per-pass grids)."""
+    from roadmetry.export.grid import GridTiffWriter, csv_header, write_grid_csv
+
+    if config.run.threads:
+        import numba
+
+        numba.set_num_threads(config.run.threads)
+    t0 = time.perf_counter()
+    g = config.grid
+    store = WindowStore(window_m=config.run.window_m, scratch=out_dir / ".windows",
+                        memory_points=config.run.memory_points)
+    has_rgb = has_intensity = None
+    seen_passes: set[int] = set()
+    for chunk, s, t in frame_chunks(survey, config, progress):
+        if has_rgb is None:
+            has_rgb = all(c in chunk.attrs for c in ("red", "green", "blue"))
+            has_intensity = "intensity" in chunk.attrs
+        passes = pass_ids(chunk, survey, g.pass_source)
+        seen_passes.update(np.unique(passes).tolist())
+        store.add(to_records(chunk, s, t, passes))
+    t_frame = time.perf_counter() - t0
+    spec = GridSpec.for_road(0.0, survey.frame.length_m, survey.frame.half_width_m,
+                             cell_s_m=g.cell_s_m, cell_t_m=g.cell_t_m)
+    names = Z_STATS + (("intensity_mean",) if has_intensity else ()) + \
+        (ATTR_STATS[1:] if has_rgb else ())
+    pass_list = sorted(p for p in seen_passes if p >= 0)
+    per_pass = g.per_pass and len(pass_list) > 0
+    writers = {"all": GridTiffWriter(out_dir / "grid.tif", spec, names)}
+    if per_pass:
+        for p in pass_list:
+            writers[p] = GridTiffWriter(out_dir / f"grid_pass_{p}.tif", spec, names,
+                                        tags={"PASS": str(p)})
+    csv_all = open(out_dir / "grid.csv", "w", encoding="utf-8")
+    csv_all.write(csv_header(names))
+    csv_pass = None
+    if per_pass:
+        csv_pass = open(out_dir / "grid_passes.csv", "w", encoding="utf-8")
+        csv_pass.write(csv_header(names, with_pass=True))
+    cells = 0
+    step = int(round(config.run.window_m / g.cell_s_m))
+    try:
+        base = int(round(spec.s0_m / g.cell_s_m))
+        for k, rec in store.windows():
+            i0 = min(max(k * step - base, 0), spec.n_s)
+            i1 = min(max(k * step - base + step, 0), spec.n_s)
+            if i1 <= i0:  # stations before 0 or beyond the end: outside the grid
+                continue
+            wspec = spec.columns(i0, i1)
+            rgb = np.column_stack([rec["red"], rec["green"], rec["blue"]]) if has_rgb else None
+            inten = rec["intensity"] if has_intensity else None
+            whole = grid_points(rec["s"], rec["t"], rec["z"], spec=wspec, intensity=inten,
+                                rgb=rgb)[0]
+            writers["all"].write(whole)
+            cells += write_grid_csv(csv_all, whole, names)
+            if per_pass:
+                rank = np.searchsorted(pass_list, rec["pass"])
+                rank = np.where(np.isin(rec["pass"], pass_list), rank, -1)
+                grids = grid_points(rec["s"], rec["t"], rec["z"], spec=wspec, intensity=inten,
+                                    rgb=rgb, group=rank, n_groups=len(pass_list))
+                for p, grid in zip(pass_list, grids):
+                    writers[p].write(grid)
+                    write_grid_csv(csv_pass, grid, names, pass_id=p)
+    finally:
+        for w in writers.values():
+            w.close()
+        csv_all.close()
+        if csv_pass is not None:
+            csv_pass.close()
+    return {"points_in_frame": store.total, "points_spilled": store.spilled,
+            "cells_filled": cells, "cells_total": spec.n_s * spec.n_t,
+            "grid_shape": [spec.n_s, spec.n_t], "pass_ids": pass_list,
+            "seconds_frame": round(t_frame, 3),
+            "seconds_total": round(time.perf_counter() - t0, 3)}
+
+
+def write_reference(survey: Survey, path: Path) -> None:
+    """The frame's nodes: station and world coordinates in the survey CRS's units."""
+    f = survey.frame
+    xy = f.nodes / survey.info.xy_unit_m
+    table = np.column_stack([f.station_m, xy, f.normals])
+    np.savetxt(path, table, delimiter=",", fmt=["%.4f", "%.4f", "%.4f", "%.6f", "%.6f"],
+               header="s_m,x,y,normal_x,normal_y", comments="")
+
+
+def survey_summary(survey: Survey) -> dict:
+    info = survey.info
+    p = survey.path
+    return {
+        "software": f"roadmetry {__version__}",
+        "cloud": str(info.path), "format": info.format, "points": info.point_count,
+        "crs": crs_label(info.crs), "xy_unit_m": info.xy_unit_m, "z_unit_m": info.z_unit_m,
+        "path": survey.reference.source, "path_kind": survey.reference.kind,
+        "path_poses": p.input_poses, "poses_dropped": p.dropped_poses,
+        "passes": len(p.passes),
+        "pass_lengths_m": [round(x.length_m, 2) for x in p.passes],
+        "gaps": [[{"station_m": round(g.station_m, 2), "distance_m": round(g.distance_m, 2),
+                   "duration_s": g.duration_s} for g in gaps] for gaps in p.gaps],
+        "frame_length_m": round(survey.frame.length_m, 3),
+        "half_width_m": survey.frame.half_width_m,
+    }
+
+
+def run(cloud, path_file, out_dir, config: RoadmetryConfig, *, overwrite: bool = False,
+        path_format=None, timestamps=None, columns=None, progress=None,
+        with_summary: bool = True) -> RunResult:
+    """The main job at this stage: frame + grid + summary, written into ``out_dir``."""
+    from roadmetry.export import atomic_dir, check_output
+
+    check_output(out_dir, overwrite=overwrite, inputs=(cloud, path_file))
+    survey = prepare(cloud, path_file, config, path_format=path_format, timestamps=timestamps,
+                     columns=columns)
+    out_dir = Path(out_dir)
+    with atomic_dir(out_dir, overwrite=overwrite) as tmp:
+        stats = grid_survey(survey, tmp, config, progress)
+        summary = survey_summary(survey) | stats
+        (tmp / "config.yaml").write_text(dump_config(config), encoding="utf-8")
+        if with_summary:
+            write_reference(survey, tmp / "path.csv")
+            (tmp / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
+    names = ["grid.tif", "grid.csv", "config.yaml"] + \
+        (["path.csv", "summary.json"] if with_summary else []) + \
+        [f"grid_pass_{p}.tif" for p in stats["pass_ids"] if config.grid.per_pass] + \
+        (["grid_passes.csv"] if config.grid.per_pass and stats["pass_ids"] else [])
+    return RunResult({n: out_dir / n for n in names}, summary)
+
+
+def frame_to_las(cloud, path_file, out, config: RoadmetryConfig, *, overwrite: bool = False,
+                 path_format=None, timestamps=None, columns=None, progress=None) -> RunResult:
+    """Points inside the frame, written to LAS/LAZ with station_m and offset_m dimensions."""
+    from roadmetry.export import atomic_file, check_output
+    from roadmetry.export.las import FrameLasWriter
+
+    check_output(out, overwrite=overwrite, inputs=(cloud, path_file))
+    survey = prepare(cloud, path_file, config, path_format=path_format, timestamps=timestamps,
+                     columns=columns)
+    info = survey.info
+    standard = {"intensity", "return_number", "number_of_returns", "classification",
+                "user_data", "point_source_id", "gps_time", "red", "green", "blue"}
+    written = 0
+    config_out = Path(str(out) + ".config.yaml")
+    check_output(config_out, overwrite=overwrite)
+    with atomic_file(out, overwrite=overwrite) as tmp, \
+            atomic_file(config_out, overwrite=overwrite) as tmp_config:
+        writer = None
+        try:
+            for chunk, s, t in frame_chunks(survey, config, progress):
+                if writer is None:
+                    extra = {k: v.dtype for k, v in chunk.attrs.items() if k not in standard
+                             and k not in ("scan_direction_flag", "edge_of_flight_line",
+                                           "synthetic", "key_point", "withheld", "scan_angle")}
+                    lo = np.floor(np.array([chunk.x.min() / info.xy_unit_m,
+                                            chunk.y.min() / info.xy_unit_m, 0.0]))
+                    writer = FrameLasWriter(tmp, crs=info.crs, xy_unit_m=info.xy_unit_m,
+                                            z_unit_m=info.z_unit_m,
+                                            has_rgb=all(c in chunk.attrs for c in
+                                                        ("red", "green", "blue")),
+                                            extra=extra, offsets=lo,
+                                            compress=str(out).lower().endswith(".laz"))
+                writer.write(chunk, s, t)
+                written += len(chunk)
+        finally:
+            if writer is not None:
+                writer.close()
+        tmp_config.write_text(dump_config(config), encoding="utf-8")
+    return RunResult({"points": Path(out), "config": config_out},
+                     survey_summary(survey) | {"points_in_frame": written})
