@@ -24,14 +24,14 @@ class GridTiffWriter:
 
     def __init__(self, path, spec: GridSpec, names: tuple[str, ...], *, tags: dict | None = None):
         import rasterio
-        from rasterio.transform import from_origin
+        from rasterio.transform import Affine
 
         self.spec = spec
         self.names = names
         profile = dict(driver="GTiff", width=spec.n_s, height=spec.n_t, count=len(names),
                        dtype="float32", nodata=np.nan, compress="deflate", predictor=3,
-                       transform=from_origin(spec.s0_m, spec.t0_m + spec.n_t * spec.cell_t_m,
-                                             spec.cell_s_m, spec.cell_t_m))
+                       transform=Affine(spec.cell_s_m, 0.0, spec.s0_m, 0.0, -spec.cell_t_m,
+                                        spec.t0_m + spec.n_t * spec.cell_t_m))
         if spec.n_s >= 256 and spec.n_t >= 16:
             profile.update(tiled=True, blockxsize=256, blockysize=16 * (min(spec.n_t, 256) // 16))
         self._ds = rasterio.open(path, "w", **profile)
@@ -87,7 +87,7 @@ def write_grid_csv(fh, grid: SurfaceGrid, names: tuple[str, ...], *, pass_id=Non
     i, j = np.nonzero(grid.stats["count"] > 0)
     cols = [grid.spec.s_centres_m[i], grid.spec.t_centres_m[j]]
     cols += [grid.stats[n][i, j] for n in names]
-    fmt = ["%.3f", "%.3f"] + ["%d" if n == "count" else "%.5f" for n in names]
+    fmt = ["%.3f", "%.3f"] + ["%d" if n == "count" else "%.6f" for n in names]
     if pass_id is not None:
         cols.insert(0, np.full(len(i), pass_id))
         fmt.insert(0, "%d")
