@@ -11,8 +11,8 @@ from roadmetry.io.base import PointChunk
 _STANDARD = ("intensity", "return_number", "number_of_returns", "classification",
              "user_data", "point_source_id", "gps_time", "red", "green", "blue")
 #: The road-frame dimensions added, with their descriptions.
-FRAME_DIMS = {"station_m": "station s along the path (m)",
-              "offset_m": "offset t across the path, left positive (m)"}
+FRAME_DIMS = {"station_m": "station along the path (m)",
+              "offset_m": "offset, left positive (m)"}  # LAS allows 32 bytes
 
 
 class FrameLasWriter:

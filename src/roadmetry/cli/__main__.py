@@ -1,0 +1,3 @@
+from roadmetry.cli import main
+
+main()
