@@ -57,7 +57,7 @@ class RoadFrame:
     station_m: np.ndarray  # (n,)
     half_width_m: float
     tri: np.ndarray  # (n-1, 2, 12) per-triangle affine data
-    lookup: tuple  # (origin, cell_m, shape, table_keys, table_vals, offsets, items)
+    lookup: tuple  # (origin, cell_m, shape, table_keys, table_vals, offsets, items, simple)
 
     @classmethod
     def from_path(cls, xy, *, half_width_m: float = 10.0, node_spacing_m: float = 0.25,
@@ -98,9 +98,10 @@ class RoadFrame:
         """World (x, y) in metres -> (s, t, inside). Outside points get NaN."""
         x = np.ascontiguousarray(x, dtype=np.float64)
         y = np.ascontiguousarray(y, dtype=np.float64)
-        origin, cell, shape, keys, vals, offsets, items = self.lookup
+        origin, cell, shape, keys, vals, offsets, items, simple = self.lookup
         s, t = _forward(x, y, origin[0], origin[1], cell, shape[0], shape[1], keys, vals,
-                        offsets, items, self.tri, self.half_width_m + _KEEP_TOL_M)
+                        offsets, items, simple, self.tri, self.half_width_m + _KEEP_TOL_M,
+                        max(1, min(len(x) // 4096, 64 * numba.get_num_threads())))
         return s, t, np.isfinite(s)
 
     def to_world(self, s, t):
@@ -223,7 +224,35 @@ def _build_lookup(nodes, normals, W, cell):
     offsets = np.append(start, len(cell_keys)).astype(np.int64)
     size = 1 << int(np.ceil(np.log2(max(2 * len(uniq), 16))))
     keys, vals = _hash_build(uniq, size)
-    return origin, float(cell), (int(shape[0]), int(shape[1])), keys, vals, offsets, quad_ids
+    simple = _simple_cells(offsets, quad_ids, _convex_quads(L, R))
+    return (origin, float(cell), (int(shape[0]), int(shape[1])), keys, vals, offsets, quad_ids,
+            simple)
+
+
+def _convex_quads(L, R) -> np.ndarray:
+    """True for quads l_i l_i+1 r_i+1 r_i that are strictly convex (not folded)."""
+    quad = np.stack([L[:-1], L[1:], R[1:], R[:-1]], axis=1)  # (n, 4, 2), in order round
+    edge = np.roll(quad, -1, axis=1) - quad
+    nxt = np.roll(edge, -1, axis=1)
+    cross = edge[..., 0] * nxt[..., 1] - edge[..., 1] * nxt[..., 0]
+    return (cross > 0).all(axis=1) | (cross < 0).all(axis=1)
+
+
+@numba.njit(cache=True)
+def _simple_cells(offsets, items, convex):
+    # A cell whose quads are one unbroken run of convex neighbours is tiled by them without
+    # overlap: the first triangle that holds a point is the only one, so the search can stop.
+    out = np.zeros(offsets.shape[0] - 1, dtype=np.bool_)
+    for j in range(out.shape[0]):
+        lo = items[offsets[j]]
+        hi = lo
+        ok = True
+        for q in range(offsets[j], offsets[j + 1]):
+            lo = min(lo, items[q])
+            hi = max(hi, items[q])
+            ok = ok and convex[items[q]]
+        out[j] = ok and (hi - lo + 1 == offsets[j + 1] - offsets[j])
+    return out
 
 
 @numba.njit(cache=True)
@@ -328,39 +357,61 @@ def _quad_cells(L, R, ox, oy, cell, ny):
     return keys[:m], ids[:m]
 
 
+@numba.njit(cache=True, inline="always")
+def _in_triangle(d, x, y, tol):
+    dx = x - d[0]
+    dy = y - d[1]
+    b1 = d[2] * dx + d[3] * dy
+    b2 = d[4] * dx + d[5] * dy
+    if b1 >= tol and b2 >= tol and 1.0 - b1 - b2 >= tol:
+        return True, d[6] + b1 * d[8] + b2 * d[10], d[7] + b1 * d[9] + b2 * d[11]
+    return False, 0.0, 0.0
+
+
 @numba.njit(parallel=True, cache=True)
-def _forward(x, y, ox, oy, cell, nx, ny, keys, vals, offsets, items, tri, half_width):
+def _forward(x, y, ox, oy, cell, nx, ny, keys, vals, offsets, items, simple, tri, half_width,
+             n_blocks):
     n = x.shape[0]
     s_out = np.full(n, np.nan)
     t_out = np.full(n, np.nan)
     tol = -1e-9
-    for p in numba.prange(n):
-        ix = int(np.floor((x[p] - ox) / cell))
-        iy = int(np.floor((y[p] - oy) / cell))
-        if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
-            continue
-        j = _hash_find(keys, vals, ix * ny + iy)
-        if j < 0:
-            continue
-        best = 1e300
-        bs = np.nan
-        bt = np.nan
-        for q in range(offsets[j], offsets[j + 1]):
-            seg = items[q]
-            for k in range(2):
-                d = tri[seg, k]
-                dx = x[p] - d[0]
-                dy = y[p] - d[1]
-                b1 = d[2] * dx + d[3] * dy
-                b2 = d[4] * dx + d[5] * dy
-                if b1 >= tol and b2 >= tol and 1.0 - b1 - b2 >= tol:
-                    s = d[6] + b1 * d[8] + b2 * d[10]
-                    t = d[7] + b1 * d[9] + b2 * d[11]
-                    if abs(t) < best - 1e-12:
+    # Blocks of consecutive points, each walked in order by one thread with a hint: the quad
+    # of the previous point. Survey files come in acquisition order, so the hint mostly hits.
+    for b in numba.prange(n_blocks):
+        hint = -1
+        for p in range(b * n // n_blocks, (b + 1) * n // n_blocks):
+            ix = int(np.floor((x[p] - ox) / cell))
+            iy = int(np.floor((y[p] - oy) / cell))
+            if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
+                continue
+            j = _hash_find(keys, vals, ix * ny + iy)
+            if j < 0:
+                continue
+            best = 1e300
+            bs = np.nan
+            bt = np.nan
+            if simple[j] and hint >= 0:
+                for k in range(2):
+                    hit, s, t = _in_triangle(tri[hint, k], x[p], y[p], tol)
+                    if hit:
                         best = abs(t)
                         bs = s
                         bt = t
-        if best <= half_width:
-            s_out[p] = bs
-            t_out[p] = bt
+                        break
+            if best == 1e300:
+                stop = simple[j]
+                for q in range(offsets[j], offsets[j + 1]):
+                    if stop and best < 1e300:
+                        break
+                    seg = items[q]
+                    for k in range(2):
+                        hit, s, t = _in_triangle(tri[seg, k], x[p], y[p], tol)
+                        if hit and abs(t) < best - 1e-12:
+                            best = abs(t)
+                            bs = s
+                            bt = t
+                            hint = seg
+            if best <= half_width:
+                s_out[p] = bs
+                t_out[p] = bt
     return s_out, t_out

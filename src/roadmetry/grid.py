@@ -110,12 +110,10 @@ def grid_points(s, t, z, *, spec: GridSpec, intensity=None, rgb=None,
     ([[0, 3], [1, 0]], [nan, 2.0])
     """
     s = np.asarray(s, dtype=np.float64)
-    cells = spec.cell_index(s, t)
     n_cells = spec.n_s * spec.n_t
-    if group is not None:
-        group = np.asarray(group, dtype=np.int64)
-        cells = np.where((cells >= 0) & (group >= 0) & (group < n_groups),
-                         group * n_cells + cells, -1)
+    group = np.zeros(0, np.int64) if group is None else np.asarray(group, dtype=np.int64)
+    cells = _cells(s, np.asarray(t, dtype=np.float64), group, spec.s0_m, spec.cell_s_m,
+                   spec.n_s, spec.t0_m, spec.cell_t_m, spec.n_t, n_groups)
     attrs = []
     names = []
     if intensity is not None:
@@ -140,7 +138,35 @@ def grid_points(s, t, z, *, spec: GridSpec, intensity=None, rgb=None,
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
+def _cells(s, t, group, s0, ds, ns, t0, dt, nt, n_groups):
+    # Flat cell index of each point (group * cells + i_s * n_t + i_t), -1 outside the grid.
+    out = np.empty(s.shape[0], dtype=np.int64)
+    grouped = group.shape[0] > 0
+    for p in range(s.shape[0]):
+        i = np.floor((s[p] - s0) / ds)
+        j = np.floor((t[p] - t0) / dt)
+        g = group[p] if grouped else 0
+        if i >= 0 and i < ns and j >= 0 and j < nt and g >= 0 and g < n_groups:
+            out[p] = (g * ns + int(i)) * nt + int(j)
+        else:
+            out[p] = -1
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _sort_small(buf, k):
+    # Insertion sort: the cells hold tens of points, where it beats a general sort.
+    for a in range(1, k):
+        v = buf[a]
+        b = a - 1
+        while b >= 0 and buf[b] > v:
+            buf[b + 1] = buf[b]
+            b -= 1
+        buf[b + 1] = v
+
+
+@numba.njit(cache=True, nogil=True)
 def _cell_stats(cells, n_groups, z, attrs):
     n = cells.shape[0]
     na = attrs.shape[1]
@@ -181,7 +207,11 @@ def _cell_stats(cells, n_groups, z, attrs):
         for q in range(k):
             d = buf[q] - mean
             var += d * d
-        vals = np.sort(buf[:k])
+        if k <= 48:
+            _sort_small(buf, k)
+            vals = buf
+        else:
+            vals = np.sort(buf[:k])
         med = vals[k // 2] if k % 2 == 1 else 0.5 * (vals[k // 2 - 1] + vals[k // 2])
         zs[g, 0] = mean
         zs[g, 1] = med

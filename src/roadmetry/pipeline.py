@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,7 +27,7 @@ from roadmetry.grid import ATTR_STATS, Z_STATS, GridSpec, grid_points
 from roadmetry.io import CloudReader, iter_points, open_cloud
 from roadmetry.io.crs import crs_label, crs_units_m, same_crs
 from roadmetry.path import CleanPath, RoadPath, assign_passes, clean_path, read_path
-from roadmetry.windows import RECORD, WindowStore
+from roadmetry.windows import WindowStore, map_windows
 
 log = logging.getLogger(__name__)
 
@@ -52,15 +53,23 @@ class RunResult:
 
 
 def open_survey_cloud(cloud, config: RoadmetryConfig, *, columns=None) -> CloudReader:
+    """A reader for a file, or the reader given (e.g. an in-memory ArrayReader)."""
+    if isinstance(cloud, CloudReader):
+        return cloud
     r = config.read
     return open_cloud(cloud, crs=r.crs, units=r.units, z_units=r.z_units, columns=columns)
 
 
 def load_path(path_file, info, config: RoadmetryConfig, *, path_format=None, timestamps=None,
               reader: CloudReader | None = None) -> CleanPath:
-    """Read and clean the path, in metres; derive a centreline when no path file is given."""
+    """Read and clean the path, in metres; derive a centreline when no path file is given.
+
+    ``path_file`` may also be a :class:`~roadmetry.path.RoadPath` already in metres.
+    """
     if path_file is None:
         raw = derive_path(reader, config)
+    elif isinstance(path_file, RoadPath):
+        raw = path_file
     else:
         raw = read_path(path_file, fmt=path_format, timestamps=timestamps)
         if raw.crs is not None and info.crs is not None and not same_crs(raw.crs, info.crs):
@@ -165,28 +174,28 @@ def pass_ids(chunk, survey: Survey, source: str) -> np.ndarray:
     return np.zeros(n, dtype=np.int32)
 
 
-def to_records(chunk, s, t, passes) -> np.ndarray:
-    rec = np.empty(len(chunk), dtype=RECORD)
-    rec["s"], rec["t"], rec["z"] = s, t, chunk.z
-    rec["intensity"] = chunk.attrs.get("intensity", np.full(len(chunk), np.nan))
-    for c in ("red", "green", "blue"):
-        rec[c] = chunk.attrs[c] if c in chunk.attrs else 0
-    rec["pass"] = passes
-    return rec
+def frame_chunks(survey: Survey, config: RoadmetryConfig, progress=None, timers=None):
+    """Yield (chunk inside the frame, s, t) for every chunk of the cloud.
 
-
-def frame_chunks(survey: Survey, config: RoadmetryConfig, progress=None):
-    """Yield (chunk inside the frame, s, t) for every chunk of the cloud."""
+    ``timers`` (a dict), when given, accumulates the wall and CPU seconds (all threads)
+    spent in the frame step.
+    """
     total = inside = 0
     for chunk in iter_points(survey.reader, chunk_points=config.read.chunk_points,
                              drop_invalid=config.read.drop_invalid):
+        tf, cf = time.perf_counter(), time.process_time()
         s, t, ok = survey.frame.to_road(chunk.x, chunk.y)
-        total += len(chunk)
-        inside += int(ok.sum())
+        n_in = int(ok.sum())
+        if 0 < n_in < len(chunk):
+            chunk, s, t = chunk.select(ok), s[ok], t[ok]
+        if timers is not None:
+            _tick(timers, "frame", tf, cf)
+        total += len(ok)
+        inside += n_in
         if progress is not None:
-            progress(len(chunk))
-        if ok.any():
-            yield chunk.select(ok), s[ok], t[ok]
+            progress(len(ok))
+        if n_in:
+            yield chunk, s, t
     if inside == 0:
         raise PathError(f"{survey.reader.path}: none of its {total} points lies within "
                         f"{survey.frame.half_width_m:g} m of the path; check that path and cloud "
@@ -194,6 +203,15 @@ def frame_chunks(survey: Survey, config: RoadmetryConfig, progress=None):
 
 
 # --------------------------------------------------------------------------- jobs
+
+
+def _tick(timers: dict, name: str, wall0: float, cpu0: float) -> None:
+    timers[name] = timers.get(name, 0.0) + time.perf_counter() - wall0
+    timers["cpu_" + name] = timers.get("cpu_" + name, 0.0) + time.process_time() - cpu0
+
+
+def _files(*items):
+    return tuple(i for i in items if isinstance(i, (str, Path)))
 
 
 def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress=None) -> dict:
@@ -210,14 +228,19 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
                         memory_points=config.run.memory_points)
     has_rgb = has_intensity = None
     seen_passes: set[int] = set()
-    for chunk, s, t in frame_chunks(survey, config, progress):
+    timers: dict[str, float] = {}
+    for chunk, s, t in frame_chunks(survey, config, progress, timers):
         if has_rgb is None:
             has_rgb = all(c in chunk.attrs for c in ("red", "green", "blue"))
             has_intensity = "intensity" in chunk.attrs
         passes = pass_ids(chunk, survey, g.pass_source)
         seen_passes.update(np.unique(passes).tolist())
-        store.add(to_records(chunk, s, t, passes))
-    t_frame = time.perf_counter() - t0
+        tb, cb = time.perf_counter(), time.process_time()
+        a = chunk.attrs
+        store.add_points(s, t, chunk.z, intensity=a.get("intensity"), red=a.get("red"),
+                         green=a.get("green"), blue=a.get("blue"), passes=passes)
+        _tick(timers, "bucket", tb, cb)
+    t_read_frame = time.perf_counter() - t0
     spec = GridSpec.for_road(0.0, survey.frame.length_m, survey.frame.half_width_m,
                              cell_s_m=g.cell_s_m, cell_t_m=g.cell_t_m)
     names = Z_STATS + (("intensity_mean",) if has_intensity else ()) + \
@@ -237,28 +260,42 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
         csv_pass.write(csv_header(names, with_pass=True))
     cells = 0
     step = int(round(config.run.window_m / g.cell_s_m))
+    base = int(round(spec.s0_m / g.cell_s_m))
+
+    def grid_window(item):
+        k, rec = item
+        i0 = min(max(k * step - base, 0), spec.n_s)
+        i1 = min(max(k * step - base + step, 0), spec.n_s)
+        if i1 <= i0:  # stations before 0 or beyond the end: outside the grid
+            return None
+        cg = time.thread_time()
+        wspec = spec.columns(i0, i1)
+        rgb = np.column_stack([rec["red"], rec["green"], rec["blue"]]) if has_rgb else None
+        inten = rec["intensity"] if has_intensity else None
+        whole = grid_points(rec["s"], rec["t"], rec["z"], spec=wspec, intensity=inten,
+                            rgb=rgb)[0]
+        grids = []
+        if per_pass:
+            rank = np.searchsorted(pass_list, rec["pass"])
+            rank = np.where(np.isin(rec["pass"], pass_list), rank, -1)
+            grids = grid_points(rec["s"], rec["t"], rec["z"], spec=wspec, intensity=inten,
+                                rgb=rgb, group=rank, n_groups=len(pass_list))
+        return whole, grids, time.thread_time() - cg
+
+    cpu_grid = 0.0
+    t_windows = time.perf_counter()
+    workers = config.run.threads or os.cpu_count() or 1
     try:
-        base = int(round(spec.s0_m / g.cell_s_m))
-        for k, rec in store.windows():
-            i0 = min(max(k * step - base, 0), spec.n_s)
-            i1 = min(max(k * step - base + step, 0), spec.n_s)
-            if i1 <= i0:  # stations before 0 or beyond the end: outside the grid
+        for result in map_windows(grid_window, store.windows(), workers=workers):
+            if result is None:
                 continue
-            wspec = spec.columns(i0, i1)
-            rgb = np.column_stack([rec["red"], rec["green"], rec["blue"]]) if has_rgb else None
-            inten = rec["intensity"] if has_intensity else None
-            whole = grid_points(rec["s"], rec["t"], rec["z"], spec=wspec, intensity=inten,
-                                rgb=rgb)[0]
+            whole, grids, seconds = result
+            cpu_grid += seconds
             writers["all"].write(whole)
             cells += write_grid_csv(csv_all, whole, names)
-            if per_pass:
-                rank = np.searchsorted(pass_list, rec["pass"])
-                rank = np.where(np.isin(rec["pass"], pass_list), rank, -1)
-                grids = grid_points(rec["s"], rec["t"], rec["z"], spec=wspec, intensity=inten,
-                                    rgb=rgb, group=rank, n_groups=len(pass_list))
-                for p, grid in zip(pass_list, grids):
-                    writers[p].write(grid)
-                    write_grid_csv(csv_pass, grid, names, pass_id=p)
+            for p, grid in zip(pass_list, grids):
+                writers[p].write(grid)
+                write_grid_csv(csv_pass, grid, names, pass_id=p)
     finally:
         for w in writers.values():
             w.close()
@@ -268,7 +305,13 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
     return {"points_in_frame": store.total, "points_spilled": store.spilled,
             "cells_filled": cells, "cells_total": spec.n_s * spec.n_t,
             "grid_shape": [spec.n_s, spec.n_t], "pass_ids": pass_list,
-            "seconds_frame": round(t_frame, 3),
+            "seconds_read_frame_bucket": round(t_read_frame, 3),
+            "seconds_frame": round(timers.get("frame", 0.0), 3),
+            "seconds_bucket": round(timers.get("bucket", 0.0), 3),
+            "seconds_grid_write": round(time.perf_counter() - t_windows, 3),
+            "cpu_seconds_frame": round(timers.get("cpu_frame", 0.0), 3),
+            "cpu_seconds_bucket": round(timers.get("cpu_bucket", 0.0), 3),
+            "cpu_seconds_grid": round(cpu_grid, 3),
             "seconds_total": round(time.perf_counter() - t0, 3)}
 
 
@@ -305,7 +348,7 @@ def run(cloud, path_file, out_dir, config: RoadmetryConfig, *, overwrite: bool =
     """The main job at this stage: frame + grid + summary, written into ``out_dir``."""
     from roadmetry.export import atomic_dir, check_output
 
-    check_output(out_dir, overwrite=overwrite, inputs=(cloud, path_file))
+    check_output(out_dir, overwrite=overwrite, inputs=_files(cloud, path_file))
     survey = prepare(cloud, path_file, config, path_format=path_format, timestamps=timestamps,
                      columns=columns)
     out_dir = Path(out_dir)
@@ -329,7 +372,7 @@ def frame_to_las(cloud, path_file, out, config: RoadmetryConfig, *, overwrite: b
     from roadmetry.export import atomic_file, check_output
     from roadmetry.export.las import FrameLasWriter
 
-    check_output(out, overwrite=overwrite, inputs=(cloud, path_file))
+    check_output(out, overwrite=overwrite, inputs=_files(cloud, path_file))
     survey = prepare(cloud, path_file, config, path_format=path_format, timestamps=timestamps,
                      columns=columns)
     info = survey.info

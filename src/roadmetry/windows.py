@@ -12,9 +12,12 @@ windows are independent units that can be spread over workers.
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import numba
 import numpy as np
 
 #: The record kept per point.
@@ -36,17 +39,47 @@ class WindowStore:
         self.total = 0
         self.spilled = 0
 
+    def add_points(self, s, t, z, *, intensity=None, red=None, green=None, blue=None,
+                   passes=None) -> None:
+        """Add points as arrays; they are written into :data:`RECORD` rows window by window."""
+        n = len(s)
+        if n == 0:
+            return
+        s = np.ascontiguousarray(s, dtype=np.float64)
+        first = int(np.floor(s.min() / self.window_m))
+        count = int(np.floor(s.max() / self.window_m)) - first + 1
+        order, starts = _counting_order(s, self.window_m, first, count)
+        rec = np.empty(n, dtype=RECORD)
+        no_f, no_u, no_i = np.empty(0, np.float64), np.empty(0, np.uint16), np.empty(0, np.int32)
+
+        def col(values, empty, dtype):
+            return empty if values is None else np.ascontiguousarray(values, dtype=dtype)
+
+        _gather(order, s, np.ascontiguousarray(t, dtype=np.float64),
+                np.ascontiguousarray(z, dtype=np.float64), col(intensity, no_f, np.float64),
+                col(red, no_u, np.uint16), col(green, no_u, np.uint16),
+                col(blue, no_u, np.uint16), col(passes, no_i, np.int32),
+                rec["s"], rec["t"], rec["z"], rec["intensity"], rec["red"], rec["green"],
+                rec["blue"], rec["pass"])
+        self._add_sorted(rec, first, starts)
+
     def add(self, records: np.ndarray) -> None:
         """Add points given as a :data:`RECORD` array."""
         if len(records) == 0:
             return
-        win = np.floor(records["s"] / self.window_m).astype(np.int64)
-        order = np.argsort(win, kind="stable")
-        win_sorted = win[order]
-        keys, starts = np.unique(win_sorted, return_index=True)
-        ends = np.append(starts[1:], len(win_sorted))
-        for k, a, b in zip(keys.tolist(), starts, ends):
-            part = records[order[a:b]]
+        s = np.ascontiguousarray(records["s"])
+        first = int(np.floor(s.min() / self.window_m))
+        count = int(np.floor(s.max() / self.window_m)) - first + 1
+        order, starts = _counting_order(s, self.window_m, first, count)
+        self._add_sorted(records[order], first, starts)
+
+    def _add_sorted(self, records, first, starts):
+        for j in range(len(starts) - 1):
+            a, b = starts[j], starts[j + 1]
+            if b == a:
+                continue
+            k = first + j
+            part = records[a:b]
             self._mem.setdefault(k, []).append(part)
             self._mem_count[k] = self._mem_count.get(k, 0) + len(part)
         self.held += len(records)
@@ -79,3 +112,55 @@ class WindowStore:
             parts.extend(self._mem.pop(k, []))
             self.held -= self._mem_count.pop(k, 0)
             yield k, (np.concatenate(parts) if len(parts) > 1 else parts[0])
+
+
+@numba.njit(cache=True)
+def _counting_order(s, window_m, first, count):
+    """Stable order of points by station window (first..first+count-1) and each window's start."""
+    n = s.shape[0]
+    win = np.empty(n, dtype=np.int64)
+    starts = np.zeros(count + 1, dtype=np.int64)
+    for p in range(n):
+        w = min(max(int(np.floor(s[p] / window_m)) - first, 0), count - 1)
+        win[p] = w
+        starts[w + 1] += 1
+    for j in range(count):
+        starts[j + 1] += starts[j]
+    fill = starts[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for p in range(n):
+        order[fill[win[p]]] = p
+        fill[win[p]] += 1
+    return order, starts
+
+
+@numba.njit(cache=True, parallel=True)
+def _gather(order, s, t, z, inten, red, green, blue, passes, os_, ot, oz, oi, orr, og, ob, op):
+    # One pass writing every field of the records in window order (empty inputs: defaults).
+    for k in numba.prange(order.shape[0]):
+        p = order[k]
+        os_[k] = s[p]
+        ot[k] = t[p]
+        oz[k] = z[p]
+        oi[k] = inten[p] if inten.shape[0] else np.nan
+        orr[k] = red[p] if red.shape[0] else 0
+        og[k] = green[p] if green.shape[0] else 0
+        ob[k] = blue[p] if blue.shape[0] else 0
+        op[k] = passes[p] if passes.shape[0] else 0
+
+
+def map_windows(fn: Callable, windows: Iterable, *, workers: int = 1) -> Iterator:
+    """``fn`` over windows on ``workers`` threads, results in order, at most ``workers``
+    windows in memory beyond the one being consumed (the kernels release the GIL)."""
+    if workers <= 1:
+        for item in windows:
+            yield fn(item)
+        return
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        pending: deque = deque()
+        for item in windows:
+            pending.append(pool.submit(fn, item))
+            if len(pending) >= workers:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
