@@ -8,7 +8,8 @@ Cases (each runs in its own process so that its peak memory is its own):
     python bench/bench_frame_grid.py cloudcompare --points 20e6
     python bench/bench_frame_grid.py all                        # all of the above
 
-The corridor is generated: an S-curve of two 300 m-radius arcs, points uniform over
+The corridor is generated: a chain of 300 m-radius arcs turning 30 degrees alternately
+left and right (157 m each), points uniform over
 +-10 m at 500 points/m2 (mobile-mapping density), a 2 % crown and 3 mm noise.
 Generated files go to bench/data/ (not kept in the repository).
 """
@@ -40,10 +41,8 @@ def corridor(total: int, start: int = 0, n: int | None = None, *, shuffled: bool
     Returns x, y, z, intensity, gps_time and the path's poses. The points come in
     acquisition order (station rising, as in a survey file) unless ``shuffled``.
     """
-    from roadmetry.testing import s_curve
-
     n = total if n is None else n
-    poses_fn, point, length = s_curve(300.0, _angle(total))
+    poses_fn, point, length = road(total)
     rng = np.random.default_rng([0, start])
     u = rng.uniform(start / total * length, (start + n) / total * length, n)
     if not shuffled:
@@ -54,9 +53,14 @@ def corridor(total: int, start: int = 0, n: int | None = None, *, shuffled: bool
     return xy[:, 0], xy[:, 1], z, rng.uniform(0, 4000, n), u / 5.6, poses_fn(1.5)
 
 
-def _angle(n: int) -> float:
+def road(n: int):
+    """The corridor's centreline for ``n`` points: arcs of 300 m turning 30 deg."""
+    from roadmetry.testing import arc_chain
+
     length = n / (DENSITY * 2 * HALF_WIDTH)
-    return length / (2 * 300.0)
+    arc = 300.0 * np.pi / 6
+    count = max(1, int(np.ceil(length / arc)))
+    return arc_chain(300.0, length / count / 300.0, count)
 
 
 def peak_rss_mb() -> float:
@@ -130,10 +134,9 @@ def make_laz(points: int, path: Path) -> None:
 def case_laz(points: int, threads: int) -> dict:
     from roadmetry.path import RoadPath
     from roadmetry.pipeline import grid_survey, prepare
-    from roadmetry.testing import s_curve
 
     f = DATA / f"corridor_{points // 1_000_000}M.laz"
-    poses_fn, _, _ = s_curve(300.0, _angle(points))
+    poses_fn, _, _ = road(points)
     cfg = _config(threads)
     with tempfile.TemporaryDirectory(dir=DATA) as tmp:
         survey = prepare(f, RoadPath(poses_fn(1.5)), cfg)

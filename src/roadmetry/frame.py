@@ -57,7 +57,7 @@ class RoadFrame:
     station_m: np.ndarray  # (n,)
     half_width_m: float
     tri: np.ndarray  # (n-1, 2, 12) per-triangle affine data
-    lookup: tuple  # (origin, cell_m, shape, table_keys, table_vals, offsets, items, simple)
+    lookup: tuple  # (origin, cell_m, shape, table, items); see _build_lookup
 
     @classmethod
     def from_path(cls, xy, *, half_width_m: float = 10.0, node_spacing_m: float = 0.25,
@@ -98,9 +98,9 @@ class RoadFrame:
         """World (x, y) in metres -> (s, t, inside). Outside points get NaN."""
         x = np.ascontiguousarray(x, dtype=np.float64)
         y = np.ascontiguousarray(y, dtype=np.float64)
-        origin, cell, shape, keys, vals, offsets, items, simple = self.lookup
-        s, t = _forward(x, y, origin[0], origin[1], cell, shape[0], shape[1], keys, vals,
-                        offsets, items, simple, self.tri, self.half_width_m + _KEEP_TOL_M,
+        origin, cell, shape, table, items = self.lookup
+        s, t = _forward(x, y, origin[0], origin[1], cell, shape[0], shape[1], table, items,
+                        self.tri, self.half_width_m + _KEEP_TOL_M,
                         max(1, min(len(x) // 4096, 64 * numba.get_num_threads())))
         return s, t, np.isfinite(s)
 
@@ -211,7 +211,10 @@ def _triangles(nodes, normals, station, W):
 
 
 def _build_lookup(nodes, normals, W, cell):
-    """Cells of ``cell`` metres listing the quads that touch them, in an open-addressing hash."""
+    """Cells of ``cell`` metres listing the quads that touch them, in an open-addressing hash.
+
+    Each table row is (cell key, first item, end item, simple): one cache line per lookup.
+    """
     L = nodes + W * normals
     R = nodes - W * normals
     allpts = np.vstack([L, R])
@@ -223,10 +226,9 @@ def _build_lookup(nodes, normals, W, cell):
     uniq, start = np.unique(cell_keys, return_index=True)
     offsets = np.append(start, len(cell_keys)).astype(np.int64)
     size = 1 << int(np.ceil(np.log2(max(2 * len(uniq), 16))))
-    keys, vals = _hash_build(uniq, size)
     simple = _simple_cells(offsets, quad_ids, _convex_quads(L, R))
-    return (origin, float(cell), (int(shape[0]), int(shape[1])), keys, vals, offsets, quad_ids,
-            simple)
+    table = _hash_build(uniq, offsets, simple, size)
+    return origin, float(cell), (int(shape[0]), int(shape[1])), table, quad_ids
 
 
 def _convex_quads(L, R) -> np.ndarray:
@@ -262,27 +264,28 @@ def _hash_slot(key, size):
 
 
 @numba.njit(cache=True)
-def _hash_build(uniq, size):
-    keys = np.full(size, -1, dtype=np.int64)
-    vals = np.full(size, -1, dtype=np.int64)
+def _hash_build(uniq, offsets, simple, size):
+    table = np.full((size, 4), -1, dtype=np.int64)
     for j in range(uniq.shape[0]):
         k = uniq[j]
         slot = _hash_slot(k, size)
-        while keys[slot] != -1:
+        while table[slot, 0] != -1:
             slot = (slot + 1) & (size - 1)
-        keys[slot] = k
-        vals[slot] = j
-    return keys, vals
+        table[slot, 0] = k
+        table[slot, 1] = offsets[j]
+        table[slot, 2] = offsets[j + 1]
+        table[slot, 3] = 1 if simple[j] else 0
+    return table
 
 
 @numba.njit(cache=True)
-def _hash_find(keys, vals, key):
-    size = keys.shape[0]
+def _hash_find(table, key):
+    size = table.shape[0]
     slot = _hash_slot(key, size)
     while True:
-        k = keys[slot]
+        k = table[slot, 0]
         if k == key:
-            return vals[slot]
+            return slot
         if k == -1:
             return -1
         slot = (slot + 1) & (size - 1)
@@ -369,8 +372,7 @@ def _in_triangle(d, x, y, tol):
 
 
 @numba.njit(parallel=True, cache=True)
-def _forward(x, y, ox, oy, cell, nx, ny, keys, vals, offsets, items, simple, tri, half_width,
-             n_blocks):
+def _forward(x, y, ox, oy, cell, nx, ny, table, items, tri, half_width, n_blocks):
     n = x.shape[0]
     s_out = np.full(n, np.nan)
     t_out = np.full(n, np.nan)
@@ -384,13 +386,14 @@ def _forward(x, y, ox, oy, cell, nx, ny, keys, vals, offsets, items, simple, tri
             iy = int(np.floor((y[p] - oy) / cell))
             if ix < 0 or iy < 0 or ix >= nx or iy >= ny:
                 continue
-            j = _hash_find(keys, vals, ix * ny + iy)
+            j = _hash_find(table, ix * ny + iy)
             if j < 0:
                 continue
+            simple = table[j, 3] == 1
             best = 1e300
             bs = np.nan
             bt = np.nan
-            if simple[j] and hint >= 0:
+            if simple and hint >= 0:
                 for k in range(2):
                     hit, s, t = _in_triangle(tri[hint, k], x[p], y[p], tol)
                     if hit:
@@ -399,9 +402,8 @@ def _forward(x, y, ox, oy, cell, nx, ny, keys, vals, offsets, items, simple, tri
                         bt = t
                         break
             if best == 1e300:
-                stop = simple[j]
-                for q in range(offsets[j], offsets[j + 1]):
-                    if stop and best < 1e300:
+                for q in range(table[j, 1], table[j, 2]):
+                    if simple and best < 1e300:
                         break
                     seg = items[q]
                     for k in range(2):

@@ -22,32 +22,46 @@ def arc_path(radius_m: float, angle_rad: float, spacing_m: float, *, centre=(0.0
     return np.column_stack([centre[0] + radius_m * np.cos(th), centre[1] + radius_m * np.sin(th)])
 
 
-def s_curve(radius_m: float, angle_rad: float):
-    """Two arcs of equal radius, left then right, joined tangentially.
+def arc_chain(radius_m: float, angle_rad: float, count: int):
+    """``count`` arcs of one radius turning left, right, left, ..., joined tangentially.
 
-    Returns ``(pose_fn, truth_fn)``: ``pose_fn(spacing)`` gives poses along the
-    curve; ``truth_fn(u, offset)`` gives world points at arc length ``u`` and
-    signed offset (left +) together with their true (s, t).
+    Starts at the origin heading east. Returns ``(poses_fn, point_fn, length_m)``:
+    ``poses_fn(spacing)`` gives poses along the curve; ``point_fn(u, offset)`` gives
+    the world points at arc length ``u`` and signed offset (left +), whose true road
+    coordinates are therefore (u, offset).
     """
-    c1 = np.array([0.0, radius_m])  # first arc turns left around c1, starting at the origin
-    end1 = c1 + radius_m * np.array([np.sin(angle_rad), -np.cos(angle_rad)])
-    c2 = 2 * end1 - c1  # second arc turns right around c2
-    length = 2 * radius_m * angle_rad
+    starts, headings, signs = [np.zeros(2)], [0.0], []
+    for k in range(count):
+        sign = 1.0 if k % 2 == 0 else -1.0
+        h = headings[-1]
+        centre = starts[-1] + sign * radius_m * np.array([-np.sin(h), np.cos(h)])
+        h_end = h + sign * angle_rad
+        starts.append(centre - sign * radius_m * np.array([-np.sin(h_end), np.cos(h_end)]))
+        headings.append(h_end)
+        signs.append(sign)
+    starts, headings, signs = np.array(starts), np.array(headings), np.array(signs)
+    arc = radius_m * angle_rad
+    length = arc * count
 
     def point(u, offset):
         u = np.asarray(u, dtype=float)
         offset = np.asarray(offset, dtype=float)
-        first = u <= radius_m * angle_rad
-        a1 = u / radius_m
-        p1 = c1 + (radius_m - offset)[:, None] * np.column_stack([np.sin(a1), -np.cos(a1)])
-        a2 = (u - radius_m * angle_rad) / radius_m
-        # on the second arc the direction from c2 to the curve starts at -(end1 - c1)
-        phi = angle_rad - a2
-        p2 = c2 + (radius_m + offset)[:, None] * np.column_stack([-np.sin(phi), np.cos(phi)])
-        return np.where(first[:, None], p1, p2)
+        k = np.clip((u // arc).astype(int), 0, count - 1)
+        sign = signs[k]
+        h0 = headings[k]
+        centre = starts[k] + (sign * radius_m)[..., None] * np.column_stack(
+            [-np.sin(h0), np.cos(h0)])
+        h = h0 + sign * (u - k * arc) / radius_m
+        normal = np.column_stack([-np.sin(h), np.cos(h)])
+        return centre - (sign * radius_m)[:, None] * normal + offset[:, None] * normal
 
     def poses(spacing):
         u = np.arange(0.0, length + 1e-9, spacing)
         return point(u, np.zeros_like(u))
 
     return poses, point, length
+
+
+def s_curve(radius_m: float, angle_rad: float):
+    """Two arcs of equal radius, left then right: :func:`arc_chain` with two arcs."""
+    return arc_chain(radius_m, angle_rad, 2)

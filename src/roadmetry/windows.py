@@ -49,19 +49,23 @@ class WindowStore:
         first = int(np.floor(s.min() / self.window_m))
         count = int(np.floor(s.max() / self.window_m)) - first + 1
         order, starts = _counting_order(s, self.window_m, first, count)
-        rec = np.empty(n, dtype=RECORD)
         no_f, no_u, no_i = np.empty(0, np.float64), np.empty(0, np.uint16), np.empty(0, np.int32)
 
         def col(values, empty, dtype):
             return empty if values is None else np.ascontiguousarray(values, dtype=dtype)
 
-        _gather(order, s, np.ascontiguousarray(t, dtype=np.float64),
-                np.ascontiguousarray(z, dtype=np.float64), col(intensity, no_f, np.float64),
-                col(red, no_u, np.uint16), col(green, no_u, np.uint16),
-                col(blue, no_u, np.uint16), col(passes, no_i, np.int32),
-                rec["s"], rec["t"], rec["z"], rec["intensity"], rec["red"], rec["green"],
-                rec["blue"], rec["pass"])
-        self._add_sorted(rec, first, starts)
+        columns = (s, np.ascontiguousarray(t, dtype=np.float64),
+                   np.ascontiguousarray(z, dtype=np.float64), col(intensity, no_f, np.float64),
+                   col(red, no_u, np.uint16), col(green, no_u, np.uint16),
+                   col(blue, no_u, np.uint16), col(passes, no_i, np.int32))
+        # Each window's rows get an array of their own, so spilling one frees its memory.
+        for j in range(count):
+            a, b = starts[j], starts[j + 1]
+            if b > a:
+                rec = np.empty(b - a, dtype=RECORD)
+                _gather(order[a:b], *columns, rec["s"], rec["t"], rec["z"], rec["intensity"],
+                        rec["red"], rec["green"], rec["blue"], rec["pass"])
+                self._hold(first + j, rec)
 
     def add(self, records: np.ndarray) -> None:
         """Add points given as a :data:`RECORD` array."""
@@ -71,19 +75,15 @@ class WindowStore:
         first = int(np.floor(s.min() / self.window_m))
         count = int(np.floor(s.max() / self.window_m)) - first + 1
         order, starts = _counting_order(s, self.window_m, first, count)
-        self._add_sorted(records[order], first, starts)
+        for j in range(count):
+            if starts[j + 1] > starts[j]:
+                self._hold(first + j, records[order[starts[j]:starts[j + 1]]])
 
-    def _add_sorted(self, records, first, starts):
-        for j in range(len(starts) - 1):
-            a, b = starts[j], starts[j + 1]
-            if b == a:
-                continue
-            k = first + j
-            part = records[a:b]
-            self._mem.setdefault(k, []).append(part)
-            self._mem_count[k] = self._mem_count.get(k, 0) + len(part)
-        self.held += len(records)
-        self.total += len(records)
+    def _hold(self, k: int, part: np.ndarray) -> None:
+        self._mem.setdefault(k, []).append(part)
+        self._mem_count[k] = self._mem_count.get(k, 0) + len(part)
+        self.held += len(part)
+        self.total += len(part)
         while self.held > self.memory_points:
             self._spill(max(self._mem_count, key=self._mem_count.get))
 
@@ -134,7 +134,7 @@ def _counting_order(s, window_m, first, count):
     return order, starts
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, parallel=True, nogil=True)
 def _gather(order, s, t, z, inten, red, green, blue, passes, os_, ot, oz, oi, orr, og, ob, op):
     # One pass writing every field of the records in window order (empty inputs: defaults).
     for k in numba.prange(order.shape[0]):

@@ -37,6 +37,11 @@ def info(cloud: Cloud, crs: Crs = None, units: Units = None, z_units: ZUnits = N
     lo, hi = d["mins_m"], d["maxs_m"]
     table.add_row("extent (m)", f"x {lo[0]:.3f} .. {hi[0]:.3f}\ny {lo[1]:.3f} .. {hi[1]:.3f}\n"
                   f"z {lo[2]:.3f} .. {hi[2]:.3f}")
+    fx, fz = d["xy_unit_m"], d["z_unit_m"]
+    if fx != 1.0 or fz != 1.0:
+        table.add_row("extent (file units)",
+                      f"x {lo[0] / fx:.3f} .. {hi[0] / fx:.3f}\ny {lo[1] / fx:.3f} .. "
+                      f"{hi[1] / fx:.3f}\nz {lo[2] / fz:.3f} .. {hi[2] / fz:.3f}")
     table.add_row("density", f"{d['density_per_m2']:.1f} points/m² over {d['area_m2']:.1f} m² "
                   "occupied (0.5 m cells)" if d.get("density_per_m2") else "n/a (use --scan)")
     table.add_row("dimensions", ", ".join(d["dimensions"]))
