@@ -5,7 +5,7 @@ import pytest
 
 from roadmetry.export.grid import GridTiffWriter, read_grid_tiff, write_grid_csv
 from roadmetry.grid import Z_STATS, GridSpec, grid_points
-from roadmetry.windows import RECORD, WindowStore
+from roadmetry.windows import WindowStore
 
 
 def _points(rng, n=60_000, length=30.0, half=2.0):
@@ -89,10 +89,8 @@ def test_windows_spilled_to_disk_equal_one_block(rng, tmp_path):
     spec = GridSpec.for_road(0.0, 40.0, 2.0, cell_s_m=1.0, cell_t_m=0.05)
     whole = grid_points(s, t, z, spec=spec, intensity=inten)[0]
     store = WindowStore(window_m=10.0, scratch=tmp_path / "w", memory_points=3_000)
-    rec = np.zeros(len(s), dtype=RECORD)
-    rec["s"], rec["t"], rec["z"], rec["intensity"] = s, t, z, inten
-    for part in np.array_split(rec, 17):  # arrival in file order, small chunks
-        store.add(part)
+    for part in np.array_split(np.arange(len(s)), 17):  # arrival in file order, small chunks
+        store.add_points(s[part], t[part], z[part], intensity=inten[part])
     assert store.spilled > 40_000
     seen = 0
     for k, w in store.windows():
@@ -101,7 +99,7 @@ def test_windows_spilled_to_disk_equal_one_block(rng, tmp_path):
         np.testing.assert_array_equal(g["count"], whole["count"][10 * k:10 * k + 10])
         np.testing.assert_allclose(g["z_median_m"], whole["z_median_m"][10 * k:10 * k + 10],
                                    atol=1e-6)  # t is kept as float32 in the window store
-        seen += len(w)
+        seen += len(w["s"])
     assert seen == len(s) and not list((tmp_path / "w").glob("*.bin"))
 
 

@@ -147,11 +147,16 @@ def test_las_1_0_header_is_read(tmp_path):
     assert len(reader.read()) == 500
 
 
-def test_us_survey_feet_from_epsg_2227(tmp_path):
+@pytest.mark.parametrize("version,fmt,record", [("1.2", 3, "GeoKeyDirectoryVlr"),
+                                                ("1.4", 6, "WktCoordinateSystemVlr")])
+def test_us_survey_feet_from_epsg_2227(tmp_path, version, fmt, record):
+    # laspy stores the CRS as GeoTIFF keys in LAS 1.2 and as WKT in LAS 1.4: both are read.
     from pyproj import CRS
 
     f = tmp_path / "ca.las"
-    _las("1.4", 6, crs=CRS.from_epsg(2227)).write(f)
+    las = _las(version, fmt, crs=CRS.from_epsg(2227))
+    assert record in [type(v).__name__ for v in las.header.vlrs]
+    las.write(f)
     info = open_cloud(f).info()
     assert info.crs.to_epsg() == 2227
     assert info.xy_unit_m == pytest.approx(1200 / 3937, rel=1e-12)

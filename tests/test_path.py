@@ -46,14 +46,12 @@ def test_kitti_poses_with_timestamps(tmp_path):
 
 
 def test_ouster_kitti_pose_file_is_read():
-    from conftest import ROOT
+    from conftest import DATA
 
-    f = ROOT.parent / "shared" / "data" / "ouster-os1-128" / \
-        "OS-1-128_v2.3.0_1024x10_lb_n3_poses_kitti.txt"
-    if not f.exists():
-        pytest.skip("the shared data folder is not beside this checkout")
-    p = read_path(f, fmt="kitti")
-    assert len(p) == 3 and p.xy[1, 0] == pytest.approx(0.2454105091588855)
+    p = read_path(DATA / "ouster" / "OS-1-128_v2.3.0_1024x10_lb_n3_poses_kitti.txt")
+    assert len(p) == 3 and p.kind == "trajectory" and p.time_s is None
+    assert p.xy[1].tolist() == pytest.approx([0.2454105091588855, -6.861555407189934633e-03])
+    assert p.z[2] == pytest.approx(-5.543355931162466e-04)
 
 
 def test_csv_trajectory_and_centreline(tmp_path):

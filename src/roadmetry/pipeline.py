@@ -170,7 +170,7 @@ def pass_ids(chunk, survey: Survey, source: str) -> np.ndarray:
         raise PathError("grid.pass_source = trajectory needs a timed path with several passes "
                         "and points with gps_time")
     if source in ("auto", "point_source_id") and "point_source_id" in chunk.attrs:
-        return chunk.attrs["point_source_id"].astype(np.int32)
+        return chunk.attrs["point_source_id"]
     return np.zeros(n, dtype=np.int32)
 
 
@@ -233,12 +233,16 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
         if has_rgb is None:
             has_rgb = all(c in chunk.attrs for c in ("red", "green", "blue"))
             has_intensity = "intensity" in chunk.attrs
-        passes = pass_ids(chunk, survey, g.pass_source)
-        seen_passes.update(np.unique(passes).tolist())
+        passes = None
+        if g.per_pass:
+            passes = pass_ids(chunk, survey, g.pass_source)
+            seen_passes.update(np.unique(passes).tolist())
         tb, cb = time.perf_counter(), time.process_time()
         a = chunk.attrs
-        store.add_points(s, t, chunk.z, intensity=a.get("intensity"), red=a.get("red"),
-                         green=a.get("green"), blue=a.get("blue"), passes=passes)
+        store.add_points(s, t, chunk.z, intensity=a.get("intensity") if has_intensity else None,
+                         red=a.get("red") if has_rgb else None,
+                         green=a.get("green") if has_rgb else None,
+                         blue=a.get("blue") if has_rgb else None, **{"pass": passes})
         _tick(timers, "bucket", tb, cb)
     t_read_frame = time.perf_counter() - t0
     spec = GridSpec.for_road(0.0, survey.frame.length_m, survey.frame.half_width_m,

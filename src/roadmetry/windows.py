@@ -3,10 +3,14 @@
 
 Points arrive in file order; :class:`WindowStore` sorts them into windows of
 ``window_m`` of station. Up to ``memory_points`` points are held in memory;
-beyond that the largest buffers are appended to one file per window in a
+beyond that the largest windows are appended to one file per window in a
 scratch folder. Reading a window back gives all its points, so per-window work
 (the grid, and its exact medians) needs the memory of one window only, and
 windows are independent units that can be spread over workers.
+
+Rows are kept compactly: station in float64, offset in float32 (1 um at 10 m),
+height in float32 relative to the first chunk's median height (under 1 um within
++-8 m of it), and only the attributes the points carry.
 """
 
 from __future__ import annotations
@@ -20,9 +24,8 @@ from pathlib import Path
 import numba
 import numpy as np
 
-#: The record kept per point.
-RECORD = np.dtype([("s", "f8"), ("t", "f4"), ("z", "f8"), ("intensity", "f4"),
-                   ("red", "u2"), ("green", "u2"), ("blue", "u2"), ("pass", "i2")])
+#: The optional attributes and their stored types.
+ATTRIBUTES = {"intensity": "f4", "red": "u2", "green": "u2", "blue": "u2", "pass": "i4"}
 
 
 class WindowStore:
@@ -32,6 +35,8 @@ class WindowStore:
         self.window_m = float(window_m)
         self.scratch = Path(scratch)
         self.memory_points = int(memory_points)
+        self.dtype: np.dtype | None = None
+        self.z_ref_m = 0.0
         self._mem: dict[int, list[np.ndarray]] = {}
         self._mem_count: dict[int, int] = {}
         self._disk: dict[int, int] = {}
@@ -39,45 +44,44 @@ class WindowStore:
         self.total = 0
         self.spilled = 0
 
-    def add_points(self, s, t, z, *, intensity=None, red=None, green=None, blue=None,
-                   passes=None) -> None:
-        """Add points as arrays; they are written into :data:`RECORD` rows window by window."""
+    def add_points(self, s, t, z, **attrs) -> None:
+        """Add points: station, offset, height (m) and the attributes of :data:`ATTRIBUTES`.
+
+        The first call fixes which attributes are kept (``None`` ones are not).
+        """
         n = len(s)
         if n == 0:
             return
+        given = {k: v for k, v in attrs.items() if v is not None}
+        if self.dtype is None:
+            unknown = set(given) - set(ATTRIBUTES)
+            if unknown:
+                raise ValueError(f"unknown window attributes {sorted(unknown)}")
+            self.dtype = np.dtype([("s", "f8"), ("t", "f4"), ("z", "f4")]
+                                  + [(k, ATTRIBUTES[k]) for k in ATTRIBUTES if k in given])
+            self.z_ref_m = float(np.round(np.median(z), 1))
         s = np.ascontiguousarray(s, dtype=np.float64)
         first = int(np.floor(s.min() / self.window_m))
         count = int(np.floor(s.max() / self.window_m)) - first + 1
         order, starts = _counting_order(s, self.window_m, first, count)
-        no_f, no_u, no_i = np.empty(0, np.float64), np.empty(0, np.uint16), np.empty(0, np.int32)
-
-        def col(values, empty, dtype):
-            return empty if values is None else np.ascontiguousarray(values, dtype=dtype)
-
-        columns = (s, np.ascontiguousarray(t, dtype=np.float64),
-                   np.ascontiguousarray(z, dtype=np.float64), col(intensity, no_f, np.float64),
-                   col(red, no_u, np.uint16), col(green, no_u, np.uint16),
-                   col(blue, no_u, np.uint16), col(passes, no_i, np.int32))
+        names = self.dtype.names
+        inputs = [s, np.ascontiguousarray(t), np.ascontiguousarray(z)]
+        for name in names[3:]:
+            if name not in given:
+                raise ValueError(f"attribute {name!r} missing from a later chunk")
+            inputs.append(np.ascontiguousarray(given[name]))
         # Each window's rows get an array of their own, so spilling one frees its memory.
         for j in range(count):
             a, b = starts[j], starts[j + 1]
             if b > a:
-                rec = np.empty(b - a, dtype=RECORD)
-                _gather(order[a:b], *columns, rec["s"], rec["t"], rec["z"], rec["intensity"],
-                        rec["red"], rec["green"], rec["blue"], rec["pass"])
+                rec = np.empty(b - a, dtype=self.dtype)
+                idx = order[a:b]
+                _gather_f8(idx, inputs[0], 0.0, rec["s"])
+                _gather_f4(idx, inputs[1], 0.0, rec["t"])
+                _gather_f4(idx, inputs[2], self.z_ref_m, rec["z"])
+                for name, values in zip(names[3:], inputs[3:]):
+                    _gather_any(idx, values, rec[name])
                 self._hold(first + j, rec)
-
-    def add(self, records: np.ndarray) -> None:
-        """Add points given as a :data:`RECORD` array."""
-        if len(records) == 0:
-            return
-        s = np.ascontiguousarray(records["s"])
-        first = int(np.floor(s.min() / self.window_m))
-        count = int(np.floor(s.max() / self.window_m)) - first + 1
-        order, starts = _counting_order(s, self.window_m, first, count)
-        for j in range(count):
-            if starts[j + 1] > starts[j]:
-                self._hold(first + j, records[order[starts[j]:starts[j + 1]]])
 
     def _hold(self, k: int, part: np.ndarray) -> None:
         self._mem.setdefault(k, []).append(part)
@@ -101,17 +105,25 @@ class WindowStore:
     def window_keys(self) -> list[int]:
         return sorted(set(self._mem) | set(self._disk))
 
-    def windows(self) -> Iterator[tuple[int, np.ndarray]]:
-        """(window number, its records) in station order; each is released once yielded."""
+    def windows(self) -> Iterator[tuple[int, dict[str, np.ndarray]]]:
+        """(window number, its columns) in station order; each is released once yielded.
+
+        The columns are ``s``, ``t``, ``z`` (float64, metres) and the kept attributes.
+        """
         for k in self.window_keys:
             parts = []
             if k in self._disk:
                 f = self.scratch / f"window_{k}.bin"
-                parts.append(np.fromfile(f, dtype=RECORD))
+                parts.append(np.fromfile(f, dtype=self.dtype))
                 os.unlink(f)
             parts.extend(self._mem.pop(k, []))
             self.held -= self._mem_count.pop(k, 0)
-            yield k, (np.concatenate(parts) if len(parts) > 1 else parts[0])
+            rec = np.concatenate(parts) if len(parts) > 1 else parts[0]
+            cols = {name: rec[name] for name in self.dtype.names}
+            cols["s"] = np.ascontiguousarray(cols["s"])
+            cols["t"] = cols["t"].astype(np.float64)
+            cols["z"] = cols["z"].astype(np.float64) + self.z_ref_m
+            yield k, cols
 
 
 @numba.njit(cache=True)
@@ -135,18 +147,21 @@ def _counting_order(s, window_m, first, count):
 
 
 @numba.njit(cache=True, parallel=True, nogil=True)
-def _gather(order, s, t, z, inten, red, green, blue, passes, os_, ot, oz, oi, orr, og, ob, op):
-    # One pass writing every field of the records in window order (empty inputs: defaults).
-    for k in numba.prange(order.shape[0]):
-        p = order[k]
-        os_[k] = s[p]
-        ot[k] = t[p]
-        oz[k] = z[p]
-        oi[k] = inten[p] if inten.shape[0] else np.nan
-        orr[k] = red[p] if red.shape[0] else 0
-        og[k] = green[p] if green.shape[0] else 0
-        ob[k] = blue[p] if blue.shape[0] else 0
-        op[k] = passes[p] if passes.shape[0] else 0
+def _gather_f8(idx, values, ref, out):
+    for k in numba.prange(idx.shape[0]):
+        out[k] = values[idx[k]] - ref
+
+
+@numba.njit(cache=True, parallel=True, nogil=True)
+def _gather_f4(idx, values, ref, out):
+    for k in numba.prange(idx.shape[0]):
+        out[k] = np.float32(values[idx[k]] - ref)
+
+
+@numba.njit(cache=True, parallel=True, nogil=True)
+def _gather_any(idx, values, out):
+    for k in numba.prange(idx.shape[0]):
+        out[k] = values[idx[k]]
 
 
 def map_windows(fn: Callable, windows: Iterable, *, workers: int = 1) -> Iterator:
