@@ -102,7 +102,7 @@ def _rates(points: int, st: dict) -> dict:
     """Per-core rates from CPU seconds (all threads), and the wall-clock breakdown."""
     cpu = st["cpu_seconds_frame"] + st["cpu_seconds_bucket"] + st["cpu_seconds_grid"]
     return {"frame_s": st["seconds_frame"], "bucket_s": st["seconds_bucket"],
-            "grid_and_write_s": st["seconds_grid_write"],
+            "grid_and_write_s": st["seconds_grid_write"], "write_s": st["seconds_write"],
             "cpu_frame_s": st["cpu_seconds_frame"], "cpu_bucket_s": st["cpu_seconds_bucket"],
             "cpu_grid_s": st["cpu_seconds_grid"],
             "frame_Mpts_s_per_core": round(points / st["cpu_seconds_frame"] / 1e6, 2),
@@ -151,28 +151,48 @@ def case_laz(points: int, threads: int) -> dict:
 
 
 def case_roadmetry_raster(points: int, threads: int) -> dict:
-    """Our gridding step on the PLY given to CloudCompare: the same points, 5 cm square cells."""
-    from roadmetry.path import RoadPath
-    from roadmetry.pipeline import grid_survey, prepare
+    """Our gridding step on the PLY given to CloudCompare: the same points, 5 cm square cells.
 
-    f = DATA / f"straight_{points // 1_000_000}M.ply"
-    cfg = _config(threads, cell_s_m=0.05, cell_t_m=0.05)
-    cfg.run.window_m = 5.0
-    length = points / (DENSITY * 2 * HALF_WIDTH)
-    t0 = time.perf_counter()
+    The step as the pipeline runs it, without the frame (the PLY is already straight) and
+    without writing files: points bucketed into station windows (2 M-point chunks, as
+    read), then each window gridded (count, mean, median, std, min, max), on ``threads``.
+    """
+    import numba
+
+    from roadmetry.grid import GridSpec, grid_points
     from roadmetry.io import open_cloud
+    from roadmetry.windows import WindowStore, map_windows
 
-    loaded = open_cloud(f).read()
+    numba.set_num_threads(threads)
+    f = DATA / f"straight_{points // 1_000_000}M.ply"
+    t0 = time.perf_counter()
+    pts = open_cloud(f).read()
     load_s = time.perf_counter() - t0
-    from roadmetry.io.memory import ArrayReader
+    window_m, chunk = 50.0, 2_000_000
+    spec = GridSpec.for_road(0.0, float(pts.x.max()), HALF_WIDTH, cell_s_m=0.05, cell_t_m=0.05)
+    per_window = int(round(window_m / 0.05))
 
-    reader = ArrayReader(loaded)
-    line = RoadPath(np.array([[-1.0, 0.0], [length + 1.0, 0.0]]), kind="centreline")
-    with tempfile.TemporaryDirectory(dir=DATA) as tmp:
-        st = grid_survey(prepare(reader, line, cfg), Path(tmp), cfg)
+    def step(n):
+        with tempfile.TemporaryDirectory(dir=DATA) as tmp:
+            store = WindowStore(window_m=window_m, scratch=tmp)
+            for a in range(0, n, chunk):
+                store.add_points(pts.x[a:min(n, a + chunk)], pts.y[a:min(n, a + chunk)],
+                                 pts.z[a:min(n, a + chunk)])
+
+            def one(item):
+                k, w = item
+                cols = spec.columns(k * per_window, min((k + 1) * per_window, spec.n_s))
+                return grid_points(w["s"], w["t"], w["z"], spec=cols)[0]
+
+            return sum(int(g["count"].sum()) for g in map_windows(one, store.windows(),
+                                                                     workers=threads))
+
+    step(10_000)  # compile the kernels outside the timing
+    t0 = time.perf_counter()
+    counted = step(len(pts))
+    grid_s = time.perf_counter() - t0
     return {"case": "roadmetry-grid-5cm", "points": points, "threads": threads,
-            "load_s": round(load_s, 2),
-            "grid_step_s": round(st["cpu_seconds_bucket"] + st["cpu_seconds_grid"], 2),
+            "load_s": round(load_s, 2), "grid_step_s": round(grid_s, 2), "counted": counted,
             "peak_rss_mb": round(peak_rss_mb())}
 
 
@@ -255,19 +275,23 @@ def main(argv=None):
         ply = DATA / f"straight_{n // 1_000_000}M.ply"
         if not ply.exists():
             make_ply(n, ply)
-        ours, load, both = [], [], []
+        ours1, ours2, load, both = [], [], [], []
         for _ in range(a.repeat):
-            ours.append(run_case("roadmetry-raster", n, 1))
+            ours1.append(run_case("roadmetry-raster", n, 1))
+            ours2.append(run_case("roadmetry-raster", n, 2))
             load.append(cloudcompare(ply, False))
             both.append(cloudcompare(ply, True))
         cc_step = float(np.median(np.array(both) - np.array(load)))
-        our_step = float(np.median([r["grid_step_s"] for r in ours]))
+        one = float(np.median([r["grid_step_s"] for r in ours1]))
+        two = float(np.median([r["grid_step_s"] for r in ours2]))
         row = {"case": "cloudcompare-vs-roadmetry", "points": n, "cell_m": 0.05,
                "cc_load_s": [round(v, 2) for v in load], "cc_load_rasterize_s":
                [round(v, 2) for v in both], "cc_rasterize_s": round(cc_step, 2),
-               "roadmetry_load_s": [r["load_s"] for r in ours],
-               "roadmetry_grid_s": [r["grid_step_s"] for r in ours],
-               "ratio_cc_over_roadmetry": round(cc_step / our_step, 2)}
+               "roadmetry_load_s": [r["load_s"] for r in ours1],
+               "roadmetry_grid_1_thread_s": [r["grid_step_s"] for r in ours1],
+               "roadmetry_grid_2_threads_s": [r["grid_step_s"] for r in ours2],
+               "ratio_1_thread": round(cc_step / one, 2),
+               "ratio_2_threads": round(cc_step / two, 2)}
         results.append(row)
         print(json.dumps(row), flush=True)
 

@@ -64,9 +64,9 @@ def test_even_count_median_is_the_mean_of_the_middle_two():
 
 def test_any_cell_size():
     spec = GridSpec.for_road(0.0, 10.0, 1.0, cell_s_m=0.25, cell_t_m=0.2)
-    assert (spec.n_s, spec.n_t) == (40, 10)
-    idx = spec.cell_index(np.array([0.3, 9.99, 10.0]), np.array([-1.0, 0.99, 0.0]))
-    assert idx.tolist() == [1 * 10 + 0, 39 * 10 + 9, -1]
+    assert (spec.n_s, spec.n_t) == (41, 10)  # the end station itself is inside
+    idx = spec.cell_index(np.array([0.3, 9.99, 10.0, 10.25]), np.array([-1.0, 0.99, 0.0, 0.0]))
+    assert idx.tolist() == [1 * 10 + 0, 39 * 10 + 9, 40 * 10 + 5, -1]
 
 
 def test_per_pass_groups(rng):
@@ -105,7 +105,7 @@ def test_windows_spilled_to_disk_equal_one_block(rng, tmp_path):
 
 def test_geotiff_round_trip_and_csv(rng, tmp_path):
     s, t, z, inten, _ = _points(rng, n=20_000, length=12.0, half=1.0)
-    spec = GridSpec.for_road(0.0, 12.0, 1.0, cell_s_m=1.0, cell_t_m=0.05)
+    spec = GridSpec.for_road(0.0, 11.5, 1.0, cell_s_m=1.0, cell_t_m=0.05)
     g = grid_points(s, t, z, spec=spec, intensity=inten)[0]
     names = Z_STATS + ("intensity_mean",)
     f = tmp_path / "g.tif"
@@ -124,7 +124,7 @@ def test_geotiff_round_trip_and_csv(rng, tmp_path):
         # Row 0 is the left edge t = +W: its centre is at t = W - dt/2.
         assert ds.xy(0, 0) == pytest.approx((0.5, 1.0 - 0.025))
     c = tmp_path / "g.csv"
-    with open(c, "w") as fh:
+    with open(c, "wb") as fh:
         rows = write_grid_csv(fh, g, names)
     table = np.loadtxt(c, delimiter=",")
     assert rows == (g["count"] > 0).sum() == len(table)
@@ -137,3 +137,18 @@ def SurfaceGridPart(grid, i0, i1):
     from roadmetry.grid import SurfaceGrid
 
     return SurfaceGrid(grid.spec.columns(i0, i1), {k: v[i0:i1] for k, v in grid.stats.items()})
+
+
+def test_csv_numbers_match_python_formatting(rng):
+    from roadmetry.export.grid import format_table
+
+    values = np.concatenate([rng.normal(0, 3, 2000), rng.uniform(-1e4, 1e4, 2000),
+                             [0.0, -0.0, 0.5, 2.5, 1e-7, 123456.789]])
+    for d in (0, 3, 6):
+        text = format_table(values[:, None], [d]).decode().split()
+        ours = np.array([float(x) for x in text])
+        # within half a unit of the last decimal of the true value
+        assert np.all(np.abs(ours - values) <= 0.5 * 10.0 ** -d * (1 + 1e-9) + 1e-9)
+        python = [f"{v:.{d}f}" for v in values]
+        agree = np.mean([a.lstrip("-") == b.lstrip("-") for a, b in zip(text, python)])
+        assert agree > 0.999  # ties at the last digit may round either way

@@ -38,16 +38,17 @@ class GridSpec:
     @classmethod
     def for_road(cls, s_min_m: float, s_max_m: float, half_width_m: float, *,
                  cell_s_m: float = 1.0, cell_t_m: float = 0.05) -> "GridSpec":
-        """Cells covering stations [s_min, s_max] and offsets [-W, W], aligned to s = 0.
+        """Cells covering stations [s_min, s_max] (both ends included) and offsets [-W, W),
+        aligned to s = 0.
 
-        >>> GridSpec.for_road(0.0, 10.0, 1.0, cell_s_m=1.0, cell_t_m=0.5)
+        >>> GridSpec.for_road(0.0, 9.5, 1.0, cell_s_m=1.0, cell_t_m=0.5)
         GridSpec(s0_m=0.0, cell_s_m=1.0, n_s=10, t0_m=-1.0, cell_t_m=0.5, n_t=4)
         """
         if cell_s_m <= 0 or cell_t_m <= 0:
             raise ConfigError(f"grid cell sizes must be positive (cell_s_m={cell_s_m}, "
                               f"cell_t_m={cell_t_m})")
         i0 = int(np.floor(s_min_m / cell_s_m + 1e-9))
-        i1 = max(int(np.ceil(s_max_m / cell_s_m - 1e-9)), i0 + 1)
+        i1 = max(int(np.floor(s_max_m / cell_s_m)) + 1, i0 + 1)
         n_t = int(np.ceil(2 * half_width_m / cell_t_m - 1e-9))
         return cls(i0 * cell_s_m, cell_s_m, i1 - i0, -half_width_m, cell_t_m, n_t)
 
@@ -103,55 +104,47 @@ def grid_points(s, t, z, *, spec: GridSpec, intensity=None, rgb=None,
 
     Examples
     --------
-    >>> spec = GridSpec.for_road(0, 2, 0.1, cell_s_m=1.0, cell_t_m=0.1)
+    >>> spec = GridSpec.for_road(0, 1.9, 0.1, cell_s_m=1.0, cell_t_m=0.1)
     >>> g = grid_points(np.array([0.2, 0.4, 0.6, 1.5]), np.array([0.05, 0.05, 0.02, -0.05]),
     ...                 np.array([1.0, 2.0, 6.0, 3.0]), spec=spec)[0]
     >>> g["count"].tolist(), g["z_median_m"][0].tolist()
     ([[0, 3], [1, 0]], [nan, 2.0])
     """
-    s = np.asarray(s, dtype=np.float64)
-    n_cells = spec.n_s * spec.n_t
     group = np.zeros(0, np.int64) if group is None else np.asarray(group, dtype=np.int64)
-    cells = _cells(s, np.asarray(t, dtype=np.float64), group, spec.s0_m, spec.cell_s_m,
-                   spec.n_s, spec.t0_m, spec.cell_t_m, spec.n_t, n_groups)
-    attrs = []
-    names = []
-    if intensity is not None:
-        attrs.append(np.asarray(intensity, dtype=np.float64))
-        names.append("intensity_mean")
+    layout = (spec.s0_m, spec.cell_s_m, spec.n_s, spec.t0_m, spec.cell_t_m, spec.n_t, n_groups)
+    empty = np.zeros(0)
+    inten = empty if intensity is None else np.ascontiguousarray(intensity)
+    names = ["intensity_mean"] if intensity is not None else []
     if rgb is not None:
-        rgb = np.asarray(rgb, dtype=np.float64)
-        for k, name in enumerate(("red_mean", "green_mean", "blue_mean")):
-            attrs.append(rgb[:, k])
-            names.append(name)
-    amat = np.column_stack(attrs) if attrs else np.zeros((len(s), 0))
-    count, zstats, amean = _cell_stats(cells, n_cells * n_groups, np.asarray(z, np.float64), amat)
+        rgb = np.asarray(rgb)
+        r, g_, b = (np.ascontiguousarray(rgb[:, k]) for k in range(3))
+        names += ["red_mean", "green_mean", "blue_mean"]
+    else:
+        r = g_ = b = empty
+    count, zstats, amean = _cell_stats(np.ascontiguousarray(s), np.ascontiguousarray(t), group,
+                                       layout, np.ascontiguousarray(z), inten, r, g_, b)
     shape = (n_groups, spec.n_s, spec.n_t)
     out = []
     for g in range(n_groups):
         stats = {"count": count.reshape(shape)[g]}
         for k, name in enumerate(Z_STATS[1:]):
-            stats[name] = zstats[:, k].reshape(shape)[g]
+            stats[name] = zstats[k].reshape(shape)[g]
         for k, name in enumerate(names):
-            stats[name] = amean[:, k].reshape(shape)[g]
+            stats[name] = amean[k].reshape(shape)[g]
         out.append(SurfaceGrid(spec, stats))
     return out
 
 
-@numba.njit(cache=True, nogil=True)
-def _cells(s, t, group, s0, ds, ns, t0, dt, nt, n_groups):
-    # Flat cell index of each point (group * cells + i_s * n_t + i_t), -1 outside the grid.
-    out = np.empty(s.shape[0], dtype=np.int64)
-    grouped = group.shape[0] > 0
-    for p in range(s.shape[0]):
-        i = np.floor((s[p] - s0) / ds)
-        j = np.floor((t[p] - t0) / dt)
-        g = group[p] if grouped else 0
-        if i >= 0 and i < ns and j >= 0 and j < nt and g >= 0 and g < n_groups:
-            out[p] = (g * ns + int(i)) * nt + int(j)
-        else:
-            out[p] = -1
-    return out
+@numba.njit(cache=True, nogil=True, inline="always")
+def _cell_of(p, s, t, group, layout):
+    # Flat cell index of point p (group * cells + i_s * n_t + i_t), -1 outside the grid.
+    s0, ds, ns, t0, dt, nt, n_groups = layout
+    i = np.floor((s[p] - s0) / ds)
+    j = np.floor((t[p] - t0) / dt)
+    g = group[p] if group.shape[0] > 0 else 0
+    if i >= 0 and i < ns and j >= 0 and j < nt and g >= 0 and g < n_groups:
+        return (g * ns + int(i)) * nt + int(j)
+    return -1
 
 
 @numba.njit(cache=True, nogil=True)
@@ -167,60 +160,84 @@ def _sort_small(buf, k):
 
 
 @numba.njit(cache=True, nogil=True)
-def _cell_stats(cells, n_groups, z, attrs):
-    n = cells.shape[0]
-    na = attrs.shape[1]
+def _cell_stats(s, t, group, layout, z, inten, red, green, blue):
+    # Counting sort of z (and the attributes) by cell, then each cell's statistics from its
+    # contiguous run. The cell index is computed in both passes rather than stored.
+    n = s.shape[0]
+    n_groups = layout[2] * layout[5] * layout[6]
+    na = (1 if inten.shape[0] > 0 else 0) + (3 if red.shape[0] > 0 else 0)
     count = np.zeros(n_groups, dtype=np.int32)
     for p in range(n):
-        if cells[p] >= 0:
-            count[cells[p]] += 1
+        c = _cell_of(p, s, t, group, layout)
+        if c >= 0:
+            count[c] += 1
     start = np.zeros(n_groups + 1, dtype=np.int64)
     for g in range(n_groups):
         start[g + 1] = start[g] + count[g]
     fill = start[:-1].copy()
-    order = np.empty(start[n_groups], dtype=np.int64)
-    for p in range(n):  # counting sort by cell
-        c = cells[p]
+    zsort = np.empty(start[n_groups], dtype=np.float64)
+    asort = np.empty((na, start[n_groups]), dtype=np.float64)
+    for p in range(n):
+        c = _cell_of(p, s, t, group, layout)
         if c >= 0:
-            order[fill[c]] = p
+            q = fill[c]
+            zsort[q] = z[p]
+            a = 0
+            if inten.shape[0] > 0:
+                asort[a, q] = inten[p]
+                a += 1
+            if red.shape[0] > 0:
+                asort[a, q] = red[p]
+                asort[a + 1, q] = green[p]
+                asort[a + 2, q] = blue[p]
             fill[c] += 1
-    zs = np.full((n_groups, 5), np.nan)
-    am = np.full((n_groups, na), np.nan)
-    buf = np.empty(64, dtype=np.float64)
+    zs = np.empty((5, n_groups))
+    am = np.empty((na, n_groups))
     for g in range(n_groups):
         k = count[g]
         if k == 0:
+            for r in range(5):
+                zs[r, g] = np.nan
+            for a in range(na):
+                am[a, g] = np.nan
             continue
-        if k > buf.shape[0]:
-            buf = np.empty(2 * k, dtype=np.float64)
+        b = start[g]
+        if k == 1:  # sparse grids (fine cells) are mostly single points
+            v = zsort[b]
+            zs[0, g] = v
+            zs[1, g] = v
+            zs[2, g] = 0.0
+            zs[3, g] = v
+            zs[4, g] = v
+            for a in range(na):
+                am[a, g] = asort[a, b]
+            continue
+        run = zsort[b:b + k]
         total = 0.0
         lo = np.inf
         hi = -np.inf
         for q in range(k):
-            v = z[order[start[g] + q]]
-            buf[q] = v
+            v = run[q]
             total += v
             lo = min(lo, v)
             hi = max(hi, v)
         mean = total / k
         var = 0.0
         for q in range(k):
-            d = buf[q] - mean
+            d = run[q] - mean
             var += d * d
         if k <= 48:
-            _sort_small(buf, k)
-            vals = buf
+            _sort_small(run, k)
         else:
-            vals = np.sort(buf[:k])
-        med = vals[k // 2] if k % 2 == 1 else 0.5 * (vals[k // 2 - 1] + vals[k // 2])
-        zs[g, 0] = mean
-        zs[g, 1] = med
-        zs[g, 2] = np.sqrt(var / k)
-        zs[g, 3] = lo
-        zs[g, 4] = hi
+            run.sort()
+        zs[0, g] = mean
+        zs[1, g] = run[k // 2] if k % 2 == 1 else 0.5 * (run[k // 2 - 1] + run[k // 2])
+        zs[2, g] = np.sqrt(var / k)
+        zs[3, g] = lo
+        zs[4, g] = hi
         for a in range(na):
             acc = 0.0
             for q in range(k):
-                acc += attrs[order[start[g] + q], a]
-            am[g, a] = acc / k
+                acc += asort[a, b + q]
+            am[a, g] = acc / k
     return count, zs, am

@@ -256,11 +256,11 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
         for p in pass_list:
             writers[p] = GridTiffWriter(out_dir / f"grid_pass_{p}.tif", spec, names,
                                         tags={"PASS": str(p)})
-    csv_all = open(out_dir / "grid.csv", "w", encoding="utf-8")
+    csv_all = open(out_dir / "grid.csv", "wb")
     csv_all.write(csv_header(names))
     csv_pass = None
     if per_pass:
-        csv_pass = open(out_dir / "grid_passes.csv", "w", encoding="utf-8")
+        csv_pass = open(out_dir / "grid_passes.csv", "wb")
         csv_pass.write(csv_header(names, with_pass=True))
     cells = 0
     step = int(round(config.run.window_m / g.cell_s_m))
@@ -286,7 +286,7 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
                                 rgb=rgb, group=rank, n_groups=len(pass_list))
         return whole, grids, time.thread_time() - cg
 
-    cpu_grid = 0.0
+    cpu_grid = t_write = 0.0
     t_windows = time.perf_counter()
     workers = config.run.threads or os.cpu_count() or 1
     try:
@@ -295,17 +295,21 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
                 continue
             whole, grids, seconds = result
             cpu_grid += seconds
+            tw = time.perf_counter()
             writers["all"].write(whole)
             cells += write_grid_csv(csv_all, whole, names)
             for p, grid in zip(pass_list, grids):
                 writers[p].write(grid)
                 write_grid_csv(csv_pass, grid, names, pass_id=p)
+            t_write += time.perf_counter() - tw
     finally:
+        tw = time.perf_counter()
         for w in writers.values():
             w.close()
         csv_all.close()
         if csv_pass is not None:
             csv_pass.close()
+        t_write += time.perf_counter() - tw
     return {"points_in_frame": store.total, "points_spilled": store.spilled,
             "cells_filled": cells, "cells_total": spec.n_s * spec.n_t,
             "grid_shape": [spec.n_s, spec.n_t], "pass_ids": pass_list,
@@ -313,6 +317,7 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
             "seconds_frame": round(timers.get("frame", 0.0), 3),
             "seconds_bucket": round(timers.get("bucket", 0.0), 3),
             "seconds_grid_write": round(time.perf_counter() - t_windows, 3),
+            "seconds_write": round(t_write, 3),
             "cpu_seconds_frame": round(timers.get("cpu_frame", 0.0), 3),
             "cpu_seconds_bucket": round(timers.get("cpu_bucket", 0.0), 3),
             "cpu_seconds_grid": round(cpu_grid, 3),

@@ -8,7 +8,7 @@ scratch folder. Reading a window back gives all its points, so per-window work
 (the grid, and its exact medians) needs the memory of one window only, and
 windows are independent units that can be spread over workers.
 
-Rows are kept compactly: station in float64, offset in float32 (1 um at 10 m),
+Columns are kept compactly: station in float64, offset in float32 (1 um at 10 m),
 height in float32 relative to the first chunk's median height (under 1 um within
 +-8 m of it), and only the attributes the points carry.
 """
@@ -29,15 +29,21 @@ ATTRIBUTES = {"intensity": "f4", "red": "u2", "green": "u2", "blue": "u2", "pass
 
 
 class WindowStore:
-    """Bucket road-frame points by station window, spilling to ``scratch`` when large."""
+    """Bucket road-frame points by station window, spilling to ``scratch`` when large.
+
+    Each window holds its points column by column (``s``, ``t``, ``z`` and the kept
+    attributes), in parts as they arrived; a spilled window's columns are appended to
+    one file per window and column.
+    """
 
     def __init__(self, *, window_m: float, scratch, memory_points: int = 20_000_000):
         self.window_m = float(window_m)
         self.scratch = Path(scratch)
         self.memory_points = int(memory_points)
-        self.dtype: np.dtype | None = None
+        self.columns: dict[str, np.dtype] | None = None
         self.z_ref_m = 0.0
-        self._mem: dict[int, list[np.ndarray]] = {}
+        self._mem: dict[int, list[list[np.ndarray]]] = {}
+        self._buffer: dict[str, np.ndarray] = {}
         self._mem_count: dict[int, int] = {}
         self._disk: dict[int, int] = {}
         self.held = 0
@@ -53,49 +59,59 @@ class WindowStore:
         if n == 0:
             return
         given = {k: v for k, v in attrs.items() if v is not None}
-        if self.dtype is None:
+        if self.columns is None:
             unknown = set(given) - set(ATTRIBUTES)
             if unknown:
                 raise ValueError(f"unknown window attributes {sorted(unknown)}")
-            self.dtype = np.dtype([("s", "f8"), ("t", "f4"), ("z", "f4")]
-                                  + [(k, ATTRIBUTES[k]) for k in ATTRIBUTES if k in given])
+            self.columns = {"s": np.dtype("f8"), "t": np.dtype("f4"), "z": np.dtype("f4")}
+            self.columns.update({k: np.dtype(ATTRIBUTES[k]) for k in ATTRIBUTES if k in given})
             self.z_ref_m = float(np.round(np.median(z), 1))
+        missing = set(self.columns) - {"s", "t", "z"} - set(given)
+        if missing:
+            raise ValueError(f"attributes {sorted(missing)} missing from a later chunk")
         s = np.ascontiguousarray(s, dtype=np.float64)
         first = int(np.floor(s.min() / self.window_m))
         count = int(np.floor(s.max() / self.window_m)) - first + 1
-        order, starts = _counting_order(s, self.window_m, first, count)
-        names = self.dtype.names
-        inputs = [s, np.ascontiguousarray(t), np.ascontiguousarray(z)]
-        for name in names[3:]:
-            if name not in given:
-                raise ValueError(f"attribute {name!r} missing from a later chunk")
-            inputs.append(np.ascontiguousarray(given[name]))
-        # Each window's rows get an array of their own, so spilling one frees its memory.
-        for j in range(count):
-            a, b = starts[j], starts[j + 1]
-            if b > a:
-                rec = np.empty(b - a, dtype=self.dtype)
-                idx = order[a:b]
-                _gather_f8(idx, inputs[0], 0.0, rec["s"])
-                _gather_f4(idx, inputs[1], 0.0, rec["t"])
-                _gather_f4(idx, inputs[2], self.z_ref_m, rec["z"])
-                for name, values in zip(names[3:], inputs[3:]):
-                    _gather_any(idx, values, rec[name])
-                self._hold(first + j, rec)
+        win, sizes = _window_of(s, self.window_m, first, count)
+        starts = np.concatenate([[0], np.cumsum(sizes)])
+        values = {"s": s, "t": t, "z": z} | given
+        # One sequential pass per column writes the rows window after window (a few output
+        # streams, no random reads); a chunk spanning several windows then gives each its
+        # own copy, so that spilling a window frees its memory.
+        parts = {j: [] for j in range(count) if sizes[j]}
+        for name, dtype in self.columns.items():
+            if len(parts) == 1:
+                out = np.empty(n, dtype=dtype)
+            else:  # a reused buffer: only the copies below touch new memory
+                if len(self._buffer.get(name, ())) < n:
+                    self._buffer[name] = np.empty(n, dtype=dtype)
+                out = self._buffer[name][:n]
+            ref = self.z_ref_m if name == "z" else 0.0
+            _scatter(win, np.ascontiguousarray(values[name]), ref, starts, out)
+            for j in parts:
+                parts[j].append(out if len(parts) == 1 else out[starts[j]:starts[j + 1]].copy())
+        for j, cols in parts.items():
+            self._hold(first + j, cols)
 
-    def _hold(self, k: int, part: np.ndarray) -> None:
-        self._mem.setdefault(k, []).append(part)
-        self._mem_count[k] = self._mem_count.get(k, 0) + len(part)
-        self.held += len(part)
-        self.total += len(part)
+    def _hold(self, k: int, cols: list[np.ndarray]) -> None:
+        self._mem.setdefault(k, []).append(cols)
+        n = len(cols[0])
+        self._mem_count[k] = self._mem_count.get(k, 0) + n
+        self.held += n
+        self.total += n
         while self.held > self.memory_points:
             self._spill(max(self._mem_count, key=self._mem_count.get))
 
+    def _file(self, k: int, name: str) -> Path:
+        return self.scratch / f"window_{k}_{name}.bin"
+
     def _spill(self, k: int) -> None:
         self.scratch.mkdir(parents=True, exist_ok=True)
-        with open(self.scratch / f"window_{k}.bin", "ab") as fh:
-            for part in self._mem.pop(k):
-                part.tofile(fh)
+        parts = self._mem.pop(k)
+        for c, name in enumerate(self.columns):
+            with open(self._file(k, name), "ab") as fh:
+                for cols in parts:
+                    cols[c].tofile(fh)
         n = self._mem_count.pop(k)
         self._disk[k] = self._disk.get(k, 0) + n
         self.held -= n
@@ -108,60 +124,42 @@ class WindowStore:
     def windows(self) -> Iterator[tuple[int, dict[str, np.ndarray]]]:
         """(window number, its columns) in station order; each is released once yielded.
 
-        The columns are ``s``, ``t``, ``z`` (float64, metres) and the kept attributes.
+        ``s`` and ``z`` come as float64 metres, ``t`` as float32 metres, attributes as kept.
         """
         for k in self.window_keys:
-            parts = []
-            if k in self._disk:
-                f = self.scratch / f"window_{k}.bin"
-                parts.append(np.fromfile(f, dtype=self.dtype))
-                os.unlink(f)
-            parts.extend(self._mem.pop(k, []))
+            parts = self._mem.pop(k, [])
             self.held -= self._mem_count.pop(k, 0)
-            rec = np.concatenate(parts) if len(parts) > 1 else parts[0]
-            cols = {name: rec[name] for name in self.dtype.names}
-            cols["s"] = np.ascontiguousarray(cols["s"])
-            cols["t"] = cols["t"].astype(np.float64)
-            cols["z"] = cols["z"].astype(np.float64) + self.z_ref_m
+            cols = {}
+            for c, (name, dtype) in enumerate(self.columns.items()):
+                pieces = []
+                if k in self._disk:
+                    pieces.append(np.fromfile(self._file(k, name), dtype=dtype))
+                    os.unlink(self._file(k, name))
+                pieces.extend(p[c] for p in parts)
+                cols[name] = np.concatenate(pieces) if len(pieces) > 1 else pieces[0]
+            cols["z"] = cols["z"] + np.float64(self.z_ref_m)
             yield k, cols
 
 
 @numba.njit(cache=True)
-def _counting_order(s, window_m, first, count):
-    """Stable order of points by station window (first..first+count-1) and each window's start."""
-    n = s.shape[0]
-    win = np.empty(n, dtype=np.int64)
-    starts = np.zeros(count + 1, dtype=np.int64)
-    for p in range(n):
+def _window_of(s, window_m, first, count):
+    """Each point's window (0..count-1 from ``first``) and the windows' sizes."""
+    win = np.empty(s.shape[0], dtype=np.int32)
+    sizes = np.zeros(count, dtype=np.int64)
+    for p in range(s.shape[0]):
         w = min(max(int(np.floor(s[p] / window_m)) - first, 0), count - 1)
         win[p] = w
-        starts[w + 1] += 1
-    for j in range(count):
-        starts[j + 1] += starts[j]
+        sizes[w] += 1
+    return win, sizes
+
+
+@numba.njit(cache=True, nogil=True)
+def _scatter(win, values, ref, starts, out):
     fill = starts[:-1].copy()
-    order = np.empty(n, dtype=np.int64)
-    for p in range(n):
-        order[fill[win[p]]] = p
-        fill[win[p]] += 1
-    return order, starts
-
-
-@numba.njit(cache=True, parallel=True, nogil=True)
-def _gather_f8(idx, values, ref, out):
-    for k in numba.prange(idx.shape[0]):
-        out[k] = values[idx[k]] - ref
-
-
-@numba.njit(cache=True, parallel=True, nogil=True)
-def _gather_f4(idx, values, ref, out):
-    for k in numba.prange(idx.shape[0]):
-        out[k] = np.float32(values[idx[k]] - ref)
-
-
-@numba.njit(cache=True, parallel=True, nogil=True)
-def _gather_any(idx, values, out):
-    for k in numba.prange(idx.shape[0]):
-        out[k] = values[idx[k]]
+    for p in range(win.shape[0]):
+        w = win[p]
+        out[fill[w]] = values[p] - ref
+        fill[w] += 1
 
 
 def map_windows(fn: Callable, windows: Iterable, *, workers: int = 1) -> Iterator:

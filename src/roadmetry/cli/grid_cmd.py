@@ -1,10 +1,12 @@
 # SPDX-License-Identifier: BSD-3-Clause
-"""``roadmetry grid``: the surface grid in the road frame (GeoTIFF + CSV)."""
+"""``roadmetry grid``: the surface grid in the road frame (GeoTIFF + CSV).
+
+``roadmetry run`` takes the same options (see :func:`survey_command`)."""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Callable
 
 import typer
 
@@ -15,37 +17,48 @@ from roadmetry.cli.options import (CellS, CellT, Cloud, Columns, ConfigFile, Crs
                                    point_progress, reported_errors)
 
 
-def grid_options(crs, units, z_units, drop_invalid, half_width, cell_s, cell_t, per_pass):
-    return {"read.crs": crs, "read.units": units, "read.z_units": z_units,
-            "read.drop_invalid": drop_invalid or None, "frame.half_width_m": half_width,
-            "grid.cell_s_m": cell_s, "grid.cell_t_m": cell_t, "grid.per_pass": per_pass}
+def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str):
+    """A command over a survey (cloud + path -> output folder) with the grid's options."""
+
+    def command(cloud: Cloud,
+                output: Annotated[Path, typer.Option("--output", "-o", help="output folder")],
+                path: PathOpt = None, path_format: PathFormat = None,
+                timestamps: Timestamps = None, crs: Crs = None, units: Units = None,
+                z_units: ZUnits = None, columns: Columns = None, half_width: HalfWidth = None,
+                cell_s: CellS = None, cell_t: CellT = None, per_pass: PerPass = None,
+                config: ConfigFile = None, set_: Set = None, overwrite: Overwrite = False,
+                drop_invalid: DropInvalid = False):
+        from roadmetry.pipeline import run
+
+        with reported_errors():
+            cfg = build_config(config, set_, **{
+                "read.crs": crs, "read.units": units, "read.z_units": z_units,
+                "read.drop_invalid": drop_invalid or None, "frame.half_width_m": half_width,
+                "grid.cell_s_m": cell_s, "grid.cell_t_m": cell_t, "grid.per_pass": per_pass})
+            with point_progress(_count(cloud, cfg, columns), label) as advance:
+                result = run(cloud, path, output, cfg, overwrite=overwrite,
+                             path_format=path_format, timestamps=timestamps,
+                             columns=parse_columns(columns), progress=advance,
+                             with_summary=with_summary)
+        render(cloud, output, result)
+
+    command.__doc__ = doc
+    return command
 
 
-def grid(cloud: Cloud,
-         output: Annotated[Path, typer.Option("--output", "-o", help="output folder")],
-         path: PathOpt = None, path_format: PathFormat = None, timestamps: Timestamps = None,
-         crs: Crs = None, units: Units = None, z_units: ZUnits = None, columns: Columns = None,
-         half_width: HalfWidth = None, cell_s: CellS = None, cell_t: CellT = None,
-         per_pass: PerPass = None, config: ConfigFile = None, set_: Set = None,
-         overwrite: Overwrite = False, drop_invalid: DropInvalid = False):
+def _render(cloud, output, result) -> None:
+    s = result.summary
+    typer.echo(f"{s['cells_filled']:,} cells filled of {s['cells_total']:,} -> {output}")
+
+
+grid = survey_command(
     """Grid the road surface: count, mean, median, std, min, max of z per cell.
 
     Writes OUTPUT/grid.tif (road frame, a band per statistic), OUTPUT/grid.csv and
     OUTPUT/config.yaml.
 
     Example: roadmetry grid street.laz --path centreline.geojson -o out/grid --cell-t 0.05
-    """
-    from roadmetry.pipeline import run
-
-    with reported_errors():
-        cfg = build_config(config, set_, **grid_options(crs, units, z_units, drop_invalid,
-                                                        half_width, cell_s, cell_t, per_pass))
-        with point_progress(_count(cloud, cfg, columns), "grid") as advance:
-            result = run(cloud, path, output, cfg, overwrite=overwrite, path_format=path_format,
-                         timestamps=timestamps, columns=parse_columns(columns),
-                         progress=advance, with_summary=False)
-    s = result.summary
-    typer.echo(f"{s['cells_filled']:,} cells filled of {s['cells_total']:,} -> {output}")
+    """, with_summary=False, render=_render, label="grid")
 
 
 def register(app: typer.Typer) -> None:

@@ -14,6 +14,7 @@ CSV: one row per non-empty cell, ``s_m,t_m`` (cell centre) then the statistics.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from roadmetry.grid import GridSpec, SurfaceGrid
@@ -78,19 +79,78 @@ def read_grid_tiff(path) -> SurfaceGrid:
     return SurfaceGrid(spec, stats)
 
 
-def csv_header(names: tuple[str, ...], *, with_pass: bool = False) -> str:
-    return ",".join((["pass"] if with_pass else []) + ["s_m", "t_m"] + list(names)) + "\n"
+def csv_header(names: tuple[str, ...], *, with_pass: bool = False) -> bytes:
+    return (",".join((["pass"] if with_pass else []) + ["s_m", "t_m"] + list(names))
+            + "\n").encode()
 
 
 def write_grid_csv(fh, grid: SurfaceGrid, names: tuple[str, ...], *, pass_id=None) -> int:
-    """Append CSV rows of a grid's non-empty cells to the open text file ``fh``."""
+    """Append CSV rows of a grid's non-empty cells to the binary file ``fh``.
+
+    Stations and offsets are written with 3 decimals (mm), heights with 6 (um), counts
+    as integers and the attribute means with 3.
+    """
     i, j = np.nonzero(grid.stats["count"] > 0)
     cols = [grid.spec.s_centres_m[i], grid.spec.t_centres_m[j]]
     cols += [grid.stats[n][i, j] for n in names]
-    fmt = ["%.3f", "%.3f"] + ["%d" if n == "count" else "%.6f" for n in names]
+    decimals = [3, 3] + [0 if n == "count" else (6 if n.startswith("z_") else 3) for n in names]
     if pass_id is not None:
         cols.insert(0, np.full(len(i), pass_id))
-        fmt.insert(0, "%d")
+        decimals.insert(0, 0)
     if len(i):
-        np.savetxt(fh, np.column_stack(cols), fmt=fmt, delimiter=",")
+        fh.write(format_table(np.column_stack(cols).astype(np.float64), decimals))
     return len(i)
+
+
+def format_table(table: np.ndarray, decimals) -> bytes:
+    r"""Rows of comma-separated fixed-point numbers (``nan`` for NaN), one per line.
+
+    >>> format_table(np.array([[1.5, -0.0004, 7.0], [np.nan, 12.25, 3.0]]), [2, 3, 0])
+    b'1.50,-0.000,7\nnan,12.250,3\n'
+    """
+    table = np.ascontiguousarray(table, dtype=np.float64)
+    out, used = _format_rows(table, np.asarray(decimals, dtype=np.int64))
+    return out[:used].tobytes()
+
+
+@numba.njit(cache=True)
+def _format_rows(table, decimals):
+    rows, cols = table.shape
+    out = np.empty(rows * cols * 26 + rows, dtype=np.uint8)
+    digits = np.empty(24, dtype=np.uint8)
+    o = 0
+    for r in range(rows):
+        for c in range(cols):
+            if c:
+                out[o] = 44  # ','
+                o += 1
+            v = table[r, c]
+            if v != v:
+                out[o] = 110
+                out[o + 1] = 97
+                out[o + 2] = 110
+                o += 3
+                continue
+            d = decimals[c]
+            scale = 10.0 ** d
+            if v < 0:
+                out[o] = 45  # '-'
+                o += 1
+                v = -v
+            q = np.int64(np.floor(v * scale + 0.5))
+            n = 0
+            while True:  # digits, last first, with the decimal point after d of them
+                digits[n] = 48 + q % 10
+                q //= 10
+                n += 1
+                if n == d:
+                    digits[n] = 46  # '.'
+                    n += 1
+                if q == 0 and n > d + (1 if d else 0):
+                    break
+            for k in range(n - 1, -1, -1):
+                out[o] = digits[k]
+                o += 1
+        out[o] = 10
+        o += 1
+    return out, o
