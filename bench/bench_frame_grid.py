@@ -168,7 +168,7 @@ def case_roadmetry_raster(points: int, threads: int) -> dict:
     t0 = time.perf_counter()
     pts = open_cloud(f).read()
     load_s = time.perf_counter() - t0
-    window_m, chunk = 50.0, 2_000_000
+    window_m, chunk = 25.0, 2_000_000
     spec = GridSpec.for_road(0.0, float(pts.x.max()), HALF_WIDTH, cell_s_m=0.05, cell_t_m=0.05)
     per_window = int(round(window_m / 0.05))
 

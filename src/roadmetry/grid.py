@@ -174,13 +174,16 @@ def _cell_stats(s, t, group, layout, z, inten, red, green, blue):
     start = np.zeros(n_groups + 1, dtype=np.int64)
     for g in range(n_groups):
         start[g + 1] = start[g] + count[g]
-    fill = start[:-1].copy()
-    zsort = np.empty(start[n_groups], dtype=np.float64)
-    asort = np.empty((na, start[n_groups]), dtype=np.float64)
+    total_in = start[n_groups]
+    zsort = np.empty(total_in, dtype=np.float64)
+    asort = np.empty((na, total_in), dtype=np.float64)
+    # start[c + 1] serves as cell c's fill pointer; afterwards it is shifted back.
+    for g in range(n_groups, 0, -1):
+        start[g] = start[g - 1]
     for p in range(n):
         c = _cell_of(p, s, t, group, layout)
         if c >= 0:
-            q = fill[c]
+            q = start[c + 1]
             zsort[q] = z[p]
             a = 0
             if inten.shape[0] > 0:
@@ -190,7 +193,7 @@ def _cell_stats(s, t, group, layout, z, inten, red, green, blue):
                 asort[a, q] = red[p]
                 asort[a + 1, q] = green[p]
                 asort[a + 2, q] = blue[p]
-            fill[c] += 1
+            start[c + 1] += 1
     zs = np.empty((5, n_groups))
     am = np.empty((na, n_groups))
     for g in range(n_groups):

@@ -3,8 +3,7 @@
 
 Points arrive in file order; :class:`WindowStore` sorts them into windows of
 ``window_m`` of station. Up to ``memory_points`` points are held in memory;
-beyond that the largest windows are appended to one file per window in a
-scratch folder. Reading a window back gives all its points, so per-window work
+beyond that every window held is appended to its files in a scratch folder. Reading a window back gives all its points, so per-window work
 (the grid, and its exact medians) needs the memory of one window only, and
 windows are independent units that can be spread over workers.
 
@@ -43,7 +42,6 @@ class WindowStore:
         self.columns: dict[str, np.dtype] | None = None
         self.z_ref_m = 0.0
         self._mem: dict[int, list[list[np.ndarray]]] = {}
-        self._buffer: dict[str, np.ndarray] = {}
         self._mem_count: dict[int, int] = {}
         self._disk: dict[int, int] = {}
         self.held = 0
@@ -72,35 +70,32 @@ class WindowStore:
         s = np.ascontiguousarray(s, dtype=np.float64)
         first = int(np.floor(s.min() / self.window_m))
         count = int(np.floor(s.max() / self.window_m)) - first + 1
-        win, sizes = _window_of(s, self.window_m, first, count)
+        n_blocks = max(1, min(n // 65536, 4 * numba.get_num_threads()))
+        win, block_sizes = _window_of(s, self.window_m, first, count, n_blocks)
+        sizes = block_sizes.sum(axis=0)
         starts = np.concatenate([[0], np.cumsum(sizes)])
+        # where block b writes its first point of window w: stable, and blocks run in parallel
+        offsets = starts[:-1] + np.cumsum(block_sizes, axis=0) - block_sizes
         values = {"s": s, "t": t, "z": z} | given
-        # One sequential pass per column writes the rows window after window (a few output
-        # streams, no random reads); a chunk spanning several windows then gives each its
-        # own copy, so that spilling a window frees its memory.
+        # One pass per column writes the rows window after window (a few sequential output
+        # streams, no random reads); each window keeps a view of its rows.
         parts = {j: [] for j in range(count) if sizes[j]}
         for name, dtype in self.columns.items():
-            if len(parts) == 1:
-                out = np.empty(n, dtype=dtype)
-            else:  # a reused buffer: only the copies below touch new memory
-                if len(self._buffer.get(name, ())) < n:
-                    self._buffer[name] = np.empty(n, dtype=dtype)
-                out = self._buffer[name][:n]
+            out = np.empty(n, dtype=dtype)
             ref = self.z_ref_m if name == "z" else 0.0
-            _scatter(win, np.ascontiguousarray(values[name]), ref, starts, out)
+            _scatter(win, np.ascontiguousarray(values[name]), ref, offsets, out)
             for j in parts:
-                parts[j].append(out if len(parts) == 1 else out[starts[j]:starts[j + 1]].copy())
+                parts[j].append(out[starts[j]:starts[j + 1]])
         for j, cols in parts.items():
-            self._hold(first + j, cols)
-
-    def _hold(self, k: int, cols: list[np.ndarray]) -> None:
-        self._mem.setdefault(k, []).append(cols)
-        n = len(cols[0])
-        self._mem_count[k] = self._mem_count.get(k, 0) + n
+            self._mem.setdefault(first + j, []).append(cols)
+            self._mem_count[first + j] = self._mem_count.get(first + j, 0) + len(cols[0])
         self.held += n
         self.total += n
-        while self.held > self.memory_points:
-            self._spill(max(self._mem_count, key=self._mem_count.get))
+        if self.held > self.memory_points:
+            # Views share their chunk's memory, so the whole store goes to disk at once:
+            # that frees every chunk, whatever order the points came in.
+            for k in list(self._mem):
+                self._spill(k)
 
     def _file(self, k: int, name: str) -> Path:
         return self.scratch / f"window_{k}_{name}.bin"
@@ -141,25 +136,30 @@ class WindowStore:
             yield k, cols
 
 
-@numba.njit(cache=True)
-def _window_of(s, window_m, first, count):
-    """Each point's window (0..count-1 from ``first``) and the windows' sizes."""
-    win = np.empty(s.shape[0], dtype=np.int32)
-    sizes = np.zeros(count, dtype=np.int64)
-    for p in range(s.shape[0]):
-        w = min(max(int(np.floor(s[p] / window_m)) - first, 0), count - 1)
-        win[p] = w
-        sizes[w] += 1
+@numba.njit(cache=True, parallel=True)
+def _window_of(s, window_m, first, count, n_blocks):
+    """Each point's window (0..count-1 from ``first``) and each block's window sizes."""
+    n = s.shape[0]
+    win = np.empty(n, dtype=np.int32)
+    sizes = np.zeros((n_blocks, count), dtype=np.int64)
+    for b in numba.prange(n_blocks):
+        for p in range(b * n // n_blocks, (b + 1) * n // n_blocks):
+            w = min(max(int(np.floor(s[p] / window_m)) - first, 0), count - 1)
+            win[p] = w
+            sizes[b, w] += 1
     return win, sizes
 
 
-@numba.njit(cache=True, nogil=True)
-def _scatter(win, values, ref, starts, out):
-    fill = starts[:-1].copy()
-    for p in range(win.shape[0]):
-        w = win[p]
-        out[fill[w]] = values[p] - ref
-        fill[w] += 1
+@numba.njit(cache=True, parallel=True, nogil=True)
+def _scatter(win, values, ref, offsets, out):
+    n = win.shape[0]
+    n_blocks = offsets.shape[0]
+    for b in numba.prange(n_blocks):
+        fill = offsets[b].copy()
+        for p in range(b * n // n_blocks, (b + 1) * n // n_blocks):
+            w = win[p]
+            out[fill[w]] = values[p] - ref
+            fill[w] += 1
 
 
 def map_windows(fn: Callable, windows: Iterable, *, workers: int = 1) -> Iterator:
