@@ -273,3 +273,40 @@ def test_existing_output_needs_overwrite(tmp_path):
 def test_bad_setting():
     result = cli("config", "dump", "--set", "grid.cell_s_m=-1")
     assert_one_line_error(result, "grid.cell_s_m", "greater than 0")
+
+
+def test_per_pass_grids_from_a_round_trip_trajectory(tmp_path, rng):
+    # Out along y = -1.75 at 5 m/s, a U-turn, back along y = +1.75; points timed by pass.
+    t_out = np.arange(0, 20, 0.1)
+    out = np.column_stack([5 * t_out, np.full_like(t_out, -1.75)])
+    th = np.linspace(-np.pi / 2, np.pi / 2, 12)
+    turn = np.column_stack([100 + 1.75 * np.cos(th), 1.75 * np.sin(th)])
+    back = np.column_stack([100 - 5 * t_out, np.full_like(t_out, 1.75)])
+    xy = np.vstack([out, turn, back])
+    times = np.arange(len(xy)) * 0.1
+    traj = tmp_path / "traj.txt"
+    np.savetxt(traj, np.column_stack([times, xy, np.zeros(len(xy)), np.tile([0, 0, 0, 1],
+                                                                           (len(xy), 1))]))
+    n = 30_000
+    pass2 = rng.random(n) < 0.5
+    gps = np.where(pass2, rng.uniform(21.5, 41.0, n), rng.uniform(0.0, 19.9, n))
+    header = laspy.LasHeader(point_format=1, version="1.2")
+    header.scales = np.array([0.001, 0.001, 0.001])
+    las = laspy.LasData(header)
+    las.x = rng.uniform(2, 98, n)
+    las.y = rng.uniform(-5, 5, n)
+    las.z = np.where(pass2, 0.01, 0.0) + rng.normal(0, 0.001, n)  # the return pass reads 1 cm up
+    las.gps_time = gps
+    f = tmp_path / "two.las"
+    las.write(f)
+    out_dir = tmp_path / "o"
+    result = cli("run", f, "--path", traj, "-o", out_dir, "--per-pass", "--half-width", "8")
+    assert result.exit_code == 0, result.output
+    summary = json.loads((out_dir / "summary.json").read_text())
+    assert summary["passes"] == 2 and summary["pass_ids"] == [0, 1]
+    from roadmetry.export.grid import read_grid_tiff
+
+    g0 = read_grid_tiff(out_dir / "grid_pass_0.tif")
+    g1 = read_grid_tiff(out_dir / "grid_pass_1.tif")
+    assert g0["count"].sum() + g1["count"].sum() == summary["points_in_frame"]
+    assert np.nanmean(g1["z_mean_m"] - g0["z_mean_m"]) == pytest.approx(0.01, abs=5e-4)

@@ -252,8 +252,12 @@ def _matrix_to_rpy(m: np.ndarray) -> np.ndarray:
 def thin_poses(xy: np.ndarray, *, min_spacing_m: float = 1.5) -> np.ndarray:
     """Indices of the poses kept when each must lie ``min_spacing_m`` from the last kept one.
 
-    >>> thin_poses(np.array([[0., 0], [0.5, 0], [1.6, 0], [1.7, 0], [3.2, 0]]))
-    array([0, 2, 4])
+    The final pose is kept too, so that the path reaches the end of the drive: it
+    replaces the last kept pose when that lies within half the spacing of it. A vehicle
+    that never left the first pose's radius keeps that pose alone.
+
+    >>> thin_poses(np.array([[0., 0], [0.5, 0], [1.6, 0], [1.7, 0], [3.2, 0], [3.9, 0]]))
+    array([0, 2, 5])
     """
     keep = [0]
     last = xy[0]
@@ -261,6 +265,13 @@ def thin_poses(xy: np.ndarray, *, min_spacing_m: float = 1.5) -> np.ndarray:
         if np.hypot(xy[i, 0] - last[0], xy[i, 1] - last[1]) >= min_spacing_m:
             keep.append(i)
             last = xy[i]
+    end = len(xy) - 1
+    if len(keep) > 1 and keep[-1] != end:
+        gap = np.hypot(*(xy[end] - xy[keep[-1]]))
+        if gap < 0.5 * min_spacing_m:
+            keep[-1] = end
+        elif gap > 0:
+            keep.append(end)
     return np.asarray(keep, dtype=np.int64)
 
 

@@ -214,9 +214,55 @@ def _files(*items):
     return tuple(i for i in items if isinstance(i, (str, Path)))
 
 
+def bucket_survey(survey: Survey, store: WindowStore, config: RoadmetryConfig, progress=None,
+                  timers=None) -> dict:
+    """Map every chunk into the frame and add it to the window store.
+
+    Returns which attributes the points carry and the pass ids seen (per-pass grids only).
+    """
+    kept = {"has_rgb": None, "has_intensity": None, "passes": set()}
+    per_pass = config.grid.per_pass
+    for chunk, s, t in frame_chunks(survey, config, progress, timers):
+        a = chunk.attrs
+        if kept["has_rgb"] is None:
+            kept["has_rgb"] = all(c in a for c in ("red", "green", "blue"))
+            kept["has_intensity"] = "intensity" in a
+        passes = pass_ids(chunk, survey, config.grid.pass_source) if per_pass else None
+        if per_pass:
+            kept["passes"].update(np.unique(passes).tolist())
+        tb, cb = time.perf_counter(), time.process_time()
+        rgb = kept["has_rgb"]
+        store.add_points(s, t, chunk.z,
+                         intensity=a.get("intensity") if kept["has_intensity"] else None,
+                         red=a.get("red") if rgb else None, green=a.get("green") if rgb else None,
+                         blue=a.get("blue") if rgb else None, **{"pass": passes})
+        if timers is not None:
+            _tick(timers, "bucket", tb, cb)
+    kept["passes"] = sorted(p for p in kept["passes"] if p >= 0)
+    return kept
+
+
+def grid_window(cols: dict, spec: GridSpec, *, has_rgb: bool, has_intensity: bool,
+                passes: list[int]):
+    """The grid of one station window, and of each pass in it (``passes`` empty: none)."""
+    rgb = np.column_stack([cols["red"], cols["green"], cols["blue"]]) if has_rgb else None
+    inten = cols["intensity"] if has_intensity else None
+    whole = grid_points(cols["s"], cols["t"], cols["z"], spec=spec, intensity=inten, rgb=rgb)[0]
+    per_pass = []
+    if passes:
+        rank = np.searchsorted(passes, cols["pass"])
+        rank = np.where(np.isin(cols["pass"], passes), rank, -1)
+        per_pass = grid_points(cols["s"], cols["t"], cols["z"], spec=spec, intensity=inten,
+                               rgb=rgb, group=rank, n_groups=len(passes))
+    return whole, per_pass
+
+
 def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress=None) -> dict:
-    """Map, bucket and grid the cloud; write grid.tif, grid.csv (and per-pass grids)."""
-    from roadmetry.export.grid import GridTiffWriter, csv_header, write_grid_csv
+    """Map, bucket and grid the cloud; write grid.tif, grid.csv (and per-pass grids).
+
+    Returns the counts and timings of the steps (``summary.json``).
+    """
+    from roadmetry.export.grid import GridOutputs
 
     if config.run.threads:
         import numba
@@ -226,93 +272,45 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
     g = config.grid
     store = WindowStore(window_m=config.run.window_m, scratch=out_dir / ".windows",
                         memory_points=config.run.memory_points)
-    has_rgb = has_intensity = None
-    seen_passes: set[int] = set()
     timers: dict[str, float] = {}
-    for chunk, s, t in frame_chunks(survey, config, progress, timers):
-        if has_rgb is None:
-            has_rgb = all(c in chunk.attrs for c in ("red", "green", "blue"))
-            has_intensity = "intensity" in chunk.attrs
-        passes = None
-        if g.per_pass:
-            passes = pass_ids(chunk, survey, g.pass_source)
-            seen_passes.update(np.unique(passes).tolist())
-        tb, cb = time.perf_counter(), time.process_time()
-        a = chunk.attrs
-        store.add_points(s, t, chunk.z, intensity=a.get("intensity") if has_intensity else None,
-                         red=a.get("red") if has_rgb else None,
-                         green=a.get("green") if has_rgb else None,
-                         blue=a.get("blue") if has_rgb else None, **{"pass": passes})
-        _tick(timers, "bucket", tb, cb)
+    kept = bucket_survey(survey, store, config, progress, timers)
     t_read_frame = time.perf_counter() - t0
+
     spec = GridSpec.for_road(0.0, survey.frame.length_m, survey.frame.half_width_m,
                              cell_s_m=g.cell_s_m, cell_t_m=g.cell_t_m)
-    names = Z_STATS + (("intensity_mean",) if has_intensity else ()) + \
-        (ATTR_STATS[1:] if has_rgb else ())
-    pass_list = sorted(p for p in seen_passes if p >= 0)
-    per_pass = g.per_pass and len(pass_list) > 0
-    writers = {"all": GridTiffWriter(out_dir / "grid.tif", spec, names)}
-    if per_pass:
-        for p in pass_list:
-            writers[p] = GridTiffWriter(out_dir / f"grid_pass_{p}.tif", spec, names,
-                                        tags={"PASS": str(p)})
-    csv_all = open(out_dir / "grid.csv", "wb")
-    csv_all.write(csv_header(names))
-    csv_pass = None
-    if per_pass:
-        csv_pass = open(out_dir / "grid_passes.csv", "wb")
-        csv_pass.write(csv_header(names, with_pass=True))
-    cells = 0
+    names = Z_STATS + (("intensity_mean",) if kept["has_intensity"] else ()) + \
+        (ATTR_STATS[1:] if kept["has_rgb"] else ())
     step = int(round(config.run.window_m / g.cell_s_m))
-    base = int(round(spec.s0_m / g.cell_s_m))
 
-    def grid_window(item):
-        k, rec = item
-        i0 = min(max(k * step - base, 0), spec.n_s)
-        i1 = min(max(k * step - base + step, 0), spec.n_s)
+    def one_window(item):
+        k, cols = item
+        i0, i1 = min(max(k * step, 0), spec.n_s), min(max(k * step + step, 0), spec.n_s)
         if i1 <= i0:  # stations before 0 or beyond the end: outside the grid
             return None
-        cg = time.thread_time()
-        wspec = spec.columns(i0, i1)
-        rgb = np.column_stack([rec["red"], rec["green"], rec["blue"]]) if has_rgb else None
-        inten = rec["intensity"] if has_intensity else None
-        whole = grid_points(rec["s"], rec["t"], rec["z"], spec=wspec, intensity=inten,
-                            rgb=rgb)[0]
-        grids = []
-        if per_pass:
-            rank = np.searchsorted(pass_list, rec["pass"])
-            rank = np.where(np.isin(rec["pass"], pass_list), rank, -1)
-            grids = grid_points(rec["s"], rec["t"], rec["z"], spec=wspec, intensity=inten,
-                                rgb=rgb, group=rank, n_groups=len(pass_list))
-        return whole, grids, time.thread_time() - cg
+        c0 = time.thread_time()
+        grids = grid_window(cols, spec.columns(i0, i1), has_rgb=kept["has_rgb"],
+                            has_intensity=kept["has_intensity"], passes=kept["passes"])
+        return grids, time.thread_time() - c0
 
     cpu_grid = t_write = 0.0
     t_windows = time.perf_counter()
-    workers = config.run.threads or os.cpu_count() or 1
+    outputs = GridOutputs(out_dir, spec, names, kept["passes"])
     try:
-        for result in map_windows(grid_window, store.windows(), workers=workers):
-            if result is None:
-                continue
-            whole, grids, seconds = result
-            cpu_grid += seconds
-            tw = time.perf_counter()
-            writers["all"].write(whole)
-            cells += write_grid_csv(csv_all, whole, names)
-            for p, grid in zip(pass_list, grids):
-                writers[p].write(grid)
-                write_grid_csv(csv_pass, grid, names, pass_id=p)
-            t_write += time.perf_counter() - tw
+        for result in map_windows(one_window, store.windows(),
+                                  workers=config.run.threads or os.cpu_count() or 1):
+            if result is not None:
+                (whole, per_pass), seconds = result
+                cpu_grid += seconds
+                tw = time.perf_counter()
+                outputs.write(whole, per_pass)
+                t_write += time.perf_counter() - tw
     finally:
         tw = time.perf_counter()
-        for w in writers.values():
-            w.close()
-        csv_all.close()
-        if csv_pass is not None:
-            csv_pass.close()
+        outputs.close()
         t_write += time.perf_counter() - tw
     return {"points_in_frame": store.total, "points_spilled": store.spilled,
-            "cells_filled": cells, "cells_total": spec.n_s * spec.n_t,
-            "grid_shape": [spec.n_s, spec.n_t], "pass_ids": pass_list,
+            "cells_filled": outputs.cells, "cells_total": spec.n_s * spec.n_t,
+            "grid_shape": [spec.n_s, spec.n_t], "pass_ids": kept["passes"],
             "seconds_read_frame_bucket": round(t_read_frame, 3),
             "seconds_frame": round(timers.get("frame", 0.0), 3),
             "seconds_bucket": round(timers.get("bucket", 0.0), 3),

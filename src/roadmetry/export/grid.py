@@ -63,6 +63,40 @@ class GridTiffWriter:
         self.close()
 
 
+class GridOutputs:
+    """Every grid file of a run: grid.tif and grid.csv, and per pass grid_pass_<id>.tif and
+    grid_passes.csv; written window by window, closed together."""
+
+    def __init__(self, folder, spec: GridSpec, names: tuple[str, ...], passes=()):
+        self.names = names
+        self.passes = list(passes)
+        self.tiffs = {"all": GridTiffWriter(folder / "grid.tif", spec, names)}
+        for p in self.passes:
+            self.tiffs[p] = GridTiffWriter(folder / f"grid_pass_{p}.tif", spec, names,
+                                           tags={"PASS": str(p)})
+        self.csv = open(folder / "grid.csv", "wb")
+        self.csv.write(csv_header(names))
+        self.csv_pass = None
+        if self.passes:
+            self.csv_pass = open(folder / "grid_passes.csv", "wb")
+            self.csv_pass.write(csv_header(names, with_pass=True))
+        self.cells = 0
+
+    def write(self, whole: SurfaceGrid, per_pass=()) -> None:
+        self.tiffs["all"].write(whole)
+        self.cells += write_grid_csv(self.csv, whole, self.names)
+        for p, grid in zip(self.passes, per_pass):
+            self.tiffs[p].write(grid)
+            write_grid_csv(self.csv_pass, grid, self.names, pass_id=p)
+
+    def close(self) -> None:
+        for w in self.tiffs.values():
+            w.close()
+        self.csv.close()
+        if self.csv_pass is not None:
+            self.csv_pass.close()
+
+
 def read_grid_tiff(path) -> SurfaceGrid:
     """Read a grid GeoTIFF written by :class:`GridTiffWriter` back into a SurfaceGrid."""
     import rasterio
