@@ -310,3 +310,32 @@ def test_per_pass_grids_from_a_round_trip_trajectory(tmp_path, rng):
     g1 = read_grid_tiff(out_dir / "grid_pass_1.tif")
     assert g0["count"].sum() + g1["count"].sum() == summary["points_in_frame"]
     assert np.nanmean(g1["z_mean_m"] - g0["z_mean_m"]) == pytest.approx(0.01, abs=5e-4)
+
+
+def test_iri_command_single_and_two_tracks(tmp_path):
+    from conftest import DATA
+
+    profile = DATA / "profiles" / "profile_1.txt"
+    out = tmp_path / "iri.csv"
+    result = cli("iri", profile, "--segment", "100", "-o", out)
+    assert result.exit_code == 0, result.output
+    rows = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert out.read_text().splitlines()[0] == "start_m,end_m,valid_m,iri_m_per_km"
+    from roadmetry.iri import iri
+
+    d, h = np.loadtxt(profile).T
+    np.testing.assert_allclose(rows[:, 3], iri(h, 0.25, start_m=d[0]).iri_m_per_km, atol=1e-4)
+    two = tmp_path / "two.csv"
+    np.savetxt(two, np.column_stack([d, h, h + 0.001 * np.sin(d)]), delimiter=",",
+               header="distance,left,right", comments="")
+    out2 = tmp_path / "iri2.csv"
+    result = cli("iri", two, "--units", "in/mi", "-o", out2)
+    assert result.exit_code == 0, result.output
+    header = out2.read_text().splitlines()[0].split(",")
+    assert header == ["start_m", "end_m", "valid_m", "iri_left_in_per_mi",
+                      "iri_right_in_per_mi", "mri_in_per_mi", "hri_in_per_mi"]
+    table = np.loadtxt(out2, delimiter=",", skiprows=1)
+    np.testing.assert_allclose(table[:, 3], rows[:, 3] * 63.36, atol=1e-2)
+    assert_one_line_error(cli("iri", profile, "-o", out), "exists", "--overwrite")
+    assert_one_line_error(cli("iri", tmp_path / "none.txt"), "no such profile file")
+    assert_one_line_error(cli("iri", profile, "--units", "m/m"), "use m/km or in/mi")
