@@ -1,0 +1,224 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""Rut depth and cross slope from a transverse profile (heights z at offsets t).
+
+Every method works between the lane's limits [t0, t1] only, never "from the highest
+point" of the whole profile, so a curb or a verge beside the lane changes nothing.
+The lane is split at its middle into two wheel paths: ``low`` (t0 .. middle) and
+``high`` (middle .. t1); with t positive to the left these are the right and left
+wheel paths of a lane driven in the direction of rising station. NaN heights are
+ignored. Depths are in mm, widths in m, areas in mm x m (= 1000 mm2 per m).
+
+Methods:
+
+* **Taut wire** (the upper convex envelope of the profile, as in AASHTO R 87,
+  formerly PP 69): the wire stretched across the lane rests on the high points;
+  per wheel path the rut depth is the largest gap under it, the rut width the
+  wire's free span over that gap (between the nearest points either side where
+  the profile touches the wire), the rut area
+  the gap's integral over that span, and the heave (shoving) the largest height of
+  the profile above the straight line joining the lane's two edges.
+* **Straightedge** of length L (1.8 m, as the LTPP indices of FHWA-RD-01-024 use;
+  or one lane width): at every position along the lane the straightedge rests on
+  the profile (on the two points of the profile's upper envelope under it that
+  straddle its middle); the rut depth of a wheel path is the largest gap found
+  with its deepest point in that wheel path.
+* **Cross slope**: least squares over the lane, and lane edge to lane edge (the
+  mean heights within 10 cm of each limit), in % (dz/dt x 100, rising to the left
+  positive).
+* **Cross-slope cancellation** (the car-roof LiDAR study): subtract the line
+  through the heights at the lane's two markings, so the markings read 0 mm.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from roadmetry.errors import InputError
+
+#: Default straightedge length, m (FHWA-RD-01-024, LTPP rut indices).
+STRAIGHTEDGE_M = 1.8
+#: Half-width of the band at each lane limit averaged for the edge-to-edge slope, m.
+EDGE_BAND_M = 0.10
+#: A profile point this close under the wire touches it (rounding only), m.
+_TOUCH_M = 1e-9
+
+
+@dataclass(frozen=True)
+class WheelPathRut:
+    """One wheel path's rut: depth (mm) at offset ``at_m``, width (m), area (mm x m), heave."""
+
+    depth_mm: float
+    at_m: float
+    width_m: float
+    area_mm_m: float
+    heave_mm: float
+
+
+@dataclass(frozen=True)
+class LaneRut:
+    """Both wheel paths of a lane and the lane's rut depth (the deeper of the two)."""
+
+    low: WheelPathRut
+    high: WheelPathRut
+
+    @property
+    def depth_mm(self) -> float:
+        return float(np.nanmax([self.low.depth_mm, self.high.depth_mm]))
+
+
+def lane_points(t, z, lane):
+    """The valid (t, z) samples between the lane limits, sorted by offset."""
+    t0, t1 = float(min(lane)), float(max(lane))
+    t = np.asarray(t, dtype=np.float64)
+    z = np.asarray(z, dtype=np.float64)
+    if t.shape != z.shape:
+        raise InputError(f"offsets and heights differ in length ({t.size}, {z.size})")
+    keep = (t >= t0 - 1e-9) & (t <= t1 + 1e-9) & np.isfinite(t) & np.isfinite(z)
+    order = np.argsort(t[keep], kind="stable")
+    tt, zz = t[keep][order], z[keep][order]
+    if len(tt) < 3:
+        raise InputError(f"the lane {t0:g} .. {t1:g} m holds {len(tt)} valid heights; a rut "
+                         "needs 3 or more")
+    return tt, zz, t0, t1
+
+
+def upper_envelope(t, z):
+    """Indices of the upper convex hull of points sorted by t (the taut wire's supports)."""
+    hull: list[int] = []
+    for i in range(len(t)):
+        while len(hull) >= 2:
+            a, b = hull[-2], hull[-1]
+            # drop b when it lies on or below the line from a to i
+            if (z[b] - z[a]) * (t[i] - t[a]) <= (z[i] - z[a]) * (t[b] - t[a]):
+                hull.pop()
+            else:
+                break
+        hull.append(i)
+    return np.asarray(hull, dtype=np.int64)
+
+
+def wire_rut(t, z, lane) -> LaneRut:
+    """Taut-wire rut depth, width, area and heave of both wheel paths of a lane.
+
+    >>> t = np.linspace(0.0, 3.5, 71)
+    >>> z = np.where(abs(t - 0.9) < 0.4, -0.012 * (1 - ((t - 0.9) / 0.4) ** 2), 0.0)
+    >>> r = wire_rut(t, z, (0.0, 3.5))
+    >>> round(r.low.depth_mm, 3), round(r.low.width_m, 3), r.high.depth_mm
+    (12.0, 0.8, 0.0)
+    """
+    tt, zz, t0, t1 = lane_points(t, z, lane)
+    hull = upper_envelope(tt, zz)
+    wire = np.interp(tt, tt[hull], zz[hull])
+    gap = wire - zz
+    # heave: height above the straight line joining the lane's edges
+    edge = zz[0] + (zz[-1] - zz[0]) * (tt - tt[0]) / (tt[-1] - tt[0])
+    above = zz - edge
+    middle = 0.5 * (t0 + t1)
+    out = []
+    for sel in (tt <= middle, tt >= middle):
+        if not sel.any():
+            out.append(WheelPathRut(np.nan, np.nan, np.nan, np.nan, np.nan))
+            continue
+        idx = np.flatnonzero(sel)
+        k = idx[np.argmax(gap[idx])]
+        depth = gap[k]
+        # the wire's free span over the deepest point: out to where the profile touches it
+        touch = gap <= _TOUCH_M
+        left = k
+        while left > 0 and not touch[left]:
+            left -= 1
+        right = k
+        while right < len(tt) - 1 and not touch[right]:
+            right += 1
+        if depth <= _TOUCH_M:
+            width = area = 0.0
+        else:
+            span = slice(left, right + 1)
+            width = tt[right] - tt[left]
+            area = float(np.trapezoid(gap[span], tt[span]))
+        out.append(WheelPathRut(1000 * float(depth), float(tt[k]), float(width),
+                                1000 * area, 1000 * float(max(above[idx].max(), 0.0))))
+    return LaneRut(out[0], out[1])
+
+
+def straightedge_rut(t, z, lane, *, length_m: float = STRAIGHTEDGE_M) -> LaneRut:
+    """Straightedge rut depth of both wheel paths (width: the straightedge's span there).
+
+    A lane narrower than the straightedge is spanned whole. Area and heave are not
+    defined for the straightedge and are NaN.
+    """
+    tt, zz, t0, t1 = lane_points(t, z, lane)
+    if tt[-1] - tt[0] <= length_m + 1e-9:
+        starts = [tt[0]]
+        length_m = tt[-1] - tt[0]
+    else:
+        starts = tt[tt <= tt[-1] - length_m + 1e-9]
+    middle = 0.5 * (t0 + t1)
+    best = {True: (0.0, np.nan, np.nan), False: (0.0, np.nan, np.nan)}
+    for a in starts:
+        inside = (tt >= a - 1e-9) & (tt <= a + length_m + 1e-9)
+        wt, wz = tt[inside], zz[inside]
+        if len(wt) < 2:
+            continue
+        hull = upper_envelope(wt, wz)
+        centre = a + 0.5 * length_m
+        j = int(np.clip(np.searchsorted(wt[hull], centre), 1, len(hull) - 1))
+        p, q = hull[j - 1], hull[j]  # the supports straddling the middle
+        line = wz[p] + (wz[q] - wz[p]) * (wt - wt[p]) / (wt[q] - wt[p])
+        gap = line - wz
+        k = int(np.argmax(gap))
+        low = wt[k] <= middle
+        if gap[k] > best[low][0]:
+            best[low] = (float(gap[k]), float(wt[k]), float(length_m))
+    paths = []
+    for low in (True, False):
+        depth, at, span = best[low]
+        paths.append(WheelPathRut(1000 * depth, at, span if depth > 0 else 0.0, np.nan, np.nan))
+    return LaneRut(paths[0], paths[1])
+
+
+def cross_slope_pct(t, z, lane, *, method: str = "fit") -> float:
+    """Cross slope of a lane in % (dz/dt x 100; positive rising to the left).
+
+    ``method="fit"``: least squares line over the lane; ``"edges"``: the mean heights
+    within 10 cm of each lane limit, edge to edge.
+
+    >>> t = np.linspace(-1.75, 1.75, 71)
+    >>> round(cross_slope_pct(t, 0.02 * t, (-1.75, 1.75)), 6)
+    2.0
+    """
+    tt, zz, t0, t1 = lane_points(t, z, lane)
+    if method == "fit":
+        return float(100.0 * np.polyfit(tt, zz, 1)[0])
+    if method == "edges":
+        a = tt <= t0 + EDGE_BAND_M
+        b = tt >= t1 - EDGE_BAND_M
+        if not a.any() or not b.any():
+            raise InputError("no valid heights within 10 cm of a lane limit; use method='fit'")
+        return float(100.0 * (zz[b].mean() - zz[a].mean()) / (tt[b].mean() - tt[a].mean()))
+    raise InputError(f"cross slope method {method!r}: use 'fit' or 'edges'")
+
+
+def cancel_cross_slope(t, z, markings, *, half_width_m: float = 0.075):
+    """Heights less the line through the heights at two markings (car-roof study).
+
+    A marking is the centroid of the valid samples within ``half_width_m`` (half a
+    0.15 m marking) of its offset; afterwards both markings read 0 on average.
+
+    >>> t = np.linspace(0, 3.5, 8)
+    >>> np.round(cancel_cross_slope(t, 0.03 + 0.02 * t, (0.0, 3.5)), 12).tolist()[:3]
+    [0.0, 0.0, 0.0]
+    """
+    t = np.asarray(t, dtype=np.float64)
+    z = np.asarray(z, dtype=np.float64)
+    points = []
+    for m in markings:
+        near = (np.abs(t - m) <= half_width_m + 1e-9) & np.isfinite(z)
+        if not near.any():
+            raise InputError(f"no valid height within {half_width_m} m of the marking at "
+                             f"{m:g} m")
+        points.append((t[near].mean(), z[near].mean()))  # the marking's centroid
+    (m0, h0), (m1, h1) = points
+    return z - (h0 + (h1 - h0) * (t - m0) / (m1 - m0))
