@@ -339,3 +339,29 @@ def test_iri_command_single_and_two_tracks(tmp_path):
     assert_one_line_error(cli("iri", profile, "-o", out), "exists", "--overwrite")
     assert_one_line_error(cli("iri", tmp_path / "none.txt"), "no such profile file")
     assert_one_line_error(cli("iri", profile, "--units", "m/m"), "use m/km or in/mi")
+
+
+def test_rut_command_on_profiles_by_station(tmp_path):
+    t = np.round(np.arange(-3.5, 3.5 + 1e-9, 0.05), 6)
+    rows = []
+    for s, depth in ((0.5, 0.010), (1.5, 0.020)):
+        z = 0.02 * t + np.where(np.abs(t - 0.9) < 0.4, -depth * (1 - ((t - 0.9) / 0.4) ** 2),
+                                0.0)
+        rows += [(s, ti, zi) for ti, zi in zip(t, z)]
+    f = tmp_path / "profiles.csv"
+    np.savetxt(f, np.array(rows), delimiter=",", header="s_m,t_m,z_mean_m", comments="")
+    out = tmp_path / "rut.csv"
+    result = cli("rut", f, "--lane", "0:3.5", "--lane", "-3.5:0", "-o", out)
+    assert result.exit_code == 0, result.output
+    table = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert out.read_text().splitlines()[0].startswith("s_m,lane_t0_m,lane_t1_m,rut_low_mm")
+    left = table[table[:, 1] == 0.0]
+    np.testing.assert_allclose(left[:, 5], [10.0, 20.0], atol=0.1)
+    np.testing.assert_allclose(left[:, 12], 2.0, atol=1e-6)
+    right = table[table[:, 1] == -3.5]
+    np.testing.assert_allclose(right[:, 5], 0.0, atol=1e-9)
+    se = cli("rut", f, "--lane", "0:3.5", "--method", "straightedge")
+    assert se.exit_code == 0 and "20.0" in se.stdout
+    assert_one_line_error(cli("rut", f, "--lane", "0-3.5"), "--lane", "T0:T1")
+    assert_one_line_error(cli("rut", f, "--lane", "0:3.5", "--method", "laser"),
+                          "use wire or straightedge")
