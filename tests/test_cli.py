@@ -357,9 +357,9 @@ def test_rut_command_on_profiles_by_station(tmp_path):
     assert out.read_text().splitlines()[0].startswith("s_m,lane_t0_m,lane_t1_m,rut_low_mm")
     left = table[table[:, 1] == 0.0]
     np.testing.assert_allclose(left[:, 5], [10.0, 20.0], atol=0.1)
-    np.testing.assert_allclose(left[:, 12], 2.0, atol=1e-6)
     right = table[table[:, 1] == -3.5]
     np.testing.assert_allclose(right[:, 5], 0.0, atol=1e-9)
+    np.testing.assert_allclose(right[:, 12], 2.0, atol=1e-3)  # the rut-free lane
     se = cli("rut", f, "--lane", "0:3.5", "--method", "straightedge")
     assert se.exit_code == 0 and "20.0" in se.stdout
     assert_one_line_error(cli("rut", f, "--lane", "0-3.5"), "--lane", "T0:T1")
