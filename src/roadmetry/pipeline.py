@@ -87,27 +87,25 @@ def load_path(path_file, info, config: RoadmetryConfig, *, path_format=None, tim
 
 def derive_path(reader: CloudReader, config: RoadmetryConfig) -> RoadPath:
     """A centreline from the points' occupancy (one pass over the cloud)."""
-    from roadmetry.centreline import derive_centreline
+    from dataclasses import replace
+
+    from roadmetry.centreline import derive_centreline, occupancy
 
     c = config.centreline
     keys, counts, origin = [], [], None
     for chunk in iter_points(reader, chunk_points=config.read.chunk_points,
                              drop_invalid=config.read.drop_invalid):
-        if origin is None:
-            origin = (np.floor(chunk.x.min()) - 1e4 * c.cell_m, np.floor(chunk.y.min())
-                      - 1e4 * c.cell_m)
-        ij = np.column_stack([np.floor((chunk.x - origin[0]) / c.cell_m),
-                              np.floor((chunk.y - origin[1]) / c.cell_m)]).astype(np.int64)
-        k, n = np.unique(ij, axis=0, return_counts=True)
+        if origin is None:  # one grid for every chunk
+            origin = (np.floor(chunk.x.min()), np.floor(chunk.y.min()))
+        k, n = occupancy(chunk.x, chunk.y, cell_m=c.cell_m, origin=origin)
         keys.append(k)
         counts.append(n)
-    allk = np.vstack(keys)
-    uniq, inv = np.unique(allk, axis=0, return_inverse=True)
+    uniq, inv = np.unique(np.vstack(keys), axis=0, return_inverse=True)
     total = np.bincount(inv.ravel(), weights=np.concatenate(counts)).astype(np.int64)
     line = derive_centreline(uniq, total, origin=origin, cell_m=c.cell_m,
                              min_points_per_cell=c.min_points_per_cell, step_m=c.step_m,
                              max_other_fraction=c.max_other_fraction)
-    return RoadPath(line.xy, kind="centreline", crs=None, source=f"derived from {reader.path}")
+    return replace(line, source=f"derived from {reader.path}")
 
 
 def build_frame(reference: RoadPath, config: RoadmetryConfig) -> RoadFrame:

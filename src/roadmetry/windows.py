@@ -3,7 +3,8 @@
 
 Points arrive in file order; :class:`WindowStore` sorts them into windows of
 ``window_m`` of station. Up to ``memory_points`` points are held in memory;
-beyond that every window held is appended to its files in a scratch folder. Reading a window back gives all its points, so per-window work
+beyond that every window held is appended to its files in a scratch folder.
+Reading a window back gives all its points, so per-window work
 (the grid, and its exact medians) needs the memory of one window only, and
 windows are independent units that can be spread over workers.
 

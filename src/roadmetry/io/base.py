@@ -38,7 +38,8 @@ class PointChunk:
     def select(self, index) -> "PointChunk":
         """The subset given by a boolean mask or an index array."""
         return PointChunk(
-            self.x[index], self.y[index], self.z[index], {k: v[index] for k, v in self.attrs.items()}
+            self.x[index], self.y[index], self.z[index],
+            {k: v[index] for k, v in self.attrs.items()}
         )
 
     @staticmethod
@@ -53,7 +54,8 @@ class PointChunk:
             np.concatenate([c.x for c in chunks]),
             np.concatenate([c.y for c in chunks]),
             np.concatenate([c.z for c in chunks]),
-            {k: np.concatenate([c.attrs[k] for c in chunks]) for k in chunks[0].attrs if k in names},
+            {k: np.concatenate([c.attrs[k] for c in chunks])
+             for k in chunks[0].attrs if k in names},
         )
 
 
@@ -107,7 +109,8 @@ class CloudReader(abc.ABC):
         return PointChunk.concatenate(list(self.chunks()))
 
 
-def check_finite(chunk: PointChunk, path: Path, *, start_index: int, drop_invalid: bool) -> PointChunk:
+def check_finite(chunk: PointChunk, path: Path, *, start_index: int,
+                 drop_invalid: bool) -> PointChunk:
     """Refuse (or drop, when asked) points with NaN or infinite coordinates."""
     ok = np.isfinite(chunk.x) & np.isfinite(chunk.y) & np.isfinite(chunk.z)
     if ok.all():

@@ -174,10 +174,10 @@ class PcdReader(CloudReader):
         offset = 0
         for name in dtype.names:
             field = dtype.fields[name][0]
-            nbytes = field.itemsize * n
-            out[name] = np.frombuffer(raw, dtype=field.base, count=n * max(1, field.itemsize
-                                      // field.base.itemsize), offset=offset).reshape(out[name].shape)
-            offset += nbytes
+            count = n * max(1, field.itemsize // field.base.itemsize)
+            out[name] = np.frombuffer(raw, dtype=field.base, count=count,
+                                      offset=offset).reshape(out[name].shape)
+            offset += field.itemsize * n
         return out
 
     def _ascii(self, h, chunk_points):
@@ -212,7 +212,8 @@ def _to_chunk(block, xy, zf) -> PointChunk:
         values = np.asarray(block[name])
         if name in ("rgb", "rgba"):
             # PCL packs 8-bit colour into the bytes of a float32.
-            packed = values.view(np.uint32) if values.dtype.itemsize == 4 else values.astype(np.uint32)
+            packed = values.view(np.uint32) if values.dtype.itemsize == 4 \
+                else values.astype(np.uint32)
             attrs["red"] = ((packed >> 16) & 0xFF).astype(np.uint8)
             attrs["green"] = ((packed >> 8) & 0xFF).astype(np.uint8)
             attrs["blue"] = (packed & 0xFF).astype(np.uint8)
