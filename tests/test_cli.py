@@ -339,6 +339,11 @@ def test_iri_command_single_and_two_tracks(tmp_path):
     assert_one_line_error(cli("iri", profile, "-o", out), "exists", "--overwrite")
     assert_one_line_error(cli("iri", tmp_path / "none.txt"), "no such profile file")
     assert_one_line_error(cli("iri", profile, "--units", "m/m"), "use m/km or in/mi")
+    tenth = cli("iri", profile, "--segment", "0.1mi", "-o", tmp_path / "mi.csv")
+    assert tenth.exit_code == 0, tenth.output
+    ends = np.loadtxt(tmp_path / "mi.csv", delimiter=",", skiprows=1)[:, 1]
+    assert ends[0] == pytest.approx(478.0 + 160.934, abs=1e-3)
+    assert_one_line_error(cli("iri", profile, "--segment", "ten"), "--segment")
 
 
 def test_rut_command_on_profiles_by_station(tmp_path):

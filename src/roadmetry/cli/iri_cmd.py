@@ -13,8 +13,8 @@ from roadmetry.cli.options import Overwrite, reported_errors
 
 def iri(profile: Annotated[Path, typer.Argument(help="profile file: distance, elevation "
                                                 "[, right elevation]", show_default=False)],
-        segment: Annotated[float, typer.Option("--segment", help="segment length, m "
-                                               "(100; 10, 20, 160.9344 = 0.1 mi)")] = 100.0,
+        segment: Annotated[str, typer.Option("--segment", help="segment length: metres "
+                                             "(100, 20, 10) or miles as 0.1mi")] = "100",
         units: Annotated[str, typer.Option("--units", help="m/km or in/mi")] = "m/km",
         dx: Annotated[float, typer.Option("--dx", help="sample interval for irregular "
                                           "profiles, m")] = 0.25,
@@ -45,6 +45,12 @@ def iri(profile: Annotated[Path, typer.Argument(help="profile file: distance, el
     with reported_errors():
         if units not in ("m/km", "in/mi"):
             raise ConfigError(f"--units {units!r}: use m/km or in/mi")
+        try:
+            segment_m = float(segment[:-2]) * 1609.344 if segment.endswith("mi") \
+                else float(segment)
+        except ValueError:
+            raise ConfigError(f"--segment {segment!r}: give metres (100) or miles (0.1mi)"
+                              ) from None
         if output is not None:
             check_output(output, overwrite=overwrite, inputs=(profile,))
         prof = read_profile(profile, distance_units=distance_units, height_units=height_units)
@@ -59,11 +65,11 @@ def iri(profile: Annotated[Path, typer.Argument(help="profile file: distance, el
         factor = 1.0 if units == "m/km" else IN_PER_MI_PER_M_PER_KM
         suffix = "m_per_km" if units == "m/km" else "in_per_mi"
         if len(tracks) == 1:
-            seg = run_iri(tracks[0], step, segment_m=segment, start_m=start)
+            seg = run_iri(tracks[0], step, segment_m=segment_m, start_m=start)
             base = seg
             columns = {f"iri_{suffix}": seg.iri_m_per_km * factor}
         else:
-            both = track_iri(tracks[0], tracks[1], step, segment_m=segment, start_m=start)
+            both = track_iri(tracks[0], tracks[1], step, segment_m=segment_m, start_m=start)
             base = both.left
             columns = {f"iri_left_{suffix}": both.left.iri_m_per_km * factor,
                        f"iri_right_{suffix}": both.right.iri_m_per_km * factor,
