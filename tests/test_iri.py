@@ -8,7 +8,8 @@ import pytest
 
 from conftest import DATA
 from roadmetry.errors import InputError
-from roadmetry.iri import (GOLDEN_CAR, IN_PER_MI_PER_M_PER_KM, IriMeter, base_samples,
+from roadmetry.testing import quarter_car_sinusoid_iri
+from roadmetry.iri import (IN_PER_MI_PER_M_PER_KM, IriMeter, base_samples,
                            continuous_iri, iri, quarter_car_matrices, resample_profile,
                            track_iri)
 
@@ -48,25 +49,6 @@ def test_matrices_reproduce_the_published_tables(dx):
     assert not _sig(pr[0], pr_pub[0], 6)  # the printed PR[0] is off in its 5th-6th digit
 
 
-def _analytic_iri(wavelength, amplitude, base=0.25, car=GOLDEN_CAR):
-    """Steady-state IRI (m/km) of a sinusoid from the quarter car's transfer function.
-
-    Relative displacement D of the masses for a profile Y e^{iwt}: from
-    (-w^2 + icw + k2) Zs = (k2 + icw) Zu and
-    (-mu w^2 + icw + k1 + k2) Zu - (k2 + icw) Zs = k1 Y.
-    The suspension's rectified slope is |w D| / v, whose mean over a period is 2/pi of
-    its amplitude; the 250 mm moving average scales the input by sin(x)/x, x = pi B / L.
-    """
-    v = car.speed_kmh / 3.6
-    w = 2 * np.pi * v / wavelength
-    g = (car.k2 + 1j * car.c * w) / (-w ** 2 + 1j * car.c * w + car.k2)  # Zs / Zu
-    zu = car.k1 / (-car.mu * w ** 2 + 1j * car.c * w + car.k1 + car.k2
-                   - (car.k2 + 1j * car.c * w) * g)
-    d = (g - 1) * zu
-    x = np.pi * base / wavelength
-    return 1000 * (2 / np.pi) * w * abs(d) / v * amplitude * np.sin(x) / x
-
-
 @pytest.mark.parametrize("wavelength", [1.0, 1.7, 2.5, 4.0, 7.0, 12.0, 20.0, 30.0])
 def test_sinusoid_matches_the_analytic_quarter_car(wavelength):
     dx = 0.01
@@ -78,7 +60,7 @@ def test_sinusoid_matches_the_analytic_quarter_car(wavelength):
     seg = iri(h, dx, segment_m=length)
     # skip the first 200 m (the start-up transient of the lightly damped car)
     steady = seg.iri_m_per_km[(seg.start_m >= 200) & (seg.valid_m >= length - 0.5)]
-    expected = _analytic_iri(wavelength, amplitude)
+    expected = quarter_car_sinusoid_iri(wavelength, amplitude)
     assert steady.size >= 1
     np.testing.assert_allclose(steady, expected, rtol=0.005)
 

@@ -65,3 +65,25 @@ def arc_chain(radius_m: float, angle_rad: float, count: int):
 def s_curve(radius_m: float, angle_rad: float):
     """Two arcs of equal radius, left then right: :func:`arc_chain` with two arcs."""
     return arc_chain(radius_m, angle_rad, 2)
+
+
+def quarter_car_sinusoid_iri(wavelength_m: float, amplitude_m: float, *, base_m: float = 0.25,
+                             k1: float = 653.0, k2: float = 63.3, c: float = 6.0,
+                             mu: float = 0.15, speed_kmh: float = 80.0) -> float:
+    """Steady-state IRI (m/km) of a sinusoidal profile from the quarter car's transfer
+    function (independent of the discrete simulation in :mod:`roadmetry.iri`).
+
+    Relative displacement D of the masses for a profile Y e^{iwt}: from
+    (-w^2 + icw + k2) Zs = (k2 + icw) Zu and (-mu w^2 + icw + k1 + k2) Zu -
+    (k2 + icw) Zs = k1 Y. The suspension's rectified slope is |w D| / v, whose mean over a
+    period is 2/pi of its amplitude; a moving average of base B scales the input by
+    sin(x)/x, x = pi B / L.
+    """
+    v = speed_kmh / 3.6
+    w = 2 * np.pi * v / wavelength_m
+    g = (k2 + 1j * c * w) / (-w ** 2 + 1j * c * w + k2)  # Zs / Zu
+    zu = k1 / (-mu * w ** 2 + 1j * c * w + k1 + k2 - (k2 + 1j * c * w) * g)
+    d = (g - 1) * zu
+    x = np.pi * base_m / wavelength_m
+    gain = np.sin(x) / x if base_m > 0 else 1.0
+    return float(1000 * (2 / np.pi) * w * abs(d) / v * amplitude_m * gain)

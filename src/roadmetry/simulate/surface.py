@@ -1,0 +1,209 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""The road surface in the road frame: height z(s, t) in metres, noise free.
+
+z = vertical alignment (grades joined by parabolic crest and sag curves)
+  + cross section (crown or one-way slope, blended into superelevation in curves)
+  + ruts (cosine-bell grooves per wheel path, depth varying along s, optional heave)
+  + depressions (settlements with irregular outlines, flat-bottomed potholes)
+  + roughness (ISO 8608 displacement PSD Gd(n0) (n/n0)^-2, n0 = 0.1 cycle/m,
+    correlated across the road over ``coherence_m``).
+
+Every random part is drawn from ``numpy.random.default_rng(seed)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from roadmetry.errors import ConfigError
+
+#: ISO 8608 classes by their geometric-mean Gd(n0), m^3.
+ISO8608_GD0 = {"A": 16e-6, "B": 64e-6, "C": 256e-6, "D": 1024e-6, "E": 4096e-6}
+
+
+@dataclass(frozen=True)
+class VerticalCurve:
+    """A point of vertical intersection: station, elevation and curve length (0: none)."""
+
+    station_m: float
+    elevation_m: float
+    length_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class Rut:
+    """A groove centred at ``offset_m`` whose depth goes through ``depth_mm`` at
+    ``stations_m`` (linearly), ``width_m`` wide, with ``heave_mm`` beside it."""
+
+    offset_m: float
+    stations_m: tuple[float, ...]
+    depth_mm: tuple[float, ...]
+    width_m: float = 0.8
+    heave_mm: float = 0.0
+
+
+@dataclass(frozen=True)
+class Depression:
+    """A settlement (smooth bowl) or a pothole (flat bottom, steep walls)."""
+
+    station_m: float
+    offset_m: float
+    radius_m: float
+    depth_mm: float
+    kind: str = "settlement"
+    irregularity: float = 0.25  # relative amplitude of the outline's wobble
+    seed: int = 0
+
+    def outline(self, angle):
+        """Radius of the outline (m) at polar angle ``angle``."""
+        rng = np.random.default_rng(self.seed)
+        a = rng.uniform(-1, 1, 4) * self.irregularity / 2
+        p = rng.uniform(0, 2 * np.pi, 4)
+        k = np.arange(2, 6)
+        wobble = (a[None, :] * np.cos(k[None, :] * np.asarray(angle)[..., None] + p)).sum(-1)
+        return self.radius_m * (1.0 + wobble)
+
+    def height(self, s, t):
+        ds, dt = s - self.station_m, t - self.offset_m
+        r = np.hypot(ds, dt)
+        rho = r / self.outline(np.arctan2(dt, ds))  # 0 at the centre, 1 on the outline
+        d = self.depth_mm / 1000.0
+        if self.kind == "pothole":
+            return np.where(rho <= 1.0, -d, 0.0)
+        return np.where(rho < 1.0, -d * 0.5 * (1 + np.cos(np.pi * rho)), 0.0)
+
+
+@dataclass
+class RoadSurface:
+    """Height of the road surface, the sum of the parts in the module docstring.
+
+    ``curvature`` is a function of station (the alignment's) for superelevation.
+    """
+
+    lane_edges_m: tuple[float, ...] = (-3.5, 0.0, 3.5)
+    vertical: tuple[VerticalCurve, ...] = (VerticalCurve(0.0, 10.0),)
+    grade_pct: float = 0.0  # when only one vertical point is given
+    crown_offset_m: float | None = 0.0  # None: one-way slope
+    cross_slope_pct: float = 2.0
+    superelevation_pct: float = 6.0
+    design_radius_m: float = 250.0  # full superelevation at or below this radius
+    curvature: object = None
+    ruts: tuple[Rut, ...] = ()
+    depressions: tuple[Depression, ...] = ()
+    roughness_gd0: float = 0.0  # m^3 at n0 = 0.1 cycle/m; 0 for none
+    coherence_m: float = 2.0
+    length_m: float = 100.0
+    seed: int = 0
+    _tracks: tuple = field(default=None, init=False, repr=False)
+
+    def __post_init__(self):
+        if sorted(self.lane_edges_m) != list(self.lane_edges_m) or len(self.lane_edges_m) < 2:
+            raise ConfigError("lane_edges_m must rise from the right edge to the left edge")
+        if self.roughness_gd0 > 0:
+            rng = np.random.default_rng(self.seed)
+            # independent tracks every coherence_m across the road and 5 m beyond its edges
+            lo, hi = self.lane_edges_m[0] - 5.0, self.lane_edges_m[-1] + 5.0
+            count = int(np.ceil((hi - lo) / self.coherence_m)) + 1
+            tracks = [_iso_track(self.roughness_gd0, self.length_m + 20.0, rng)
+                      for _ in range(count)]
+            self._tracks = (lo, np.array([h for _, h in tracks]), tracks[0][0])
+
+    # -- parts -------------------------------------------------------------------------
+    def vertical_m(self, s):
+        """Elevation of the profile grade line at stations ``s``."""
+        s = np.asarray(s, dtype=float)
+        pvi = sorted(self.vertical, key=lambda v: v.station_m)
+        if len(pvi) == 1:
+            return pvi[0].elevation_m + self.grade_pct / 100.0 * (s - pvi[0].station_m)
+        st = np.array([v.station_m for v in pvi])
+        el = np.array([v.elevation_m for v in pvi])
+        grades = np.diff(el) / np.diff(st)
+        z = np.interp(s, st, el, left=np.nan, right=np.nan)
+        z = np.where(s < st[0], el[0] + grades[0] * (s - st[0]), z)
+        z = np.where(s > st[-1], el[-1] + grades[-1] * (s - st[-1]), z)
+        for i in range(1, len(pvi) - 1):
+            length = pvi[i].length_m
+            if length <= 0:
+                continue
+            x = s - (st[i] - length / 2)  # from the beginning of the curve
+            inside = (x >= 0) & (x <= length)
+            z = z + np.where(inside, (grades[i] - grades[i - 1]) / (2 * length)
+                             * np.minimum(x, length - x) ** 2, 0.0)
+        return z
+
+    def cross_section_m(self, s, t):
+        """Height of the cross section relative to the grade line."""
+        t = np.asarray(t, dtype=float)
+        slope = self.cross_slope_pct / 100.0
+        if self.crown_offset_m is None:
+            base = slope * t
+        else:
+            base = -slope * np.abs(t - self.crown_offset_m)
+        if self.curvature is None or self.superelevation_pct == 0:
+            return base
+        k = np.asarray(self.curvature(s), dtype=float)
+        w = np.clip(np.abs(k) * self.design_radius_m, 0.0, 1.0)
+        banked = -np.sign(k) * self.superelevation_pct / 100.0 * t  # the inside is lower
+        return (1 - w) * base + w * banked
+
+    def ruts_m(self, s, t):
+        s = np.asarray(s, dtype=float)
+        t = np.asarray(t, dtype=float)
+        z = np.zeros(np.broadcast(s, t).shape)
+        for rut in self.ruts:
+            d = np.interp(s, rut.stations_m, rut.depth_mm) / 1000.0
+            half = rut.width_m / 2
+            u = np.abs(t - rut.offset_m) / half
+            z -= np.where(u < 1, d * 0.5 * (1 + np.cos(np.pi * u)), 0.0)
+            if rut.heave_mm:
+                v = (np.abs(t - rut.offset_m) - half * 1.25) / (half * 0.25)
+                z += np.where(np.abs(v) < 1, rut.heave_mm / 1000.0 * 0.5
+                              * (1 + np.cos(np.pi * v)), 0.0)
+        return z
+
+    def depressions_m(self, s, t):
+        z = np.zeros(np.broadcast(np.asarray(s), np.asarray(t)).shape)
+        for dep in self.depressions:
+            z += dep.height(s, t)
+        return z
+
+    def roughness_m(self, s, t):
+        shape = np.broadcast(np.asarray(s), np.asarray(t)).shape
+        if self._tracks is None:
+            return np.zeros(shape)
+        lo, tracks, x = self._tracks
+        s = np.broadcast_to(np.asarray(s, dtype=float), shape) + 10.0
+        u = (np.broadcast_to(np.asarray(t, dtype=float), shape) - lo) / self.coherence_m
+        j = np.clip(np.floor(u).astype(int), 0, len(tracks) - 2)
+        f = np.clip(u - j, 0.0, 1.0)
+        # between two independent tracks, weights whose squares sum to 1: every offset has
+        # the same PSD; the correlation falls from 1 to 0 over coherence_m
+        norm = np.sqrt((1 - f) ** 2 + f ** 2)
+        i = np.clip(np.round(s / (x[1] - x[0])).astype(int), 0, len(x) - 1)
+        return ((1 - f) * tracks[j, i] + f * tracks[j + 1, i]) / norm
+
+    def height(self, s, t):
+        """z(s, t) of the noise-free surface, metres."""
+        s = np.asarray(s, dtype=float)
+        t = np.asarray(t, dtype=float)
+        return (self.vertical_m(s) + self.cross_section_m(s, t) + self.ruts_m(s, t)
+                + self.depressions_m(s, t) + self.roughness_m(s, t))
+
+    @property
+    def lanes(self) -> list[tuple[float, float]]:
+        e = self.lane_edges_m
+        return [(e[i], e[i + 1]) for i in range(len(e) - 1)]
+
+
+def _iso_track(gd0: float, length_m: float, rng, *, dx_m: float = 0.05, n0: float = 0.1):
+    """A profile with displacement PSD Gd0 (n/n0)^-2 between 0.01 and 10 cycles/m."""
+    size = int(np.ceil(length_m / dx_m)) + 1
+    size += size % 2
+    n = np.fft.rfftfreq(size, dx_m)
+    amp = np.zeros_like(n)
+    band = (n >= 0.01) & (n <= 10.0)
+    amp[band] = np.sqrt(2 * gd0 * (n[band] / n0) ** -2 * n[1])
+    coeff = amp * np.exp(1j * rng.uniform(0, 2 * np.pi, len(n))) * size / 2
+    return np.arange(size) * dx_m, np.fft.irfft(coeff, n=size)
