@@ -142,7 +142,7 @@ def prepare(cloud, path_file, config: RoadmetryConfig, *, path_format=None, time
     if info.point_count == 0:
         from roadmetry.errors import InputError
 
-        raise InputError(f"{cloud}: the cloud holds no points; give a non-empty cloud")
+        raise InputError(f"{reader.path}: the cloud holds no points; give a non-empty cloud")
     cleaned = load_path(path_file, info, config, path_format=path_format,
                         timestamps=timestamps, reader=reader)
     k = config.path.reference_pass
@@ -153,7 +153,7 @@ def prepare(cloud, path_file, config: RoadmetryConfig, *, path_format=None, time
                           "pass(es)")
     reference = cleaned.passes[k]
     frame = build_frame(reference, config)
-    check_overlap(info, frame, path_file or cloud)
+    check_overlap(info, frame, reference.source or path_file or reader.path)
     return Survey(reader, info, cleaned, reference, frame)
 
 
@@ -209,7 +209,9 @@ def _tick(timers: dict, name: str, wall0: float, cpu0: float) -> None:
 
 
 def _files(*items):
-    return tuple(i for i in items if isinstance(i, (str, Path)))
+    """The input files among clouds, readers and paths (to protect them from outputs)."""
+    return tuple(i.path if isinstance(i, CloudReader) else i for i in items
+                 if isinstance(i, (str, Path, CloudReader)))
 
 
 def bucket_survey(survey: Survey, store: WindowStore, config: RoadmetryConfig, progress=None,

@@ -26,30 +26,20 @@ def frame(cloud: Cloud,
 
     Example: roadmetry frame street.laz --path centreline.geojson -o street_frame.laz
     """
-    from roadmetry.pipeline import frame_to_las
+    from roadmetry.pipeline import frame_to_las, open_survey_cloud
 
     with reported_errors():
         cfg = build_config(config, set_, **{"read.crs": crs, "read.units": units,
                                             "read.z_units": z_units,
                                             "read.drop_invalid": drop_invalid or None,
                                             "frame.half_width_m": half_width})
-        with point_progress(_count(cloud, cfg, columns), "frame") as advance:
-            result = frame_to_las(cloud, path, output, cfg, overwrite=overwrite,
+        reader = open_survey_cloud(cloud, cfg, columns=parse_columns(columns))
+        with point_progress(reader.info().point_count, "frame") as advance:
+            result = frame_to_las(reader, path, output, cfg, overwrite=overwrite,
                                   path_format=path_format, timestamps=timestamps,
-                                  columns=parse_columns(columns), progress=advance)
+                                  progress=advance)
     typer.echo(f"{result.summary['points_in_frame']:,} of {result.summary['points']:,} points in "
                f"the frame ({result.summary['frame_length_m']:.1f} m of road) -> {output}")
-
-
-def _count(cloud, cfg, columns) -> int:
-    from roadmetry.io import open_cloud
-
-    try:
-        r = cfg.read
-        return open_cloud(cloud, crs=r.crs, units=r.units, z_units=r.z_units,
-                          columns=parse_columns(columns)).info().point_count
-    except Exception:  # the pipeline reports input errors itself, with the full message
-        return 0
 
 
 def register(app: typer.Typer) -> None:

@@ -10,7 +10,6 @@ from typing import Annotated, Callable
 
 import typer
 
-from roadmetry.cli.frame_cmd import _count
 from roadmetry.cli.options import (CellS, CellT, Cloud, Columns, ConfigFile, Crs, DropInvalid,
                                    HalfWidth, Overwrite, PathFormat, PathOpt, PerPass, Set,
                                    Timestamps, Units, ZUnits, build_config, parse_columns,
@@ -28,18 +27,18 @@ def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str
                 cell_s: CellS = None, cell_t: CellT = None, per_pass: PerPass = None,
                 config: ConfigFile = None, set_: Set = None, overwrite: Overwrite = False,
                 drop_invalid: DropInvalid = False):
-        from roadmetry.pipeline import run
+        from roadmetry.pipeline import open_survey_cloud, run
 
         with reported_errors():
             cfg = build_config(config, set_, **{
                 "read.crs": crs, "read.units": units, "read.z_units": z_units,
                 "read.drop_invalid": drop_invalid or None, "frame.half_width_m": half_width,
                 "grid.cell_s_m": cell_s, "grid.cell_t_m": cell_t, "grid.per_pass": per_pass})
-            with point_progress(_count(cloud, cfg, columns), label) as advance:
-                result = run(cloud, path, output, cfg, overwrite=overwrite,
+            reader = open_survey_cloud(cloud, cfg, columns=parse_columns(columns))
+            with point_progress(reader.info().point_count, label) as advance:
+                result = run(reader, path, output, cfg, overwrite=overwrite,
                              path_format=path_format, timestamps=timestamps,
-                             columns=parse_columns(columns), progress=advance,
-                             with_summary=with_summary)
+                             progress=advance, with_summary=with_summary)
         render(cloud, output, result)
 
     command.__doc__ = doc

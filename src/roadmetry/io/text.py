@@ -80,6 +80,8 @@ class TextReader(CloudReader):
                 "index": index, "has_header": has_header}
 
     def info(self) -> CloudInfo:
+        if getattr(self, "_info", None) is not None:  # counting lines reads the whole file
+            return self._info
         layout = self._layout()
         with open(self.path, "rb") as fh:
             lines = sum(1 for line in fh
@@ -88,8 +90,9 @@ class TextReader(CloudReader):
         xy, z = resolve_units(self.user_crs, xy_unit_m=self.user_xy_unit_m,
                               z_unit_m=self.user_z_unit_m)
         dims = tuple(k for k in layout["index"] if k not in ("x", "y", "z"))
-        return CloudInfo(self.path, self.format_name, int(count), dims, self.user_crs, xy, z,
-                         details={"delimiter": layout["delimiter"] or "blanks"})
+        self._info = CloudInfo(self.path, self.format_name, int(count), dims, self.user_crs, xy,
+                               z, details={"delimiter": layout["delimiter"] or "blanks"})
+        return self._info
 
     def chunks(self, chunk_points: int = DEFAULT_CHUNK_POINTS) -> Iterator[PointChunk]:
         layout = self._layout()
