@@ -67,10 +67,10 @@ class GridSpec:
 
     def cell_index(self, s, t) -> np.ndarray:
         """Flat index ``i_s * n_t + i_t`` of each point's cell; -1 outside the grid."""
-        i = np.floor((np.asarray(s) - self.s0_m) / self.cell_s_m)
-        j = np.floor((np.asarray(t) - self.t0_m) / self.cell_t_m)
-        ok = (i >= 0) & (i < self.n_s) & (j >= 0) & (j < self.n_t)
-        return np.where(ok, i * self.n_t + j, -1).astype(np.int64)
+        s = np.ascontiguousarray(s, dtype=np.float64)
+        t = np.ascontiguousarray(t, dtype=np.float64)
+        layout = (self.s0_m, self.cell_s_m, self.n_s, self.t0_m, self.cell_t_m, self.n_t, 1)
+        return _cells(s, t, layout)
 
 
 @dataclass(frozen=True)
@@ -145,6 +145,15 @@ def _cell_of(p, s, t, group, layout):
     if i >= 0 and i < ns and j >= 0 and j < nt and g >= 0 and g < n_groups:
         return (g * ns + int(i)) * nt + int(j)
     return -1
+
+
+@numba.njit(cache=True)
+def _cells(s, t, layout):
+    no_group = np.zeros(0, dtype=np.int64)
+    out = np.empty(s.shape[0], dtype=np.int64)
+    for p in range(s.shape[0]):
+        out[p] = _cell_of(p, s, t, no_group, layout)
+    return out
 
 
 @numba.njit(cache=True, nogil=True)
