@@ -33,6 +33,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from roadmetry.errors import InputError
@@ -86,17 +87,25 @@ def lane_points(t, z, lane):
 
 def upper_envelope(t, z):
     """Indices of the upper convex hull of points sorted by t (the taut wire's supports)."""
-    hull: list[int] = []
-    for i in range(len(t)):
-        while len(hull) >= 2:
-            a, b = hull[-2], hull[-1]
+    return _upper_envelope(np.ascontiguousarray(t, dtype=np.float64),
+                           np.ascontiguousarray(z, dtype=np.float64))
+
+
+@numba.njit(cache=True)
+def _upper_envelope(t, z):
+    hull = np.empty(t.shape[0], dtype=np.int64)
+    m = 0
+    for i in range(t.shape[0]):
+        while m >= 2:
+            a, b = hull[m - 2], hull[m - 1]
             # drop b when it lies on or below the line from a to i
             if (z[b] - z[a]) * (t[i] - t[a]) <= (z[i] - z[a]) * (t[b] - t[a]):
-                hull.pop()
+                m -= 1
             else:
                 break
-        hull.append(i)
-    return np.asarray(hull, dtype=np.int64)
+        hull[m] = i
+        m += 1
+    return hull[:m]
 
 
 def wire_rut(t, z, lane) -> LaneRut:
@@ -156,27 +165,48 @@ def straightedge_rut(t, z, lane, *, length_m: float = STRAIGHTEDGE_M) -> LaneRut
     else:
         starts = tt[tt <= tt[-1] - length_m + 1e-9]
     middle = 0.5 * (t0 + t1)
-    best = {True: (0.0, np.nan, np.nan), False: (0.0, np.nan, np.nan)}
-    for a in starts:
-        inside = (tt >= a - 1e-9) & (tt <= a + length_m + 1e-9)
-        wt, wz = tt[inside], zz[inside]
-        if len(wt) < 2:
-            continue
-        hull = upper_envelope(wt, wz)
-        centre = a + 0.5 * length_m
-        j = int(np.clip(np.searchsorted(wt[hull], centre), 1, len(hull) - 1))
-        p, q = hull[j - 1], hull[j]  # the supports straddling the middle
-        line = wz[p] + (wz[q] - wz[p]) * (wt - wt[p]) / (wt[q] - wt[p])
-        gap = line - wz
-        k = int(np.argmax(gap))
-        low = wt[k] <= middle
-        if gap[k] > best[low][0]:
-            best[low] = (float(gap[k]), float(wt[k]), float(length_m))
+    best = _straightedge(tt, zz, np.asarray(starts, dtype=np.float64), float(length_m), middle)
     paths = []
-    for low in (True, False):
-        depth, at, span = best[low]
-        paths.append(WheelPathRut(1000 * depth, at, span if depth > 0 else 0.0, np.nan, np.nan))
+    for depth, at in ((best[0], best[1]), (best[2], best[3])):
+        paths.append(WheelPathRut(1000 * depth, at, length_m if depth > 0 else 0.0, np.nan,
+                                  np.nan))
     return LaneRut(paths[0], paths[1])
+
+
+@numba.njit(cache=True)
+def _straightedge(tt, zz, starts, length_m, middle):
+    # deepest gap (and where) with its deepest point in the low and in the high half
+    best = np.array([0.0, np.nan, 0.0, np.nan])
+    n = tt.shape[0]
+    lo = 0
+    for a in starts:
+        while lo < n and tt[lo] < a - 1e-9:
+            lo += 1
+        hi = lo
+        while hi < n and tt[hi] <= a + length_m + 1e-9:
+            hi += 1
+        if hi - lo < 2:
+            continue
+        wt = tt[lo:hi]
+        wz = zz[lo:hi]
+        hull = _upper_envelope(wt, wz)
+        centre = a + 0.5 * length_m
+        j = 1
+        while j < hull.shape[0] - 1 and wt[hull[j]] < centre:
+            j += 1
+        p, q = hull[j - 1], hull[j]  # the supports straddling the middle
+        k_best = 0
+        g_best = -1.0
+        for k in range(wt.shape[0]):
+            g = wz[p] + (wz[q] - wz[p]) * (wt[k] - wt[p]) / (wt[q] - wt[p]) - wz[k]
+            if g > g_best:
+                g_best = g
+                k_best = k
+        slot = 0 if wt[k_best] <= middle else 2
+        if g_best > best[slot]:
+            best[slot] = g_best
+            best[slot + 1] = wt[k_best]
+    return best
 
 
 def cross_slope_pct(t, z, lane, *, method: str = "fit") -> float:

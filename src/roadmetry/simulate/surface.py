@@ -5,8 +5,10 @@ z = vertical alignment (grades joined by parabolic crest and sag curves)
   + cross section (crown or one-way slope, blended into superelevation in curves)
   + ruts (cosine-bell grooves per wheel path, depth varying along s, optional heave)
   + depressions (settlements with irregular outlines, flat-bottomed potholes)
-  + roughness (ISO 8608 displacement PSD Gd(n0) (n/n0)^-2, n0 = 0.1 cycle/m,
-    correlated across the road over ``coherence_m``).
+  + roughness (ISO 8608 displacement PSD Gd(n0) (n/n0)^-2, n0 = 0.1 cycle/m). Long
+    waves are common to the whole width, short ones differ across it: a fraction
+    exp(-coherence_m n) of each frequency's power is shared by the whole road, the
+    rest comes from independent tracks every ``coherence_m`` across it.
 
 Every random part is drawn from ``numpy.random.default_rng(seed)``.
 """
@@ -106,9 +108,11 @@ class RoadSurface:
             # independent tracks every coherence_m across the road and 5 m beyond its edges
             lo, hi = self.lane_edges_m[0] - 5.0, self.lane_edges_m[-1] + 5.0
             count = int(np.ceil((hi - lo) / self.coherence_m)) + 1
-            tracks = [_iso_track(self.roughness_gd0, self.length_m + 20.0, rng)
-                      for _ in range(count)]
-            self._tracks = (lo, np.array([h for _, h in tracks]), tracks[0][0])
+            shared = lambda n: np.exp(-self.coherence_m * n)  # noqa: E731
+            x, common = _iso_track(self.roughness_gd0, self.length_m + 20.0, rng, shared)
+            tracks = [_iso_track(self.roughness_gd0, self.length_m + 20.0, rng,
+                                 lambda n: 1 - shared(n))[1] for _ in range(count)]
+            self._tracks = (lo, np.array(tracks), x, common)
 
     # -- parts -------------------------------------------------------------------------
     def vertical_m(self, s):
@@ -173,7 +177,7 @@ class RoadSurface:
         shape = np.broadcast(np.asarray(s), np.asarray(t)).shape
         if self._tracks is None:
             return np.zeros(shape)
-        lo, tracks, x = self._tracks
+        lo, tracks, x, common = self._tracks
         s = np.broadcast_to(np.asarray(s, dtype=float), shape) + 10.0
         u = (np.broadcast_to(np.asarray(t, dtype=float), shape) - lo) / self.coherence_m
         j = np.clip(np.floor(u).astype(int), 0, len(tracks) - 2)
@@ -182,7 +186,7 @@ class RoadSurface:
         # the same PSD; the correlation falls from 1 to 0 over coherence_m
         norm = np.sqrt((1 - f) ** 2 + f ** 2)
         i = np.clip(np.round(s / (x[1] - x[0])).astype(int), 0, len(x) - 1)
-        return ((1 - f) * tracks[j, i] + f * tracks[j + 1, i]) / norm
+        return common[i] + ((1 - f) * tracks[j, i] + f * tracks[j + 1, i]) / norm
 
     def height(self, s, t):
         """z(s, t) of the noise-free surface, metres."""
@@ -197,13 +201,15 @@ class RoadSurface:
         return [(e[i], e[i + 1]) for i in range(len(e) - 1)]
 
 
-def _iso_track(gd0: float, length_m: float, rng, *, dx_m: float = 0.05, n0: float = 0.1):
-    """A profile with displacement PSD Gd0 (n/n0)^-2 between 0.01 and 10 cycles/m."""
+def _iso_track(gd0: float, length_m: float, rng, weight=None, *, dx_m: float = 0.05,
+               n0: float = 0.1):
+    """A profile with displacement PSD Gd0 (n/n0)^-2 x weight(n) over 0.01-10 cycles/m."""
     size = int(np.ceil(length_m / dx_m)) + 1
     size += size % 2
     n = np.fft.rfftfreq(size, dx_m)
     amp = np.zeros_like(n)
     band = (n >= 0.01) & (n <= 10.0)
-    amp[band] = np.sqrt(2 * gd0 * (n[band] / n0) ** -2 * n[1])
+    w = np.ones(band.sum()) if weight is None else weight(n[band])
+    amp[band] = np.sqrt(2 * gd0 * (n[band] / n0) ** -2 * n[1] * w)
     coeff = amp * np.exp(1j * rng.uniform(0, 2 * np.pi, len(n))) * size / 2
     return np.arange(size) * dx_m, np.fft.irfft(coeff, n=size)

@@ -1,0 +1,38 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""``roadmetry simulate``: a synthetic road survey with its ground truth."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from roadmetry.cli.options import Overwrite, reported_errors
+
+
+def simulate(preset: Annotated[str, typer.Argument(help="preset name (demo)")],
+             output: Annotated[Path, typer.Option("--output", "-o", help="output folder")],
+             seed: Annotated[int, typer.Option("--seed", help="random seed")] = 0,
+             overwrite: Overwrite = False):
+    """Simulate a road survey (mobile mapping) with exact ground truth.
+
+    Writes OUTPUT/cloud.laz, OUTPUT/centreline.csv and OUTPUT/truth/ (rut.csv, iri.csv,
+    depressions.gpkg, truth.json).
+
+    Example: roadmetry simulate demo -o out/sim --seed 1
+    """
+    from roadmetry.export import atomic_dir, check_output
+    from roadmetry.simulate.presets import preset as get_preset
+    from roadmetry.simulate.run import write_survey
+
+    with reported_errors():
+        scenario = get_preset(preset, seed)
+        check_output(output, overwrite=overwrite)
+        with atomic_dir(output, overwrite=overwrite) as tmp:
+            summary = write_survey(scenario, tmp, seed=seed)
+    typer.echo(f"{summary['points']:,} points over {summary['length_m']:g} m -> {output}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("simulate")(simulate)

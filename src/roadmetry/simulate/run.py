@@ -1,0 +1,76 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""Write a simulated survey and its ground truth into a folder.
+
+Files: ``cloud.laz`` (the survey, LAS 1.4 with GPS time and the pass as point source id),
+``centreline.csv`` (the true path, x and y every 0.5 m), ``truth/rut.csv`` (per lane and
+metre), ``truth/iri.csv`` (per wheel path and 100 m / 20 m segment),
+``truth/depressions.gpkg`` (outlines on the map, with area, depth and volume),
+``truth/truth.json`` (lanes, markings, cross slope) and ``scenario.json``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from roadmetry.simulate.presets import Scenario
+from roadmetry.simulate.sensors import mobile_mapping, write_laz
+from roadmetry.simulate.truth import depression_truth, iri_truth, rut_truth
+
+
+def write_survey(scenario: Scenario, folder: Path, *, seed: int) -> dict:
+    """Simulate ``scenario`` and write every file into ``folder`` (which must exist)."""
+    import pyogrio.raw
+    import shapely
+    from pyproj import CRS
+
+    sc = scenario
+    truth_dir = folder / "truth"
+    truth_dir.mkdir()
+    points = mobile_mapping(sc.surface, sc.alignment, length_m=sc.length_m,
+                            spacing_m=sc.spacing_m, noise_mm=sc.noise_mm, seed=seed)
+    crs = CRS.from_user_input(sc.crs) if sc.crs else None
+    write_laz(points, folder / "cloud.laz", crs=crs,
+              offsets=(np.floor(points.x.min()), np.floor(points.y.min()), 0.0))
+    s = np.arange(0.0, sc.length_m + 1e-9, 0.5)
+    x, y = sc.alignment.to_world(s, np.zeros_like(s))
+    np.savetxt(folder / "centreline.csv", np.column_stack([x, y]), delimiter=",",
+               header="x,y", comments="", fmt="%.4f")
+
+    ruts = rut_truth(sc.surface, length_m=sc.length_m)
+    np.savetxt(truth_dir / "rut.csv", np.column_stack(list(ruts.values())), delimiter=",",
+               header=",".join(ruts), comments="", fmt="%.4f")
+    rows = []
+    for segment in (100.0, 20.0):
+        tr = iri_truth(sc.surface, length_m=sc.length_m, segment_m=segment)
+        for (lane, offset), seg in tr["paths"].items():
+            for a, b, v, i in zip(seg.start_m, seg.end_m, seg.valid_m, seg.iri_m_per_km):
+                rows.append((segment, lane, offset, a, b, v, i))
+    np.savetxt(truth_dir / "iri.csv", np.array(rows), delimiter=",", comments="", fmt="%.4f",
+               header="segment_m,lane,offset_m,start_m,end_m,valid_m,iri_m_per_km")
+    deps = depression_truth(sc.surface)
+    if deps:
+        geoms = []
+        for d in deps:
+            ring = np.asarray(d["polygon"].exterior.coords)
+            wx, wy = sc.alignment.to_world(ring[:, 0], ring[:, 1])
+            geoms.append(shapely.to_wkb(shapely.Polygon(np.column_stack([wx, wy]))))
+        fields = {"area_m2": np.array([d["area_m2"] for d in deps]),
+                  "max_depth_mm": np.array([d["max_depth_mm"] for d in deps]),
+                  "volume_m3": np.array([d["volume_m3"] for d in deps]),
+                  "kind": np.array([dep.kind for dep in sc.surface.depressions], dtype=object)}
+        pyogrio.raw.write(truth_dir / "depressions.gpkg", np.array(geoms, dtype=object),
+                          field_data=list(fields.values()), fields=list(fields),
+                          driver="GPKG", geometry_type="Polygon", crs=sc.crs)
+    summary = {"preset": sc.name, "seed": seed, "points": len(points),
+               "length_m": sc.length_m, "lanes": [list(lane) for lane in sc.surface.lanes],
+               "markings_m": list(sc.surface.lane_edges_m),
+               "cross_slope_pct": sc.surface.cross_slope_pct,
+               "spacing_m": sc.spacing_m, "noise_mm": sc.noise_mm, "crs": sc.crs,
+               "depressions": [{k: v for k, v in d.items() if k != "polygon"} for d in deps]}
+    (truth_dir / "truth.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
+    (folder / "scenario.json").write_text(json.dumps({"preset": sc.name, "seed": seed},
+                                                     indent=2), encoding="utf-8")
+    return summary

@@ -1,0 +1,71 @@
+"""roadmetry simulate: files, determinism by seed, read back by the project's readers."""
+
+import json
+
+import laspy
+import numpy as np
+import pyogrio.raw
+import pytest
+from typer.testing import CliRunner
+
+from roadmetry.cli import app
+from roadmetry.io import open_cloud
+from roadmetry.path import read_path
+from roadmetry.simulate.presets import preset
+from roadmetry.simulate.run import write_survey
+
+
+def _coarse(seed):
+    sc = preset("demo", seed)
+    sc.spacing_m = 0.08  # fast: about 150 k points
+    return sc
+
+
+def test_write_survey_files_and_truth(tmp_path):
+    folder = tmp_path / "a"
+    folder.mkdir()
+    summary = write_survey(_coarse(3), folder, seed=3)
+    cloud = open_cloud(folder / "cloud.laz")
+    info = cloud.info()
+    assert info.point_count == summary["points"] > 100_000
+    assert info.crs.to_epsg() == 28992
+    pts = cloud.read()
+    assert set(np.unique(pts.attrs["point_source_id"])) == {1}
+    assert np.all(np.diff(pts.attrs["gps_time"]) >= -0.01)  # acquisition order
+    line = read_path(folder / "centreline.csv")
+    assert line.kind == "centreline" and line.length_m == pytest.approx(120.0, abs=0.01)
+    rut = np.loadtxt(folder / "truth" / "rut.csv", delimiter=",", skiprows=1)
+    assert rut.shape == (240, 7)
+    right = rut[rut[:, 1] == 0]
+    # the right wheel path's rut grows from 5 to 20 mm (plus 2 mm heave and roughness)
+    assert right[-1, 2] - right[0, 2] == pytest.approx(15.0, abs=2.0)
+    iri = np.loadtxt(folder / "truth" / "iri.csv", delimiter=",", skiprows=1)
+    assert set(iri[:, 0]) == {20.0, 100.0} and np.all((iri[:, 6] > 1) & (iri[:, 6] < 10))
+    meta, _, geometry, fields = pyogrio.raw.read(folder / "truth" / "depressions.gpkg")
+    assert len(geometry) == 2 and meta["crs"] == "EPSG:28992"
+    truth = json.loads((folder / "truth" / "truth.json").read_text())
+    assert truth["markings_m"] == [-3.5, 0.0, 3.5]
+    assert truth["depressions"][1]["max_depth_mm"] == 35.0
+
+
+def test_same_seed_same_survey(tmp_path):
+    runs = []
+    for name, seed in (("a", 7), ("b", 7), ("c", 8)):
+        folder = tmp_path / name
+        folder.mkdir()
+        write_survey(_coarse(seed), folder, seed=seed)
+        runs.append(laspy.read(folder / "cloud.laz"))
+    assert np.array_equal(runs[0].z, runs[1].z) and np.array_equal(runs[0].x, runs[1].x)
+    assert not np.array_equal(runs[0].z, runs[2].z)
+
+
+def test_simulate_command(tmp_path):
+    runner = CliRunner()
+    bad = runner.invoke(app, ["simulate", "nowhere", "-o", str(tmp_path / "x")])
+    assert bad.exit_code == 2 and "unknown preset 'nowhere'" in bad.stderr
+    out = tmp_path / "sim"
+    ok = runner.invoke(app, ["simulate", "demo", "-o", str(out), "--seed", "1"])
+    assert ok.exit_code == 0, ok.output
+    assert (out / "cloud.laz").exists() and (out / "truth" / "rut.csv").exists()
+    again = runner.invoke(app, ["simulate", "demo", "-o", str(out)])
+    assert again.exit_code == 2 and "--overwrite" in again.stderr
