@@ -69,3 +69,26 @@ def test_simulate_command(tmp_path):
     assert (out / "cloud.laz").exists() and (out / "truth" / "rut.csv").exists()
     again = runner.invoke(app, ["simulate", "demo", "-o", str(out)])
     assert again.exit_code == 2 and "--overwrite" in again.stderr
+
+
+def test_car_roof_lidar_survey_two_round_trips(tmp_path):
+    from dataclasses import replace
+
+    sc = preset("demo", 2)
+    sc.length_m = 12.0  # a short stretch, coarse azimuth steps: fast
+    sc.lidar = replace(sc.lidar, azimuth_step_deg=2.0)
+    folder = tmp_path / "v"
+    folder.mkdir()
+    summary = write_survey(sc, folder, seed=2, sensor="vlp16")
+    las = laspy.read(folder / "cloud.laz")
+    assert len(las) == summary["points"] > 10_000
+    assert sorted(set(np.asarray(las.point_source_id))) == [1, 2, 3, 4]
+    assert int(np.max(las.ring)) <= 7  # only downward beams reach the road
+    for k in range(1, 5):
+        true = read_path(folder / "trajectories" / f"pass{k}_true.txt")
+        est = read_path(folder / "trajectories" / f"pass{k}_estimated.txt")
+        offset = np.hypot(*(est.xy - true.xy).T)
+        assert true.kind == "trajectory" and 0 < offset.mean() < 0.2  # cm-level pose error
+    t = np.asarray(las.gps_time)
+    by_pass = [t[np.asarray(las.point_source_id) == k] for k in range(1, 5)]
+    assert all(a.max() < b.min() for a, b in zip(by_pass, by_pass[1:]))  # passes in turn

@@ -14,6 +14,8 @@ from roadmetry.cli.options import Overwrite, reported_errors
 def simulate(preset: Annotated[str, typer.Argument(help="preset name (demo)")],
              output: Annotated[Path, typer.Option("--output", "-o", help="output folder")],
              seed: Annotated[int, typer.Option("--seed", help="random seed")] = 0,
+             sensor: Annotated[str, typer.Option("--sensor", help="mms (mobile mapping) or "
+                                                 "vlp16 (car-roof LiDAR, 4 passes)")] = "mms",
              overwrite: Overwrite = False):
     """Simulate a road survey (mobile mapping) with exact ground truth.
 
@@ -30,7 +32,7 @@ def simulate(preset: Annotated[str, typer.Argument(help="preset name (demo)")],
         scenario = get_preset(preset, seed)
         check_output(output, overwrite=overwrite)
         with atomic_dir(output, overwrite=overwrite) as tmp:
-            summary = write_survey(scenario, tmp, seed=seed)
+            summary = write_survey(scenario, tmp, seed=seed, sensor=sensor)
     typer.echo(f"{summary['points']:,} points over {summary['length_m']:g} m -> {output}")
 
 

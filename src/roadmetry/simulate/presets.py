@@ -3,10 +3,11 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from roadmetry.errors import ConfigError
 from roadmetry.simulate.alignment import Alignment, arc, clothoid, straight
+from roadmetry.simulate.lidar import LidarModel
 from roadmetry.simulate.surface import ISO8608_GD0, Depression, RoadSurface, Rut, VerticalCurve
 
 
@@ -19,6 +20,7 @@ class Scenario:
     spacing_m: float = 0.01
     noise_mm: float = 3.0
     crs: str | None = "EPSG:28992"
+    lidar: LidarModel = field(default_factory=LidarModel)
 
 
 def demo(seed: int = 0) -> Scenario:

@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: BSD-3-Clause
 """Write a simulated survey and its ground truth into a folder.
 
-Files: ``cloud.laz`` (the survey, LAS 1.4 with GPS time and the pass as point source id),
+Files: ``cloud.laz`` (the survey, LAS 1.4 with GPS time and the pass as point source id;
+for the car-roof LiDAR also ``trajectories/pass<k>_true.txt`` and ``_estimated.txt``, TUM),
 ``centreline.csv`` (the true path, x and y every 0.5 m), ``truth/rut.csv`` (per lane and
 metre), ``truth/iri.csv`` (per wheel path and 100 m / 20 m segment),
 ``truth/depressions.gpkg`` (outlines on the map, with area, depth and volume),
@@ -20,17 +21,52 @@ from roadmetry.simulate.sensors import mobile_mapping, write_laz
 from roadmetry.simulate.truth import depression_truth, iri_truth, rut_truth
 
 
-def write_survey(scenario: Scenario, folder: Path, *, seed: int) -> dict:
-    """Simulate ``scenario`` and write every file into ``folder`` (which must exist)."""
+def lidar_passes(scenario: Scenario, folder: Path, *, seed: int, round_trips: int = 2):
+    """Car-roof LiDAR passes as in the car-roof study (two round trips: four passes over
+    the road, out in one lane and back in the other), each with its own pose error.
+    Writes the true and estimated trajectories (TUM) per pass; returns the points."""
+    from roadmetry.io.base import PointChunk
+    from roadmetry.simulate.lidar import PoseError, drive
+
+    rng = np.random.default_rng([seed, 7])
+    model = scenario.lidar
+    parts, t0 = [], 0.0
+    (folder / "trajectories").mkdir()
+    for k in range(2 * round_trips):
+        back = k % 2 == 1
+        run = drive(scenario.surface, scenario.alignment, model,
+                    start_m=scenario.length_m if back else 0.0,
+                    end_m=0.0 if back else scenario.length_m, reverse=back,
+                    pose_error=PoseError.random(rng), pass_id=k + 1, seed=seed * 100 + k,
+                    time_offset_s=t0)
+        for name, poses in (("true", run.true_poses), ("estimated", run.estimated_poses)):
+            np.savetxt(folder / "trajectories" / f"pass{k + 1}_{name}.txt",
+                       np.column_stack([run.time_s, poses]), fmt="%.6f",
+                       header="t x y z qx qy qz qw")
+        parts.append(run.points)
+        t0 = float(run.time_s[-1]) + 5.0  # turning round at the end
+    return PointChunk.concatenate(parts)
+
+
+def write_survey(scenario: Scenario, folder: Path, *, seed: int, sensor: str = "mms") -> dict:
+    """Simulate ``scenario`` with ``sensor`` (``mms`` or ``vlp16``) and write every file
+    into ``folder`` (which must exist)."""
     import pyogrio.raw
     import shapely
     from pyproj import CRS
 
+    from roadmetry.errors import ConfigError
+
     sc = scenario
     truth_dir = folder / "truth"
     truth_dir.mkdir()
-    points = mobile_mapping(sc.surface, sc.alignment, length_m=sc.length_m,
-                            spacing_m=sc.spacing_m, noise_mm=sc.noise_mm, seed=seed)
+    if sensor == "mms":
+        points = mobile_mapping(sc.surface, sc.alignment, length_m=sc.length_m,
+                                spacing_m=sc.spacing_m, noise_mm=sc.noise_mm, seed=seed)
+    elif sensor == "vlp16":
+        points = lidar_passes(sc, folder, seed=seed)
+    else:
+        raise ConfigError(f"sensor {sensor!r}: use mms or vlp16")
     crs = CRS.from_user_input(sc.crs) if sc.crs else None
     write_laz(points, folder / "cloud.laz", crs=crs,
               offsets=(np.floor(points.x.min()), np.floor(points.y.min()), 0.0))
@@ -64,13 +100,14 @@ def write_survey(scenario: Scenario, folder: Path, *, seed: int) -> dict:
         pyogrio.raw.write(truth_dir / "depressions.gpkg", np.array(geoms, dtype=object),
                           field_data=list(fields.values()), fields=list(fields),
                           driver="GPKG", geometry_type="Polygon", crs=sc.crs)
-    summary = {"preset": sc.name, "seed": seed, "points": len(points),
+    summary = {"preset": sc.name, "seed": seed, "sensor": sensor, "points": len(points),
                "length_m": sc.length_m, "lanes": [list(lane) for lane in sc.surface.lanes],
                "markings_m": list(sc.surface.lane_edges_m),
                "cross_slope_pct": sc.surface.cross_slope_pct,
                "spacing_m": sc.spacing_m, "noise_mm": sc.noise_mm, "crs": sc.crs,
                "depressions": [{k: v for k, v in d.items() if k != "polygon"} for d in deps]}
     (truth_dir / "truth.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
-    (folder / "scenario.json").write_text(json.dumps({"preset": sc.name, "seed": seed},
-                                                     indent=2), encoding="utf-8")
+    (folder / "scenario.json").write_text(json.dumps({"preset": sc.name, "seed": seed,
+                                                      "sensor": sensor}, indent=2),
+                                          encoding="utf-8")
     return summary

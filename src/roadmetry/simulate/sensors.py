@@ -67,4 +67,7 @@ def write_laz(points: PointChunk, path, *, crs=None, offsets=(0.0, 0.0, 0.0)) ->
     for name in ("intensity", "gps_time", "point_source_id", "classification"):
         if name in points.attrs:
             las[name] = points.attrs[name]
+    if "ring" in points.attrs:
+        las.add_extra_dim(laspy.ExtraBytesParams("ring", np.uint16))
+        las.ring = points.attrs["ring"]
     las.write(str(path))
