@@ -179,9 +179,9 @@ def _cast(surface, frame, xs, ys, zs, direction, elevation, model, iterations: i
     """Horizontal distance to where each beam meets the surface (NaN: no hit in range).
 
     The beam starts above the road and, within range, ends below it (else no hit);
-    bisection between the two finds the crossing (27 halvings of 100 m: under 1 um). Where the surface along a grazing beam
-    is steeper than the beam (a rut flank seen from far), the crossing found may lie
-    behind the first one.
+    bisection between the two finds the crossing (27 halvings of 100 m: under 1 um).
+    Where the surface along a grazing beam is steeper than the beam (a rut flank seen
+    from far), the crossing found may lie behind the first one.
     """
     down = np.tan(-elevation)
     c, s_ = np.cos(direction), np.sin(direction)
