@@ -73,6 +73,14 @@ def test_frame_writes_station_and_offset(tmp_path):
     original = laspy.read(AMSTERDAM)
     assert las.header.parse_crs().to_epsg() == 7415
     assert len(las) < len(original)
+    # every dimension of the input comes through, point for point
+    inside = np.isin(np.asarray(original.gps_time), np.asarray(las.gps_time))
+    for name in ("intensity", "return_number", "classification", "point_source_id", "label"):
+        np.testing.assert_array_equal(np.sort(np.asarray(las[name])),
+                                      np.sort(np.asarray(original[name])[inside]))
+    np.testing.assert_allclose(np.sort(np.asarray(las.scan_angle) * 0.006),
+                               np.sort(np.asarray(original.scan_angle_rank)[inside]),
+                               atol=0.0031)
     assert (out.parent / "frame.laz.config.yaml").exists()
 
 

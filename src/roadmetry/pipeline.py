@@ -377,14 +377,12 @@ def frame_to_las(cloud, path_file, out, config: RoadmetryConfig, *, overwrite: b
                  path_format=None, timestamps=None, columns=None, progress=None) -> RunResult:
     """Points inside the frame, written to LAS/LAZ with station_m and offset_m dimensions."""
     from roadmetry.export import atomic_file, check_output
-    from roadmetry.export.las import FrameLasWriter
+    from roadmetry.export.las import STANDARD, FrameLasWriter
 
     check_output(out, overwrite=overwrite, inputs=_files(cloud, path_file))
     survey = prepare(cloud, path_file, config, path_format=path_format, timestamps=timestamps,
                      columns=columns)
     info = survey.info
-    standard = {"intensity", "return_number", "number_of_returns", "classification",
-                "user_data", "point_source_id", "gps_time", "red", "green", "blue"}
     written = 0
     config_out = Path(str(out) + ".config.yaml")
     check_output(config_out, overwrite=overwrite)
@@ -394,9 +392,8 @@ def frame_to_las(cloud, path_file, out, config: RoadmetryConfig, *, overwrite: b
         try:
             for chunk, s, t in frame_chunks(survey, config, progress):
                 if writer is None:
-                    extra = {k: v.dtype for k, v in chunk.attrs.items() if k not in standard
-                             and k not in ("scan_direction_flag", "edge_of_flight_line",
-                                           "synthetic", "key_point", "withheld", "scan_angle")}
+                    extra = {k: v.dtype for k, v in chunk.attrs.items()
+                             if k not in STANDARD and k != "scan_angle"}
                     lo = np.floor(np.array([chunk.x.min() / info.xy_unit_m,
                                             chunk.y.min() / info.xy_unit_m, 0.0]))
                     writer = FrameLasWriter(tmp, crs=info.crs, xy_unit_m=info.xy_unit_m,

@@ -7,9 +7,11 @@ import numpy as np
 
 from roadmetry.io.base import PointChunk
 
-#: Attributes copied into standard LAS dimensions of point format 7 (or 6 without colour).
-_STANDARD = ("intensity", "return_number", "number_of_returns", "classification",
-             "user_data", "point_source_id", "gps_time", "red", "green", "blue")
+#: Attributes copied into standard LAS dimensions of point format 7 (or 6 without colour);
+#: ``scan_angle`` (degrees) too, in the format's 0.006 degree units.
+STANDARD = ("intensity", "return_number", "number_of_returns", "classification",
+            "scan_direction_flag", "edge_of_flight_line", "synthetic", "key_point", "withheld",
+            "user_data", "point_source_id", "gps_time", "red", "green", "blue")
 #: The road-frame dimensions added, with their descriptions.
 FRAME_DIMS = {"station_m": "station along the path (m)",
               "offset_m": "offset, left positive (m)"}  # LAS allows 32 bytes
@@ -47,9 +49,11 @@ class FrameLasWriter:
         rec.y = chunk.y / self.xy_unit_m
         rec.z = chunk.z / self.z_unit_m
         names = set(rec.point_format.dimension_names)
-        for name in _STANDARD:
+        for name in STANDARD:
             if name in chunk.attrs and name in names:
                 rec[name] = chunk.attrs[name]
+        if "scan_angle" in chunk.attrs:
+            rec["scan_angle"] = np.round(chunk.attrs["scan_angle"] / 0.006).astype(np.int16)
         for name, dtype in self.extra.items():
             if name in chunk.attrs:
                 rec[name] = chunk.attrs[name].astype(dtype)

@@ -17,6 +17,8 @@ from roadmetry.io.crs import resolve_units, same_crs, crs_label
 _MIN_RECORD = {0: 20, 1: 28, 2: 26, 3: 34, 4: 57, 5: 63, 6: 30, 7: 36, 8: 38, 9: 59, 10: 67}
 # laspy's names -> roadmetry's common attribute names.
 _RENAME = {"scan_angle_rank": "scan_angle"}
+# degrees per unit of the scan angle: formats 6-10 store 0.006 deg units, 0-5 whole degrees
+_SCAN_ANGLE_DEG = {False: 0.006, True: 1.0}
 _SKIP = {"X", "Y", "Z"}
 
 
@@ -127,6 +129,10 @@ class LasReader(CloudReader):
                         break
                     read += n
                     attrs = {_RENAME.get(name, name): np.asarray(rec[name]) for name in names}
+                    if "scan_angle" in attrs:  # in degrees whatever the point format
+                        raw = attrs["scan_angle"].astype(np.float32)
+                        attrs["scan_angle"] = raw * np.float32(_SCAN_ANGLE_DEG[
+                            "scan_angle_rank" in names])
                     yield PointChunk(np.asarray(rec.x, dtype=np.float64) * xy,
                                      np.asarray(rec.y, dtype=np.float64) * xy,
                                      np.asarray(rec.z, dtype=np.float64) * zf, attrs)
