@@ -83,3 +83,15 @@ def test_a_moving_car_times_its_points_and_is_deterministic():
     assert len(a.true_poses) == int(20.0 / (20 / 3.6) * 10)
     back = drive(FLAT, ROAD, model, start_m=40.0, end_m=20.0, reverse=True, seed=2)
     assert back.true_poses[0, 1] == pytest.approx(1.75, abs=0.21)  # the other lane
+
+
+def test_raw_scans_in_the_sensor_frame(tmp_path):
+    model = LidarModel(noise_m=0.0, elevation_error_deg=0.0, range_error_m=0.0, **STILL)
+    run = _static(model)
+    assert run.write_scans(tmp_path) == 1
+    scan = np.fromfile(tmp_path / "000000.bin", dtype=np.float32).reshape(-1, 4)
+    assert len(scan) == len(run.points)
+    # on flat ground, 1.9 m below the sensor, whatever the direction
+    np.testing.assert_allclose(scan[:, 2], -1.9, atol=1e-5)
+    radius = np.hypot(scan[:, 0], scan[:, 1])
+    assert radius.min() == pytest.approx(1.9 / np.tan(np.deg2rad(15)), abs=1e-4)

@@ -16,6 +16,9 @@ def simulate(preset: Annotated[str, typer.Argument(help="preset name (demo)")],
              seed: Annotated[int, typer.Option("--seed", help="random seed")] = 0,
              sensor: Annotated[str, typer.Option("--sensor", help="mms (mobile mapping) or "
                                                  "vlp16 (car-roof LiDAR, 4 passes)")] = "mms",
+             raw_scans: Annotated[bool, typer.Option("--raw-scans", help="vlp16: also write "
+                                                     "one scan a revolution (KITTI .bin)")]
+             = False,
              overwrite: Overwrite = False):
     """Simulate a road survey (mobile mapping) with exact ground truth.
 
@@ -32,7 +35,7 @@ def simulate(preset: Annotated[str, typer.Argument(help="preset name (demo)")],
         scenario = get_preset(preset, seed)
         check_output(output, overwrite=overwrite)
         with atomic_dir(output, overwrite=overwrite) as tmp:
-            summary = write_survey(scenario, tmp, seed=seed, sensor=sensor)
+            summary = write_survey(scenario, tmp, seed=seed, sensor=sensor, raw_scans=raw_scans)
     typer.echo(f"{summary['points']:,} points over {summary['length_m']:g} m -> {output}")
 
 

@@ -74,6 +74,28 @@ class LidarPass:
     time_s: np.ndarray = field(repr=False)
     true_poses: np.ndarray = field(repr=False)  # (n, 7): x y z qx qy qz qw per revolution
     estimated_poses: np.ndarray = field(repr=False)
+    sensor_xyz: np.ndarray = field(repr=False, default=None)  # (m, 3) in the sensor frame
+    revolution: np.ndarray = field(repr=False, default=None)  # (m,) revolution of each point
+
+    def write_scans(self, folder) -> int:
+        """One KITTI-style scan per revolution: ``NNNNNN.bin`` of float32 x (forward),
+        y (left), z (up) and intensity, in the sensor frame, as the sensor measured them."""
+        from pathlib import Path
+
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        inten = self.points.attrs["intensity"].astype(np.float32)
+        order = np.argsort(self.revolution, kind="stable")
+        revs, starts = np.unique(self.revolution[order], return_index=True)
+        bounds = np.append(starts, len(order))
+        for k in range(len(self.true_poses)):
+            rows = np.zeros((0, 4), dtype=np.float32)
+            j = np.searchsorted(revs, k)
+            if j < len(revs) and revs[j] == k:
+                sel = order[bounds[j]:bounds[j + 1]]
+                rows = np.column_stack([self.sensor_xyz[sel], inten[sel]]).astype(np.float32)
+            rows.tofile(folder / f"{k:06d}.bin")
+        return len(self.true_poses)
 
 
 def calibration(model: LidarModel):
@@ -123,6 +145,7 @@ def drive(surface, alignment, model: LidarModel, *, start_m: float, end_m: float
     ex = np.asarray(err.offset_m)[:, None] + np.asarray(err.drift_m_per_100m)[:, None] \
         * travelled[None, :] / 100.0
     out_x, out_y, out_z, out_t, out_ring, out_hs, out_ht = [], [], [], [], [], [], []
+    out_sensor, out_rev = [], []
     roll, pitch = np.deg2rad(err.roll_deg), np.deg2rad(err.pitch_deg)
     for k, idx, r in rows:
         el = lasers[k]
@@ -130,6 +153,8 @@ def drive(surface, alignment, model: LidarModel, *, start_m: float, end_m: float
         # the sensor's frame tilted by the pose's roll/pitch error: a small rotation
         fwd = r * np.cos(el) * np.cos(azimuth[idx])
         left = r * np.cos(el) * np.sin(azimuth[idx])
+        out_sensor.append(np.column_stack([fwd, left, r * np.sin(el)]))  # as the sensor sees
+        out_rev.append(idx // steps)
         up = r * np.sin(el) - pitch * fwd + roll * left
         cos_h, sin_h = np.cos(heading[idx]), np.sin(heading[idx])
         out_x.append(xs[idx] + ex[0, idx] + fwd * cos_h - left * sin_h)
@@ -157,7 +182,8 @@ def drive(surface, alignment, model: LidarModel, *, start_m: float, end_m: float
     true_poses = _tum(xs[rev], ys[rev], zs[rev], heading[rev])
     est = _tum(xs[rev] + ex[0, rev], ys[rev] + ex[1, rev], zs[rev] + ex[2, rev], heading[rev])
     return LidarPass(PointChunk(x[order], y[order], z[order], attrs), tau[rev] + time_offset_s,
-                     true_poses, est)
+                     true_poses, est, np.concatenate(out_sensor)[order].astype(np.float32),
+                     np.concatenate(out_rev)[order])
 
 
 def _frame(alignment, reach_m: float) -> RoadFrame:

@@ -2,7 +2,8 @@
 """Write a simulated survey and its ground truth into a folder.
 
 Files: ``cloud.laz`` (the survey, LAS 1.4 with GPS time and the pass as point source id;
-for the car-roof LiDAR also ``trajectories/pass<k>_true.txt`` and ``_estimated.txt``, TUM),
+for the car-roof LiDAR also ``trajectories/pass<k>_true.txt`` and ``_estimated.txt``, TUM,
+and with ``raw_scans`` ``scans/pass<k>/NNNNNN.bin``, one KITTI-style scan a revolution),
 ``centreline.csv`` (the true path, x and y every 0.5 m), ``truth/rut.csv`` (per lane and
 metre), ``truth/iri.csv`` (per wheel path and 100 m / 20 m segment),
 ``truth/depressions.gpkg`` (outlines on the map, with area, depth and volume),
@@ -21,7 +22,8 @@ from roadmetry.simulate.sensors import mobile_mapping, write_laz
 from roadmetry.simulate.truth import depression_truth, iri_truth, rut_truth
 
 
-def lidar_passes(scenario: Scenario, folder: Path, *, seed: int, round_trips: int = 2):
+def lidar_passes(scenario: Scenario, folder: Path, *, seed: int, round_trips: int = 2,
+                 raw_scans: bool = False):
     """Car-roof LiDAR passes as in the car-roof study (two round trips: four passes over
     the road, out in one lane and back in the other), each with its own pose error.
     Writes the true and estimated trajectories (TUM) per pass; returns the points."""
@@ -43,12 +45,15 @@ def lidar_passes(scenario: Scenario, folder: Path, *, seed: int, round_trips: in
             np.savetxt(folder / "trajectories" / f"pass{k + 1}_{name}.txt",
                        np.column_stack([run.time_s, poses]), fmt="%.6f",
                        header="t x y z qx qy qz qw")
+        if raw_scans:
+            run.write_scans(folder / "scans" / f"pass{k + 1}")
         parts.append(run.points)
         t0 = float(run.time_s[-1]) + 5.0  # turning round at the end
     return PointChunk.concatenate(parts)
 
 
-def write_survey(scenario: Scenario, folder: Path, *, seed: int, sensor: str = "mms") -> dict:
+def write_survey(scenario: Scenario, folder: Path, *, seed: int, sensor: str = "mms",
+                 raw_scans: bool = False) -> dict:
     """Simulate ``scenario`` with ``sensor`` (``mms`` or ``vlp16``) and write every file
     into ``folder`` (which must exist)."""
     import pyogrio.raw
@@ -64,7 +69,7 @@ def write_survey(scenario: Scenario, folder: Path, *, seed: int, sensor: str = "
         points = mobile_mapping(sc.surface, sc.alignment, length_m=sc.length_m,
                                 spacing_m=sc.spacing_m, noise_mm=sc.noise_mm, seed=seed)
     elif sensor == "vlp16":
-        points = lidar_passes(sc, folder, seed=seed)
+        points = lidar_passes(sc, folder, seed=seed, raw_scans=raw_scans)
     else:
         raise ConfigError(f"sensor {sensor!r}: use mms or vlp16")
     crs = CRS.from_user_input(sc.crs) if sc.crs else None
