@@ -92,3 +92,41 @@ def test_car_roof_lidar_survey_two_round_trips(tmp_path):
     t = np.asarray(las.gps_time)
     by_pass = [t[np.asarray(las.point_source_id) == k] for k in range(1, 5)]
     assert all(a.max() < b.min() for a, b in zip(by_pass, by_pass[1:]))  # passes in turn
+
+
+def test_scenario_from_yaml(tmp_path):
+    f = tmp_path / "road.yaml"
+    f.write_text("""
+name: bend
+length_m: 60
+alignment:
+  - {straight: 20}
+  - {clothoid: [20, 0, 0.01]}
+  - {arc: [30, 100]}
+lanes_m: [-3.5, 0, 3.5]
+vertical: [[0, 5], [60, 6]]
+cross_slope_pct: 2.0
+ruts: [{offset_m: -2.625, stations_m: [0, 60], depth_mm: [10, 10], width_m: 0.8}]
+depressions: [{station_m: 30, offset_m: 1.5, radius_m: 0.8, depth_mm: 20, irregularity: 0}]
+survey: {spacing_m: 0.1, noise_mm: 2}
+""")
+    sc = preset(str(f), seed=4)
+    assert sc.name == "bend" and sc.length_m == 60 and sc.spacing_m == 0.1
+    assert sc.alignment.length_m == pytest.approx(70.0)
+    assert sc.surface.vertical_m(np.array([30.0]))[0] == pytest.approx(5.5)
+    from roadmetry.simulate.truth import depression_truth, rut_truth
+
+    ruts = rut_truth(sc.surface, length_m=20.0)
+    np.testing.assert_allclose(ruts["wire_low_mm"][ruts["lane"] == 0], 10.0, atol=0.1)
+    assert depression_truth(sc.surface)[0]["area_m2"] == pytest.approx(np.pi * 0.64, rel=1e-3)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("alignment: [{spiral: 10}]\n")
+    runner = CliRunner()
+    result = runner.invoke(app, ["simulate", str(bad), "-o", str(tmp_path / "o")])
+    assert result.exit_code == 2 and "unknown alignment element 'spiral'" in result.stderr
+    result = runner.invoke(app, ["simulate", str(tmp_path / "none.yaml"), "-o",
+                                 str(tmp_path / "o")])
+    assert result.exit_code == 2 and "no such scenario file" in result.stderr
+    ok = runner.invoke(app, ["simulate", str(f), "-o", str(tmp_path / "o"), "--seed", "2"])
+    assert ok.exit_code == 0, ok.output
+    assert json.loads((tmp_path / "o" / "truth" / "truth.json").read_text())["preset"] == "bend"

@@ -11,7 +11,8 @@ import typer
 from roadmetry.cli.options import Overwrite, reported_errors
 
 
-def simulate(preset: Annotated[str, typer.Argument(help="preset name (demo)")],
+def simulate(preset: Annotated[str, typer.Argument(help="preset name (demo) or a scenario "
+                                                   ".yaml")],
              output: Annotated[Path, typer.Option("--output", "-o", help="output folder")],
              seed: Annotated[int, typer.Option("--seed", help="random seed")] = 0,
              sensor: Annotated[str, typer.Option("--sensor", help="mms (mobile mapping) or "
