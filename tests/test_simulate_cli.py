@@ -130,3 +130,4 @@ survey: {spacing_m: 0.1, noise_mm: 2}
     ok = runner.invoke(app, ["simulate", str(f), "-o", str(tmp_path / "o"), "--seed", "2"])
     assert ok.exit_code == 0, ok.output
     assert json.loads((tmp_path / "o" / "truth" / "truth.json").read_text())["preset"] == "bend"
+    assert (tmp_path / "o" / "scenario.yaml").read_text() == f.read_text()

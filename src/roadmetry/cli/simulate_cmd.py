@@ -37,6 +37,10 @@ def simulate(preset: Annotated[str, typer.Argument(help="preset name (demo) or a
         check_output(output, overwrite=overwrite)
         with atomic_dir(output, overwrite=overwrite) as tmp:
             summary = write_survey(scenario, tmp, seed=seed, sensor=sensor, raw_scans=raw_scans)
+            if preset.lower().endswith((".yaml", ".yml")):  # the scenario beside its survey
+                import shutil
+
+                shutil.copyfile(preset, tmp / "scenario.yaml")
     typer.echo(f"{summary['points']:,} points over {summary['length_m']:g} m -> {output}")
 
 
