@@ -95,3 +95,22 @@ def test_raw_scans_in_the_sensor_frame(tmp_path):
     np.testing.assert_allclose(scan[:, 2], -1.9, atol=1e-5)
     radius = np.hypot(scan[:, 0], scan[:, 1])
     assert radius.min() == pytest.approx(1.9 / np.tan(np.deg2rad(15)), abs=1e-4)
+
+
+def test_points_lie_on_a_graded_crowned_rutted_road():
+    from roadmetry.frame import RoadFrame
+    from roadmetry.simulate.surface import Rut, VerticalCurve
+
+    road = Alignment([straight(200.0)])
+    surface = RoadSurface(vertical=(VerticalCurve(0.0, 10.0), VerticalCurve(100.0, 15.0, 60.0),
+                                    VerticalCurve(200.0, 12.0)), cross_slope_pct=2.5,
+                          ruts=(Rut(-2.625, (0, 200), (15, 15)),), length_m=200.0)
+    model = LidarModel(noise_m=0.0, elevation_error_deg=0.0, range_error_m=0.0)
+    pts = drive(surface, road, model, start_m=60.0, end_m=90.0, seed=1).points
+    frame = RoadFrame.from_path(np.array([[0.0, 0.0], [200.0, 0.0]]), half_width_m=100.0,
+                                interpolation="linear")
+    s, t, ok = frame.to_road(pts.x, pts.y)
+    near = ok & (np.abs(t) < 20)
+    gap = pts.z[near] - surface.height(s[near], t[near])
+    assert np.percentile(np.abs(gap), 99) < 1e-3  # on the surface, grade and crest included
+    assert near.sum() > 100_000

@@ -4,8 +4,9 @@
 Geometry: ``lasers`` elevation angles (VLP-16: -15 to +15 deg in 2 deg steps), a full
 turn every 1 / ``rate_hz`` s in ``azimuth_step_deg`` steps, every point with its own
 firing time (so the car moves within a revolution), mounted ``height_m`` above the road
-on a car driving at ``speed_kmh`` along a lane with a slow sideways wander. The car's
-pitch and roll follow the road's grade and cross slope.
+on a car driving at ``speed_kmh`` along a lane with a slow sideways wander. The sensor
+is held level (its pitch and roll do not yet follow the road's grade and cross slope:
+the rings fall as a level sensor's would).
 
 Each beam is cast against the road surface: the horizontal distance where the beam
 meets the surface is bracketed around the flat-road estimate and found by bisection.
