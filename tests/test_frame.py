@@ -143,3 +143,19 @@ def test_round_trip_property(radius, sign, frac, offset):
     s2, t2, ok = frame.to_road(x, y)
     assert ok[0]
     assert abs(s2[0] - s[0]) < 1e-6 and abs(t2[0] - t[0]) < 1e-6
+
+
+def test_points_in_random_order_map_the_same():
+    # Over 50,000 points in no order along the road are mapped cell by cell and put back.
+    poses = arc_path(300.0, 1.0, 1.5)
+    frame = RoadFrame.from_path(poses)
+    n = 120_000
+    angle = RNG.uniform(0.01, 0.99, n)
+    r = 300.0 - RNG.uniform(-9.9, 9.9, n)
+    x, y = r * np.cos(angle), r * np.sin(angle)
+    s, t, ok = frame.to_road(x, y)
+    # small batches are mapped as they come
+    parts = [frame.to_road(x[i:i + 10_000], y[i:i + 10_000]) for i in range(0, n, 10_000)]
+    np.testing.assert_array_equal(s, np.concatenate([p[0] for p in parts]))
+    np.testing.assert_array_equal(t, np.concatenate([p[1] for p in parts]))
+    assert ok.all()

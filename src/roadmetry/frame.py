@@ -95,14 +95,34 @@ class RoadFrame:
         return float(self.station_m[-1])
 
     def to_road(self, x, y):
-        """World (x, y) in metres -> (s, t, inside). Outside points get NaN."""
+        """World (x, y) in metres -> (s, t, inside). Outside points get NaN.
+
+        Points in no order along the road (neighbours in the array metres of station
+        apart) are mapped in the order of coarse map cells and put back: the search then
+        starts from the previous point's quad and stays in cache. The result is the same
+        either way.
+        """
         x = np.ascontiguousarray(x, dtype=np.float64)
         y = np.ascontiguousarray(y, dtype=np.float64)
+        order = None
+        if len(x) >= _SORT_MIN_POINTS:
+            probe, _ = self._map(x[:_PROBE_POINTS], y[:_PROBE_POINTS])
+            if np.nanmean(np.abs(np.diff(probe))) > _UNORDERED_STEP_M:
+                origin, cell, shape, _, _ = self.lookup
+                order = _cell_order(x, y, origin, shape, cell)
+                x, y = x[order], y[order]
+        s, t = self._map(x, y)
+        if order is not None:
+            s_out, t_out = np.empty_like(s), np.empty_like(t)
+            s_out[order], t_out[order] = s, t
+            s, t = s_out, t_out
+        return s, t, np.isfinite(s)
+
+    def _map(self, x, y):
         origin, cell, shape, table, items = self.lookup
-        s, t = _forward(x, y, origin[0], origin[1], cell, shape[0], shape[1], table, items,
+        return _forward(x, y, origin[0], origin[1], cell, shape[0], shape[1], table, items,
                         self.tri, self.half_width_m + _KEEP_TOL_M,
                         max(1, min(len(x) // 4096, 64 * numba.get_num_threads())))
-        return s, t, np.isfinite(s)
 
     def to_world(self, s, t):
         """Road (s, t) in metres -> world (x, y); NaN outside [0, length] x [-W, W]."""
@@ -127,6 +147,48 @@ class RoadFrame:
             | ~np.isfinite(s + t)
         out[bad] = np.nan
         return out[:, 0], out[:, 1]
+
+
+#: Below this many points the order of the points is taken as it comes.
+_SORT_MIN_POINTS = 50_000
+#: Points probed for their order along the road.
+_PROBE_POINTS = 5_000
+#: Consecutive points further apart than this in station on average (m) count as unordered.
+_UNORDERED_STEP_M = 2.0
+#: Map cell of the reordering, m.
+_ORDER_CELL_M = 8.0
+
+
+def _cell_order(x, y, origin, shape, cell):
+    """An order of the points cell by cell on the map (a counting sort; points off the
+    lookup grid go last)."""
+    factor = max(1, int(round(_ORDER_CELL_M / cell)))
+    nx = shape[0] // factor + 1
+    ny = shape[1] // factor + 1
+    return _counting_cells(x, y, origin[0], origin[1], cell * factor, nx, ny)
+
+
+@numba.njit(cache=True)
+def _counting_cells(x, y, ox, oy, size, nx, ny):
+    n = x.shape[0]
+    buckets = nx * ny + 1
+    key = np.empty(n, dtype=np.int64)
+    count = np.zeros(buckets + 1, dtype=np.int64)
+    for p in range(n):
+        ix = np.floor((x[p] - ox) / size)
+        iy = np.floor((y[p] - oy) / size)
+        k = buckets - 1  # off the grid, or NaN
+        if ix >= 0 and iy >= 0 and ix < nx and iy < ny:
+            k = int(ix) * ny + int(iy)
+        key[p] = k
+        count[k + 1] += 1
+    for b in range(buckets):
+        count[b + 1] += count[b]
+    order = np.empty(n, dtype=np.int64)
+    for p in range(n):
+        order[count[key[p]]] = p
+        count[key[p]] += 1
+    return order
 
 
 # --------------------------------------------------------------------------- nodes
