@@ -133,24 +133,23 @@ def drive(surface, alignment, model: LidarModel, *, start_m: float, end_m: float
     rows = []
     for k in np.flatnonzero(down):
         elev_true = lasers[k] + d_elev[k]
-        rho = _cast(surface, frame, xs, ys, zs, heading + azimuth, elev_true, model)
+        rho, s_at, t_at = _cast(surface, frame, xs, ys, zs, heading + azimuth, elev_true, model)
         hit = np.isfinite(rho)
         r_true = rho[hit] / np.cos(elev_true)
         r_meas = r_true + d_range[k] + rng.normal(0, model.noise_m, hit.sum())
         keep = (r_meas >= model.min_range_m) & (r_meas <= model.max_range_m)
         idx = np.flatnonzero(hit)[keep]
-        rows.append((k, idx, r_meas[keep]))
+        rows.append((k, idx, r_meas[keep], s_at[idx], t_at[idx]))
     # georeference with the estimated pose and the nominal beam
     travelled = v * tau
     err = pose_error
     ex = np.asarray(err.offset_m)[:, None] + np.asarray(err.drift_m_per_100m)[:, None] \
         * travelled[None, :] / 100.0
-    out_x, out_y, out_z, out_t, out_ring, out_hs, out_ht = [], [], [], [], [], [], []
+    out_x, out_y, out_z, out_t, out_ring, out_s, out_t_hit = [], [], [], [], [], [], []
     out_sensor, out_rev = [], []
     roll, pitch = np.deg2rad(err.roll_deg), np.deg2rad(err.pitch_deg)
-    for k, idx, r in rows:
+    for k, idx, r, s_at, t_at in rows:
         el = lasers[k]
-        h = heading[idx] + azimuth[idx]
         # the sensor's frame tilted by the pose's roll/pitch error: a small rotation
         fwd = r * np.cos(el) * np.cos(azimuth[idx])
         left = r * np.cos(el) * np.sin(azimuth[idx])
@@ -163,14 +162,12 @@ def drive(surface, alignment, model: LidarModel, *, start_m: float, end_m: float
         out_z.append(zs[idx] + ex[2, idx] + up)
         out_t.append(tau[idx] + time_offset_s)
         out_ring.append(np.full(len(idx), k, dtype=np.uint16))
-        # where the beam really landed, for the intensity by material
-        rho_true = (r - d_range[k]) * np.cos(el + d_elev[k])
-        out_hs.append(xs[idx] + rho_true * np.cos(h))
-        out_ht.append(ys[idx] + rho_true * np.sin(h))
+        out_s.append(s_at)  # where the beam really landed, for the intensity by material
+        out_t_hit.append(t_at)
     x, y, z = (np.concatenate(a) for a in (out_x, out_y, out_z))
     time_s = np.concatenate(out_t)
     order = np.argsort(time_s, kind="stable")
-    s_hit, t_hit, _ = frame.to_road(np.concatenate(out_hs), np.concatenate(out_ht))
+    s_hit, t_hit = np.concatenate(out_s), np.concatenate(out_t_hit)
     from roadmetry.simulate.sensors import marking_mask
 
     painted = marking_mask(s_hit, t_hit, surface.lane_edges_m)
@@ -203,7 +200,8 @@ def _pose(alignment, s, t, reverse):
 
 
 def _cast(surface, frame, xs, ys, zs, direction, elevation, model, iterations: int = 27):
-    """Horizontal distance to where each beam meets the surface (NaN: no hit in range).
+    """Horizontal distance to where each beam meets the surface, and the road-frame
+    (s, t) of that spot (NaN: no hit in range).
 
     The beam starts above the road and, within range, ends below it (else no hit);
     bisection between the two finds the crossing (27 halvings of 100 m: under 1 um).
@@ -227,7 +225,9 @@ def _cast(surface, frame, xs, ys, zs, direction, elevation, model, iterations: i
         above = gap(mid) > 0  # NaN (off the road) counts as below: the beam left the scene
         lo = np.where(above, mid, lo)
         hi = np.where(above, hi, mid)
-    return np.where(valid, 0.5 * (lo + hi), np.nan)
+    rho = np.where(valid, 0.5 * (lo + hi), np.nan)
+    s_at, t_at, _ = frame.to_road(xs + np.nan_to_num(rho) * c, ys + np.nan_to_num(rho) * s_)
+    return rho, s_at, t_at
 
 
 def _tum(x, y, z, heading):

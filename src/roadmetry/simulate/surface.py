@@ -15,6 +15,7 @@ Every random part is drawn from ``numpy.random.default_rng(seed)``.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -58,11 +59,15 @@ class Depression:
     irregularity: float = 0.25  # relative amplitude of the outline's wobble
     seed: int = 0
 
+    @functools.cached_property
+    def _wobble(self):
+        # drawn once: the outline is evaluated for every height the sensors ask for
+        rng = np.random.default_rng(self.seed)
+        return rng.uniform(-1, 1, 4) * self.irregularity / 2, rng.uniform(0, 2 * np.pi, 4)
+
     def outline(self, angle):
         """Radius of the outline (m) at polar angle ``angle``."""
-        rng = np.random.default_rng(self.seed)
-        a = rng.uniform(-1, 1, 4) * self.irregularity / 2
-        p = rng.uniform(0, 2 * np.pi, 4)
+        a, p = self._wobble
         k = np.arange(2, 6)
         wobble = (a[None, :] * np.cos(k[None, :] * np.asarray(angle)[..., None] + p)).sum(-1)
         return self.radius_m * (1.0 + wobble)
