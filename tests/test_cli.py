@@ -377,4 +377,12 @@ def test_rut_command_on_profiles_by_station(tmp_path):
     assert se.exit_code == 0 and "20.0" in se.stdout
     assert_one_line_error(cli("rut", f, "--lane", "0-3.5"), "--lane", "T0:T1")
     assert_one_line_error(cli("rut", f, "--lane", "0:3.5", "--method", "laser"),
-                          "use wire or straightedge")
+                          "use wire, straightedge, r48, 3point or mlit")
+    # the rut at 0.9 m lies under the 5-point bar's sensor at 0.875 m (10 mm x (1 - 0.0039))
+    for method in ("r48", "mlit"):
+        out_m = tmp_path / f"rut_{method}.csv"
+        assert cli("rut", f, "--lane", "0:3.5", "--method", method, "-o", out_m).exit_code == 0
+        got = np.loadtxt(out_m, delimiter=",", skiprows=1)[:, 5]
+        expected = [10.0, 20.0] if method == "mlit" else \
+            [d * (1 - (0.025 / 0.4) ** 2) for d in (10.0, 20.0)]
+        np.testing.assert_allclose(got, expected, atol=0.1)

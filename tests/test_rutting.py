@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from roadmetry.errors import InputError
-from roadmetry.rutting import (cancel_cross_slope, cross_slope_pct, straightedge_rut,
-                               upper_envelope, wire_rut)
+from roadmetry.rutting import (cancel_cross_slope, cross_slope_pct, five_point_rut,
+                               mlit_rut, straightedge_rut, three_point_rut, upper_envelope,
+                               wire_rut)
 
 LANE = (0.0, 3.5)
 T = np.round(np.arange(0.0, 3.5 + 1e-9, 0.01), 6)  # 1 cm across a 3.5 m lane
@@ -136,3 +137,59 @@ def test_upper_envelope_of_a_known_polyline():
 def test_too_few_heights_in_the_lane():
     with pytest.raises(InputError, match="holds 1 valid heights"):
         wire_rut(np.array([0.0, 1.0, 5.0]), np.array([0.0, np.nan, 0.0]), (0.0, 3.5))
+
+
+# --- sensor bars (5-point, 3-point) and the Japanese rut depth -------------------------
+
+Q = (0.0, 0.875, 1.75, 2.625, 3.5)  # the default 5-point sensors on the 3.5 m lane
+
+
+@pytest.mark.parametrize("slope", [0.0, 0.02, -0.035])
+def test_five_point_reads_ruts_centred_under_its_sensors(slope):
+    z = slope * T + parabolic(T, Q[1], 0.4, 0.011) + parabolic(T, Q[3], 0.45, 0.017)
+    r = five_point_rut(T, z, LANE)
+    assert r.low.depth_mm == pytest.approx(11.0, abs=0.1)
+    assert r.high.depth_mm == pytest.approx(17.0, abs=0.1)
+    assert (r.low.at_m, r.high.at_m) == (Q[1], Q[3])
+    assert r.depth_mm == pytest.approx(17.0, abs=0.1)
+
+
+def test_five_point_misses_a_rut_between_its_sensors_and_the_wire_does_not():
+    z = parabolic(T, 0.5, 0.3, 0.012)  # a rut from 0.2 to 0.8 m: between sensors A and B
+    assert five_point_rut(T, z, LANE).low.depth_mm == pytest.approx(0.0, abs=1e-9)
+    assert wire_rut(T, z, LANE).low.depth_mm == pytest.approx(12.0, abs=0.1)
+
+
+def test_five_point_on_a_crowned_lane_measures_from_the_crown():
+    # lane from the crown (t=0) down at 2.5 %: the crown sensor is the lane's edge A,
+    # a 9 mm rut under B; a linear cross slope is no rut
+    z = -0.025 * T + parabolic(T, Q[1], 0.5, 0.009)
+    assert five_point_rut(T, z, LANE).low.depth_mm == pytest.approx(9.0, abs=0.1)
+    assert five_point_rut(T, -0.025 * T, LANE).depth_mm == pytest.approx(0.0, abs=1e-9)
+
+
+def test_five_point_with_the_bars_own_offsets_and_sensor_gaps():
+    z = parabolic(T, 1.0, 0.4, 0.010)
+    r = five_point_rut(T, z, LANE, offsets_m=(0.2, 1.0, 1.8, 2.6, 3.4))
+    assert r.low.depth_mm == pytest.approx(10.0, abs=0.1)
+    holes = z.copy()
+    holes[np.abs(T - 1.0) <= 0.06] = np.nan
+    with pytest.raises(InputError, match="within 5 cm of the sensor at 1 m"):
+        five_point_rut(T, holes, LANE, offsets_m=(0.2, 1.0, 1.8, 2.6, 3.4))
+    with pytest.raises(InputError, match="5 increasing"):
+        five_point_rut(T, z, LANE, offsets_m=(0.2, 1.0, 1.8))
+
+
+def test_three_point_per_half_lane():
+    z = 0.02 * T + parabolic(T, 0.875, 0.5, 0.008) + parabolic(T, 2.625, 0.5, 0.013)
+    r = three_point_rut(T, z, LANE)
+    assert r.low.depth_mm == pytest.approx(8.0, abs=0.1)
+    assert r.high.depth_mm == pytest.approx(13.0, abs=0.1)
+
+
+def test_mlit_rut_is_the_deeper_wheel_path_below_the_crests():
+    z = gaussian(T, 0.85, 0.15, 0.012) + gaussian(T, 2.65, 0.12, 0.020) + 0.02 * T
+    assert mlit_rut(T, z, LANE) == pytest.approx(20.0, abs=0.1)
+    t = np.round(np.arange(-0.5, 3.5 + 1e-9, 0.01), 6)
+    curb = np.where(t < 0.0, 0.15, parabolic(t, 0.9, 0.4, 0.015))
+    assert mlit_rut(t, curb, LANE) == pytest.approx(15.0, abs=0.1)

@@ -132,3 +132,30 @@ def rolling_straightedge(h, dx_m: float, *, length_m: float = 3.0):
     mid = h[half:len(h) - half]
     out[half:len(h) - half] = mid - 0.5 * (h[:len(h) - 2 * half] + h[2 * half:])
     return out
+
+
+def flatness_sigma_mm(h, dx_m: float, *, length_m: float = 3.0, step_m: float = 1.5) -> float:
+    """Flatness sigma (mm): the standard deviation of a 3 m profilometer's readings.
+
+    The Japanese flatness measure used by the MCI (Japan Road Association test
+    handbook, S028): a 3 m profilometer reads the height of the profile at its middle
+    against its two ends, every 1.5 m along the wheel path; sigma is the standard
+    deviation of those readings (n - 1 in the denominator). Here the readings come from
+    :func:`rolling_straightedge` at ``length_m``, taken every ``step_m``; readings
+    across a gap are left out.
+
+    >>> x = np.arange(0, 3000, 0.05)
+    >>> # 6 m waves of 1 mm: the ends sit a quarter wave either side and cancel, the
+    >>> # readings are the wave itself, sigma its RMS 1/sqrt(2) mm
+    >>> round(flatness_sigma_mm(0.001 * np.sin(2 * np.pi * x / 6.0), 0.05), 3)
+    0.707
+    """
+    d = rolling_straightedge(h, dx_m, length_m=length_m)
+    every = max(1, int(round(step_m / dx_m)))
+    start = int(round(0.5 * length_m / dx_m))
+    r = d[start::every]
+    r = r[np.isfinite(r)]
+    if len(r) < 2:
+        raise ConfigError("fewer than 2 profilometer readings; the profile is too short or "
+                          "too gappy for a flatness sigma")
+    return float(1000.0 * np.std(r, ddof=1))

@@ -22,6 +22,20 @@ Methods:
   the profile (on the two points of the profile's upper envelope under it that
   straddle its middle); the rut depth of a wheel path is the largest gap found
   with its deepest point in that wheel path.
+* **Sensor-bar rut depths** (5-point, as in AASHTO R 48, and 3-point), to compare
+  with legacy rut-bar data: only the heights at the bar's sensor offsets are used
+  (interpolated at each sensor; a sensor with no valid sample within 5 cm is an
+  error). 5-point, sensors A..E: the rut of
+  the low wheel path is the depth of B below the line A-C, of the high wheel path
+  the depth of D below C-E. 3-point, sensors A, B, C: the depth of the middle sensor
+  below the line through the outer two, per bar. Default offsets: the lane's limits,
+  its quarter points (the wheel paths) and its middle; give the offsets of your bar.
+* **Japanese survey-vehicle rut depth** (the rut depth D of the MCI): per the
+  Japan Road Association's test handbook (Hosou Chousa Shiken-hou Binran, S030), the
+  depth of each wheel path is measured below the line joining the profile's crests
+  on either side of it within the lane, and the lane's rut depth is the larger of
+  the two. Between the lane's limits this is the taut wire above, reported as the
+  maximum of both wheel paths (``mlit_rut``).
 * **Cross slope**: least squares over the lane, and lane edge to lane edge (the
   mean heights within 10 cm of each limit), in % (dz/dt x 100, rising to the left
   positive).
@@ -252,3 +266,93 @@ def cancel_cross_slope(t, z, markings, *, half_width_m: float = 0.075):
         points.append((t[near].mean(), z[near].mean()))  # the marking's centroid
     (m0, h0), (m1, h1) = points
     return z - (h0 + (h1 - h0) * (t - m0) / (m1 - m0))
+
+
+#: Sensor positions of a 5-point bar as fractions of the lane width (edges, wheel
+#: paths at the quarter points, middle).
+FIVE_POINT = (0.0, 0.25, 0.5, 0.75, 1.0)
+#: A sensor reads the nearest valid sample within this distance, m.
+SENSOR_REACH_M = 0.05
+
+
+def _sensor_readings(tt, zz, offsets):
+    """(offset, height) each sensor reads: the profile interpolated at the sensor where
+    valid samples lie within the reach on both sides, else the nearest sample's."""
+    at = np.empty(len(offsets))
+    h = np.empty(len(offsets))
+    for i, o in enumerate(offsets):
+        k = int(np.argmin(np.abs(tt - o)))
+        if abs(tt[k] - o) > SENSOR_REACH_M + 1e-9:
+            raise InputError(f"no valid height within {SENSOR_REACH_M * 100:g} cm of the "
+                             f"sensor at {o:g} m; give offsets where the profile has data")
+        j = int(np.searchsorted(tt, o))
+        if 0 < j < len(tt) and tt[j] - tt[j - 1] <= 2 * SENSOR_REACH_M + 1e-9:
+            at[i], h[i] = o, np.interp(o, tt[j - 1:j + 1], zz[j - 1:j + 1])
+        else:
+            at[i], h[i] = tt[k], zz[k]
+    return at, h
+
+
+def _sag_mm(ta, za, tb, zb, tc, zc):
+    """Depth (mm) of the middle sensor b below the line from a to c (negative: above)."""
+    return float(1000.0 * (za + (zc - za) * (tb - ta) / (tc - ta) - zb))
+
+
+def five_point_rut(t, z, lane, *, offsets_m=None) -> LaneRut:
+    """5-point (rut bar, AASHTO R 48 style) rut depth of both wheel paths.
+
+    ``offsets_m``: the five sensor offsets in m (default: lane edges, quarter points
+    and middle). Width and area are not defined for a 5-point bar (NaN); a negative
+    depth means the wheel path stands above its reference line.
+
+    >>> t = np.linspace(0.0, 3.6, 73)
+    >>> z = -0.01 * np.clip(1 - ((t - 0.9) / 0.5) ** 2, 0, None)   # 10 mm rut at 0.9 m
+    >>> r = five_point_rut(t, z, (0.0, 3.6))
+    >>> round(r.low.depth_mm, 3), round(r.high.depth_mm, 3)
+    (10.0, 0.0)
+    """
+    tt, zz, t0, t1 = lane_points(t, z, lane)
+    offsets = (np.asarray(offsets_m, dtype=np.float64) if offsets_m is not None
+               else t0 + (t1 - t0) * np.asarray(FIVE_POINT))
+    if offsets.shape != (5,) or np.any(np.diff(offsets) <= 0):
+        raise InputError("a 5-point bar needs 5 increasing sensor offsets")
+    o, h = _sensor_readings(tt, zz, offsets)
+    low = _sag_mm(o[0], h[0], o[1], h[1], o[2], h[2])
+    high = _sag_mm(o[2], h[2], o[3], h[3], o[4], h[4])
+    return LaneRut(WheelPathRut(low, float(o[1]), np.nan, np.nan, np.nan),
+                   WheelPathRut(high, float(o[3]), np.nan, np.nan, np.nan))
+
+
+def three_point_rut(t, z, lane, *, offsets_m=None) -> LaneRut:
+    """3-point rut depth per wheel path: each half lane read by a 3-sensor bar.
+
+    ``offsets_m``: six offsets, three per half lane (default: each half lane's
+    limits and middle). As FHWA-RD-01-024 found, a 3-point value can miss a rut
+    that lies between sensors; it is here to compare with legacy data.
+
+    >>> t = np.linspace(0.0, 3.6, 73)
+    >>> z = -0.01 * np.clip(1 - ((t - 2.7) / 0.5) ** 2, 0, None)   # 10 mm rut at 2.7 m
+    >>> r = three_point_rut(t, z, (0.0, 3.6))
+    >>> round(r.low.depth_mm, 3), round(r.high.depth_mm, 3)
+    (0.0, 10.0)
+    """
+    tt, zz, t0, t1 = lane_points(t, z, lane)
+    mid = 0.5 * (t0 + t1)
+    offsets = (np.asarray(offsets_m, dtype=np.float64) if offsets_m is not None
+               else np.array([t0, 0.5 * (t0 + mid), mid, mid, 0.5 * (mid + t1), t1]))
+    if offsets.shape != (6,) or np.any(np.diff(offsets[:3]) <= 0) \
+            or np.any(np.diff(offsets[3:]) <= 0):
+        raise InputError("a 3-point reading needs 3 increasing offsets per wheel path (6)")
+    o, h = _sensor_readings(tt, zz, offsets)
+    paths = [WheelPathRut(_sag_mm(o[i], h[i], o[i + 1], h[i + 1], o[i + 2], h[i + 2]),
+                          float(o[i + 1]), np.nan, np.nan, np.nan) for i in (0, 3)]
+    return LaneRut(paths[0], paths[1])
+
+
+def mlit_rut(t, z, lane) -> float:
+    """Japanese survey-vehicle rut depth D of a lane, mm (the rut depth of the MCI).
+
+    The larger of the two wheel paths' depths below the lines joining the crests
+    either side of them, between the lane's limits (see the module docstring).
+    """
+    return wire_rut(t, z, lane).depth_mm

@@ -20,7 +20,8 @@ def rut(profile: Annotated[Path, typer.Argument(help="CSV of transverse profiles
                                                 "(e.g. a run's grid.csv)", show_default=False)],
         lane: Annotated[list[str], typer.Option("--lane", help="lane limits T0:T1 in m "
                                                 "(repeatable)")],
-        method: Annotated[str, typer.Option("--method", help="wire or straightedge")] = "wire",
+        method: Annotated[str, typer.Option("--method", help="wire, straightedge, r48 "
+                                            "(5-point), 3point or mlit")] = "wire",
         straightedge: Annotated[float, typer.Option("--straightedge",
                                                     help="straightedge length, m")] = 1.8,
         height_units: Annotated[str, typer.Option("--height-units",
@@ -28,7 +29,12 @@ def rut(profile: Annotated[Path, typer.Argument(help="CSV of transverse profiles
         output: Annotated[Optional[Path], typer.Option("--output", "-o",
                                                        help="CSV to write")] = None,
         overwrite: Overwrite = False):
-    """Rut depth per lane and wheel path (taut wire or straightedge) and cross slope.
+    """Rut depth per lane and wheel path, and cross slope.
+
+    Methods: wire (taut wire, AASHTO R 87), straightedge (--straightedge long),
+    r48 (5-point bar: lane edges, quarter points, middle), 3point (3 sensors per half
+    lane) and mlit (the Japanese survey-vehicle rut depth of the MCI: the deeper
+    wheel path below the crests). Width, area and heave come with wire only.
 
     Columns are found by name: offset (t_m, t, offset), height (z_m, z, z_mean_m, height)
     and, for several profiles, station (s_m, s, station).
@@ -42,11 +48,18 @@ def rut(profile: Annotated[Path, typer.Argument(help="CSV of transverse profiles
     from roadmetry.errors import ConfigError, InputError
     from roadmetry.export import atomic_file, check_output
     from roadmetry.io.crs import unit_factor
-    from roadmetry.rutting import cross_slope_pct, straightedge_rut, wire_rut
+    from roadmetry.rutting import (cross_slope_pct, five_point_rut, straightedge_rut,
+                                   three_point_rut, wire_rut)
+
+    methods = {"wire": wire_rut, "mlit": wire_rut, "r48": five_point_rut,
+               "3point": three_point_rut,
+               "straightedge": lambda t, z, lane: straightedge_rut(t, z, lane,
+                                                                   length_m=straightedge)}
 
     with reported_errors():
-        if method not in ("wire", "straightedge"):
-            raise ConfigError(f"--method {method!r}: use wire or straightedge")
+        if method not in methods:
+            raise ConfigError(f"--method {method!r}: use wire, straightedge, r48, 3point or "
+                              "mlit")
         lanes = []
         for item in lane:
             a, sep, b = item.partition(":")
@@ -79,9 +92,7 @@ def rut(profile: Annotated[Path, typer.Argument(help="CSV of transverse profiles
             sel = stations == s
             for t0, t1 in lanes:
                 try:
-                    r = wire_rut(table[sel, ti], z_all[sel], (t0, t1)) if method == "wire" \
-                        else straightedge_rut(table[sel, ti], z_all[sel], (t0, t1),
-                                              length_m=straightedge)
+                    r = methods[method](table[sel, ti], z_all[sel], (t0, t1))
                     slope = cross_slope_pct(table[sel, ti], z_all[sel], (t0, t1))
                 except InputError:
                     continue  # too few heights in this lane at this station

@@ -1,8 +1,23 @@
 # SPDX-License-Identifier: BSD-3-Clause
-"""Longitudinal profile files: text columns of distance and one or two elevation tracks.
+"""Longitudinal profile files: plain text columns and ERD.
 
-Blank- or comma-separated, with or without a header line; ``#`` starts a comment.
-Columns: distance, then the left (or only) track, then optionally the right track.
+* **Plain text / CSV**: blank- or comma-separated, with or without a header line;
+  ``#`` starts a comment. Columns: distance, then the left (or only) track, then
+  optionally the right track. :func:`write_profile_csv` writes ``distance_m,
+  left_m, right_m``.
+* **ERD** (the text form of the UMTRI Engineering Research Division file, which
+  ProVAL, RoadRuf and the LTPP profile data use): a first line ``ERDFILEV2.00``; a
+  second line of comma-separated numbers of which the 1st is the number of
+  channels, the 2nd the number of samples and the 6th the sample interval; keyword
+  lines (8-character keyword, then one 8-character field per channel for
+  ``SHORTNAM``, ``LONGNAME`` and ``UNITSNAM``; ``XUNITS`` the distance unit); ``END``;
+  then one row per sample, the channels separated by blanks. The distance column is
+  implicit: sample i lies at start + i x interval. Binary ERD (data in a ``.bin``
+  file) is not read. :func:`write_erd` writes the layout of the LTPP ERD files
+  (elevations in mm, distance in m, the other numbers of line 2 as LTPP writes
+  them); the first sample's distance, which the format has no place for, goes in
+  an ``XSTART`` keyword line that other readers skip. Missing samples are written
+  as ``NaN``.
 """
 
 from __future__ import annotations
@@ -35,10 +50,17 @@ class Profile:
 
 
 def read_profile(path, *, distance_units="m", height_units="m") -> Profile:
-    """Read a profile file (see the module docstring); units convert to metres."""
+    """Read a profile file (see the module docstring); units convert to metres.
+
+    ERD files (first line ``ERDFILEV``) carry their own units; the unit arguments
+    apply to plain text only.
+    """
     path = Path(path)
     if not path.exists():
         raise InputError(f"{path}: no such profile file; check the path")
+    with open(path, "rb") as fh:
+        if fh.read(8).upper() == b"ERDFILEV":
+            return read_erd(path)
     with open(path, encoding="utf-8", errors="replace") as fh:
         lines = [ln for ln in fh if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
@@ -67,3 +89,96 @@ def read_profile(path, *, distance_units="m", height_units="m") -> Profile:
     names = tuple(header[1:]) if header else (("left", "right") if len(tracks) == 2
                                                  else ("profile",))
     return Profile(d, tracks, names)
+
+
+_ERD_UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "in": 0.0254, "inch": 0.0254,
+              "inches": 0.0254, "ft": 0.3048, "feet": 0.3048, "mils": 2.54e-5}
+
+
+def _erd_fields(text: str, n: int) -> list[str]:
+    fields = [text[8 * i:8 * (i + 1)].strip() for i in range(n)]
+    if not any(fields):
+        return []
+    return fields
+
+
+def read_erd(path) -> Profile:
+    """Read a text ERD profile file (see the module docstring)."""
+    path = Path(path)
+    lines = path.read_text(encoding="latin-1").splitlines()
+    if len(lines) < 3 or not lines[0].upper().startswith("ERDFILEV"):
+        raise InputError(f"{path}: not an ERD file (first line ERDFILEV2.00 expected)")
+    numbers = [v.strip() for v in lines[1].split(",") if v.strip()]
+    try:
+        nchan, npts, dx = int(numbers[0]), int(numbers[1]), float(numbers[5])
+    except (IndexError, ValueError):
+        raise InputError(f"{path}: ERD line 2 {lines[1].strip()!r} lacks the channel count, "
+                         "sample count and interval (fields 1, 2 and 6)") from None
+    if nchan < 1 or npts < 2 or not dx > 0:
+        raise InputError(f"{path}: ERD line 2 gives {nchan} channels, {npts} samples, "
+                         f"interval {dx}; a profile needs >= 1, >= 2 and > 0")
+    ends = [i for i, line in enumerate(lines) if i >= 2 and line[:8].strip().upper() == "END"]
+    if not ends:
+        raise InputError(f"{path}: the ERD header has no END line")
+    end = ends[0]
+    keys: dict[str, str] = {}
+    for line in lines[2:end]:
+        keys.setdefault(line[:8].strip().upper(), line[8:])
+    body = [ln for ln in lines[end + 1:] if ln.strip()]
+    if not body:
+        raise InputError(f"{path}: no data after END; binary ERD files (.bin) are not read, "
+                         "export the profile as text ERD")
+    try:
+        table = np.loadtxt(body, ndmin=2)
+    except ValueError as exc:
+        raise InputError(f"{path}: unreadable ERD data row ({exc})") from None
+    if table.size != nchan * npts:
+        raise InputError(f"{path}: {table.size} values after END; the header promises "
+                         f"{nchan} channels x {npts} samples")
+    table = table.reshape(npts, nchan)
+    xunit = keys.get("XUNITS", "m").strip().lower() or "m"
+    units = _erd_fields(keys.get("UNITSNAM", ""), nchan) or ["m"] * nchan
+    names = _erd_fields(keys.get("SHORTNAM", ""), nchan) or \
+        (["left", "right"] if nchan == 2 else [f"channel {i + 1}" for i in range(nchan)])
+    for u in [xunit, *units]:
+        if u.lower() not in _ERD_UNITS:
+            raise InputError(f"{path}: unknown ERD unit {u!r}; use one of "
+                             f"{', '.join(sorted(_ERD_UNITS))}")
+    fx = _ERD_UNITS[xunit]
+    start = float(keys.get("XSTART", "0").split()[0] or 0.0)
+    d = (start + dx * np.arange(npts)) * fx
+    tracks = tuple(table[:, c] * _ERD_UNITS[units[c].lower()] for c in range(nchan))
+    return Profile(d, tracks, tuple(names))
+
+
+def write_erd(path, profile: Profile, *, title: str = "roadmetry longitudinal profile"):
+    """Write a regularly spaced profile as text ERD (elevations in mm, distance in m).
+
+    The caller takes care of temporary names and overwriting (see
+    :func:`roadmetry.export.atomic_file`).
+    """
+    if not profile.regular:
+        raise InputError("ERD holds regularly spaced profiles only; resample the profile "
+                         "first (roadmetry.iri.resample_profile)")
+    n = len(profile.distance_m)
+    nchan = len(profile.tracks)
+    lines = ["ERDFILEV2.00",
+             f"{nchan:7d},{n:8d},     -1,      1,      5, {profile.dx_m:12.6g},     -1,",
+             f"TITLE   {title}",
+             "SHORTNAM" + "".join(f"{name[:7]:<8s}" for name in profile.names),
+             "UNITSNAM" + "mm      " * nchan,
+             "XUNITS  m",
+             f"XSTART  {float(profile.distance_m[0]):.6f}",
+             "END"]
+    data = np.column_stack(profile.tracks) * 1000.0
+    with open(path, "w", encoding="ascii", newline="\n") as fh:
+        fh.write("\n".join(lines) + "\n")
+        np.savetxt(fh, data, fmt="%.4f")
+
+
+def write_profile_csv(path, profile: Profile):
+    """Write ``distance_m`` and one column per track (``<name>_m``), heights in m."""
+    names = ["distance_m"] + [f"{n.strip().replace(' ', '_').lower()}_m"
+                              for n in profile.names]
+    np.savetxt(path, np.column_stack([profile.distance_m, *profile.tracks]), delimiter=",",
+               header=",".join(names), comments="", fmt="%.6f")
