@@ -35,7 +35,7 @@ def test_write_survey_files_and_truth(tmp_path):
     line = read_path(folder / "centreline.csv")
     assert line.kind == "centreline" and line.length_m == pytest.approx(120.0, abs=0.01)
     rut = np.loadtxt(folder / "truth" / "rut.csv", delimiter=",", skiprows=1)
-    assert rut.shape == (240, 7)
+    assert rut.shape == (240, 9)
     right = rut[rut[:, 1] == 0]
     # the right wheel path's rut grows from 5 to 20 mm (plus 2 mm heave and roughness)
     assert right[-1, 2] - right[0, 2] == pytest.approx(15.0, abs=2.0)
@@ -131,3 +131,44 @@ survey: {spacing_m: 0.1, noise_mm: 2}
     assert ok.exit_code == 0, ok.output
     assert json.loads((tmp_path / "o" / "truth" / "truth.json").read_text())["preset"] == "bend"
     assert (tmp_path / "o" / "scenario.yaml").read_text() == f.read_text()
+
+
+def test_scenario_with_roadside_clutter_and_cracks_from_yaml(tmp_path):
+    f = tmp_path / "street.yaml"
+    f.write_text("""
+name: street
+length_m: 40
+alignment: [{straight: 40}]
+vertical: [[0, 2]]
+marking_mm: 2
+roadside: {shoulder_m: 0.3, curb_mm: 150, sidewalk_m: 2}
+patches: [{s0_m: 10, s1_m: 14, t0_m: -3, t1_m: -1, step_mm: 5}]
+cracks: {random: {longitudinal: 3, transverse: 2, alligator: 1}}
+clutter:
+  random: {parked_per_100m: 0, moving_per_pass: 1, debris: 1}
+  obstacles: [{kind: vehicle, s_m: 20, t_m: -6.5, length_m: 4.4, width_m: 1.8,
+               height_m: 1.5}]
+survey: {sensor: drone, spacing_m: 0.05, noise_mm: 6}
+""")
+    sc = preset(str(f), seed=1)
+    assert sc.sensor == "drone" and sc.surface.curb_mm == 150 and sc.surface.cracks
+    assert sc.obstacles[0].t_m == -6.5 and len(sc.obstacles) > 5
+    out = tmp_path / "o"
+    result = CliRunner().invoke(app, ["simulate", str(f), "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    las = laspy.read(out / "cloud.laz")
+    assert las.header.point_format.id == 7  # RGB
+    assert {2, 11, 64, 66, 6} <= set(np.unique(las.classification).tolist())
+    objects = np.genfromtxt(out / "truth" / "objects.csv", delimiter=",", names=True,
+                            dtype=None, encoding="utf-8")
+    assert objects["kind"][0] == "vehicle" and objects["t_m"][0] == -6.5
+    truth = json.loads((out / "truth" / "truth.json").read_text())
+    assert truth["sensor"] == "drone" and truth["curb_mm"] == 150.0
+    assert truth["patches"][0]["step_mm"] == 5
+    cracks = np.loadtxt(out / "truth" / "cracks.csv", delimiter=",", skiprows=1)
+    assert cracks[:, 3].sum() > 5  # metres of crack
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("alignment: [{straight: 10}]\nclutter: {obstacles: [{kind: ufo, s_m: 1, "
+                   "t_m: 0, length_m: 1, width_m: 1, height_m: 1}]}\n")
+    result = CliRunner().invoke(app, ["simulate", str(bad), "-o", str(tmp_path / "b")])
+    assert result.exit_code == 2 and "obstacle kind 'ufo'" in result.stderr

@@ -4,27 +4,31 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Optional
 
 import typer
 
 from roadmetry.cli.options import Overwrite, reported_errors
 
 
-def simulate(preset: Annotated[str, typer.Argument(help="preset name (demo) or a scenario "
-                                                   ".yaml")],
+def simulate(preset: Annotated[str, typer.Argument(help="preset name (demo, "
+                                                   "two-lane-shallow-ruts, two-lane-deep-ruts, "
+                                                   "six-lane-uav-settlement, rural-1km-uav) "
+                                                   "or a scenario .yaml")],
              output: Annotated[Path, typer.Option("--output", "-o", help="output folder")],
              seed: Annotated[int, typer.Option("--seed", help="random seed")] = 0,
-             sensor: Annotated[str, typer.Option("--sensor", help="mms (mobile mapping) or "
-                                                 "vlp16 (car-roof LiDAR, 4 passes)")] = "mms",
+             sensor: Annotated[Optional[str], typer.Option(
+                 "--sensor", help="mms (mobile mapping), vlp16 (car-roof LiDAR, 4 passes) or "
+                 "drone (photogrammetric cloud); default: the preset's own",
+                 show_default=False)] = None,
              raw_scans: Annotated[bool, typer.Option("--raw-scans", help="vlp16: also write "
                                                      "one scan a revolution (KITTI .bin)")]
              = False,
              overwrite: Overwrite = False):
-    """Simulate a road survey (mobile mapping) with exact ground truth.
+    """Simulate a road survey with exact ground truth.
 
     Writes OUTPUT/cloud.laz, OUTPUT/centreline.csv and OUTPUT/truth/ (rut.csv, iri.csv,
-    depressions.gpkg, truth.json).
+    depressions.gpkg, objects.csv, cracks.csv, truth.json).
 
     Example: roadmetry simulate demo -o out/sim --seed 1
     """

@@ -8,8 +8,11 @@ on a car driving at ``speed_kmh`` along a lane with a slow sideways wander. The 
 is held level (its pitch and roll do not yet follow the road's grade and cross slope:
 the rings fall as a level sensor's would).
 
-Each beam is cast against the road surface: the horizontal distance where the beam
-meets the surface is bracketed around the flat-road estimate and found by bisection.
+Each beam is cast against the road surface (the horizontal distance where the beam
+meets the surface is bracketed and found by bisection) and against the obstacles
+(exact ray intersection, :mod:`roadmetry.simulate.objects`); the nearer hit counts, so
+vehicles, poles and walls cast shadows on the road. Beams at or above the horizon can
+only hit obstacles. Intensity follows the material hit (markings bright).
 
 What the sensor then reports carries its errors: range noise (Gaussian, ``noise_m``),
 its own calibration (per-laser elevation offsets of a few hundredths of a degree and
@@ -109,8 +112,12 @@ def calibration(model: LidarModel):
 
 def drive(surface, alignment, model: LidarModel, *, start_m: float, end_m: float,
           pose_error: PoseError = PoseError(), pass_id: int = 1, seed: int = 0,
-          reverse: bool = False, time_offset_s: float = 0.0) -> LidarPass:
-    """One pass from ``start_m`` to ``end_m`` (``reverse``: driving back, lane mirrored)."""
+          reverse: bool = False, time_offset_s: float = 0.0, world=None) -> LidarPass:
+    """One pass from ``start_m`` to ``end_m`` (``reverse``: driving back, lane mirrored);
+    ``world``: the obstacles (:func:`roadmetry.simulate.objects.place`)."""
+    from roadmetry.simulate import objects
+    from roadmetry.simulate.sensors import classes_of, intensity_of
+
     rng = np.random.default_rng(seed)
     v = model.speed_kmh / 3.6
     duration = abs(end_m - start_m) / v
@@ -129,26 +136,43 @@ def drive(surface, alignment, model: LidarModel, *, start_m: float, end_m: float
     frame = _frame(alignment, model.max_range_m)
     xs, ys, heading = _pose(alignment, s_car, t_car, reverse)
     zs = surface.height(s_car, t_car) + model.height_m
-    down = lasers < 0
+    clutter = world is not None and len(world) > 0
     rows = []
-    for k in np.flatnonzero(down):
+    for k in range(len(lasers)) if clutter else np.flatnonzero(lasers < 0):
         elev_true = lasers[k] + d_elev[k]
-        rho, s_at, t_at = _cast(surface, frame, xs, ys, zs, heading + azimuth, elev_true, model)
+        direction = heading + azimuth
+        if elev_true < 0:
+            rho, s_at, t_at = _cast(surface, frame, xs, ys, zs, direction, elev_true, model)
+        else:
+            rho = s_at = t_at = np.full(len(xs), np.nan)
+        code = np.full(len(xs), 255, dtype=np.uint8)  # 255: the ground, material below
+        if clutter:
+            ce = np.cos(elev_true)
+            reach = np.where(np.isfinite(rho), rho / ce, model.max_range_m)
+            r_o, row = objects.cast(world, xs, ys, zs, ce * np.cos(direction),
+                                    ce * np.sin(direction), np.sin(elev_true), pass_id,
+                                    max_m=reach)
+            nearer = r_o * ce < np.where(np.isfinite(rho), rho, np.inf)
+            rho = np.where(nearer, r_o * ce, rho)
+            code = np.where(nearer, world[np.maximum(row, 0), 1], code).astype(np.uint8)
         hit = np.isfinite(rho)
         r_true = rho[hit] / np.cos(elev_true)
         r_meas = r_true + d_range[k] + rng.normal(0, model.noise_m, hit.sum())
         keep = (r_meas >= model.min_range_m) & (r_meas <= model.max_range_m)
         idx = np.flatnonzero(hit)[keep]
-        rows.append((k, idx, r_meas[keep], s_at[idx], t_at[idx]))
+        ground = code[idx] == 255
+        code_k = code[idx].copy()
+        code_k[ground] = surface.material(s_at[idx][ground], t_at[idx][ground])
+        rows.append((k, idx, r_meas[keep], code_k))
     # georeference with the estimated pose and the nominal beam
     travelled = v * tau
     err = pose_error
     ex = np.asarray(err.offset_m)[:, None] + np.asarray(err.drift_m_per_100m)[:, None] \
         * travelled[None, :] / 100.0
-    out_x, out_y, out_z, out_t, out_ring, out_s, out_t_hit = [], [], [], [], [], [], []
+    out_x, out_y, out_z, out_t, out_ring, out_s = [], [], [], [], [], []
     out_sensor, out_rev = [], []
     roll, pitch = np.deg2rad(err.roll_deg), np.deg2rad(err.pitch_deg)
-    for k, idx, r, s_at, t_at in rows:
+    for k, idx, r, code_k in rows:
         el = lasers[k]
         # the sensor's frame tilted by the pose's roll/pitch error: a small rotation
         fwd = r * np.cos(el) * np.cos(azimuth[idx])
@@ -162,17 +186,13 @@ def drive(surface, alignment, model: LidarModel, *, start_m: float, end_m: float
         out_z.append(zs[idx] + ex[2, idx] + up)
         out_t.append(tau[idx] + time_offset_s)
         out_ring.append(np.full(len(idx), k, dtype=np.uint16))
-        out_s.append(s_at)  # where the beam really landed, for the intensity by material
-        out_t_hit.append(t_at)
+        out_s.append(code_k)  # what the beam really hit, for the intensity
     x, y, z = (np.concatenate(a) for a in (out_x, out_y, out_z))
     time_s = np.concatenate(out_t)
     order = np.argsort(time_s, kind="stable")
-    s_hit, t_hit = np.concatenate(out_s), np.concatenate(out_t_hit)
-    from roadmetry.simulate.sensors import marking_mask
-
-    painted = marking_mask(s_hit, t_hit, surface.lane_edges_m)
-    intensity = np.where(painted, rng.normal(80, 8, len(x)), rng.normal(12, 3, len(x)))
-    attrs = {"intensity": intensity.clip(0, 255).astype(np.uint16)[order],
+    codes = np.concatenate(out_s)
+    attrs = {"intensity": intensity_of(codes, rng, scale=1 / 500)[order],
+             "classification": classes_of(codes)[order],
              "gps_time": time_s[order],
              "point_source_id": np.full(len(x), pass_id, dtype=np.uint16),
              "ring": np.concatenate(out_ring)[order]}

@@ -7,7 +7,10 @@ and with ``raw_scans`` ``scans/pass<k>/NNNNNN.bin``, one KITTI-style scan a revo
 ``centreline.csv`` (the true path, x and y every 0.5 m), ``truth/rut.csv`` (per lane and
 metre), ``truth/iri.csv`` (per wheel path and 100 m / 20 m segment),
 ``truth/depressions.gpkg`` (outlines on the map, with area, depth and volume),
-``truth/truth.json`` (lanes, markings, cross slope) and ``scenario.json``.
+``truth/objects.csv`` (every obstacle: kind, station, offset, size, pass, map position),
+``truth/cracks.csv`` (crack length and cracked 0.5 m cells per lane and 100 m),
+``truth/truth.json`` (lanes, markings, carriageway, curbs, patches, cross slope) and
+``scenario.json``.
 """
 
 from __future__ import annotations
@@ -17,13 +20,16 @@ from pathlib import Path
 
 import numpy as np
 
+from roadmetry.simulate.objects import place
 from roadmetry.simulate.presets import Scenario
-from roadmetry.simulate.sensors import mobile_mapping, write_laz
-from roadmetry.simulate.truth import depression_truth, iri_truth, rut_truth
+from roadmetry.simulate.sensors import drone_cloud, mobile_mapping, write_laz
+from roadmetry.simulate.truth import crack_truth, depression_truth, iri_truth, rut_truth
+
+SENSORS = ("mms", "vlp16", "drone")
 
 
 def lidar_passes(scenario: Scenario, folder: Path, *, seed: int, round_trips: int = 2,
-                 raw_scans: bool = False):
+                 raw_scans: bool = False, world=None):
     """Car-roof LiDAR passes as in the car-roof study (two round trips: four passes over
     the road, out in one lane and back in the other), each with its own pose error.
     Writes the true and estimated trajectories (TUM) per pass; returns the points."""
@@ -40,7 +46,7 @@ def lidar_passes(scenario: Scenario, folder: Path, *, seed: int, round_trips: in
                     start_m=scenario.length_m if back else 0.0,
                     end_m=0.0 if back else scenario.length_m, reverse=back,
                     pose_error=PoseError.random(rng), pass_id=k + 1, seed=seed * 100 + k,
-                    time_offset_s=t0)
+                    time_offset_s=t0, world=world)
         for name, poses in (("true", run.true_poses), ("estimated", run.estimated_poses)):
             np.savetxt(folder / "trajectories" / f"pass{k + 1}_{name}.txt",
                        np.column_stack([run.time_s, poses]), fmt="%.6f",
@@ -52,10 +58,10 @@ def lidar_passes(scenario: Scenario, folder: Path, *, seed: int, round_trips: in
     return PointChunk.concatenate(parts)
 
 
-def write_survey(scenario: Scenario, folder: Path, *, seed: int, sensor: str = "mms",
+def write_survey(scenario: Scenario, folder: Path, *, seed: int, sensor: str | None = None,
                  raw_scans: bool = False) -> dict:
-    """Simulate ``scenario`` with ``sensor`` (``mms`` or ``vlp16``) and write every file
-    into ``folder`` (which must exist)."""
+    """Simulate ``scenario`` with ``sensor`` (``mms``, ``vlp16`` or ``drone``; None: the
+    scenario's own) and write every file into ``folder`` (which must exist)."""
     import pyogrio.raw
     import shapely
     from pyproj import CRS
@@ -63,15 +69,23 @@ def write_survey(scenario: Scenario, folder: Path, *, seed: int, sensor: str = "
     from roadmetry.errors import ConfigError
 
     sc = scenario
+    sensor = sensor or sc.sensor
+    if sensor not in SENSORS:
+        raise ConfigError(f"sensor {sensor!r}: use mms, vlp16 or drone")
     truth_dir = folder / "truth"
     truth_dir.mkdir()
+    world = place(sc.obstacles, sc.surface, sc.alignment)
     if sensor == "mms":
         points = mobile_mapping(sc.surface, sc.alignment, length_m=sc.length_m,
-                                spacing_m=sc.spacing_m, noise_mm=sc.noise_mm, seed=seed)
+                                spacing_m=sc.spacing_m, noise_mm=sc.noise_mm, seed=seed,
+                                world=world)
     elif sensor == "vlp16":
-        points = lidar_passes(sc, folder, seed=seed, raw_scans=raw_scans)
+        points = lidar_passes(sc, folder, seed=seed, raw_scans=raw_scans,
+                              round_trips=sc.round_trips, world=world)
     else:
-        raise ConfigError(f"sensor {sensor!r}: use mms or vlp16")
+        points = drone_cloud(sc.surface, sc.alignment, length_m=sc.length_m,
+                             spacing_m=sc.spacing_m, noise_mm=sc.noise_mm, world=world,
+                             yellow_centre=sc.yellow_centre, seed=seed)
     crs = CRS.from_user_input(sc.crs) if sc.crs else None
     write_laz(points, folder / "cloud.laz", crs=crs,
               offsets=(np.floor(points.x.min()), np.floor(points.y.min()), 0.0))
@@ -105,9 +119,33 @@ def write_survey(scenario: Scenario, folder: Path, *, seed: int, sensor: str = "
         pyogrio.raw.write(truth_dir / "depressions.gpkg", np.array(geoms, dtype=object),
                           field_data=list(fields.values()), fields=list(fields),
                           driver="GPKG", geometry_type="Polygon", crs=sc.crs)
+    if sc.obstacles:
+        cols = ["kind", "s_m", "t_m", "length_m", "width_m", "height_m", "shape", "pass_id",
+                "x", "y", "z_base"]
+        with open(truth_dir / "objects.csv", "w", encoding="utf-8") as fh:
+            fh.write(",".join(cols) + "\n")
+            for ob, row in zip(sc.obstacles, world):
+                fh.write(f"{ob.kind},{ob.s_m:.3f},{ob.t_m:.3f},{ob.length_m:.3f},"
+                         f"{ob.width_m:.3f},{ob.height_m:.3f},{ob.shape},{ob.pass_id},"
+                         f"{row[2]:.3f},{row[3]:.3f},{row[4]:.3f}\n")
+    if sc.surface.cracks:
+        cracks = crack_truth(sc.surface, length_m=sc.length_m)
+        with open(truth_dir / "cracks.csv", "w", encoding="utf-8") as fh:
+            fh.write("lane,start_m,end_m,crack_length_m,cracked_cells_pct\n")
+            for c in cracks:
+                fh.write(f"{c['lane']},{c['start_m']:.1f},{c['end_m']:.1f},"
+                         f"{c['crack_length_m']:.3f},{c['cracked_cells_pct']:.3f}\n")
+    surf = sc.surface
     summary = {"preset": sc.name, "seed": seed, "sensor": sensor, "points": len(points),
                "length_m": sc.length_m, "lanes": [list(lane) for lane in sc.surface.lanes],
                "markings_m": list(sc.surface.lane_edges_m),
+               "marking_mm": surf.marking_mm,
+               "carriageway_m": list(surf.carriageway_m) if surf.roadside else None,
+               "curb_mm": surf.curb_mm if surf.roadside else 0.0,
+               "sidewalk_m": surf.sidewalk_m if surf.roadside else 0.0,
+               "patches": [vars(p) for p in surf.patches],
+               "obstacles": {k: sum(ob.kind == k for ob in sc.obstacles)
+                             for k in sorted({ob.kind for ob in sc.obstacles})},
                "cross_slope_pct": sc.surface.cross_slope_pct,
                "spacing_m": sc.spacing_m, "noise_mm": sc.noise_mm, "crs": sc.crs,
                "depressions": [{k: v for k, v in d.items() if k != "polygon"} for d in deps]}

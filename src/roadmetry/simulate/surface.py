@@ -8,7 +8,19 @@ z = vertical alignment (grades joined by parabolic crest and sag curves)
   + roughness (ISO 8608 displacement PSD Gd(n0) (n/n0)^-2, n0 = 0.1 cycle/m). Long
     waves are common to the whole width, short ones differ across it: a fraction
     exp(-coherence_m n) of each frequency's power is shared by the whole road, the
-    rest comes from independent tracks every ``coherence_m`` across it.
+    rest comes from independent tracks every ``coherence_m`` across it
+  + patches (rectangles standing proud of or sunk into the pavement, with step edges)
+  + cracks (narrow grooves along polylines)
+  + markings (0.15 m wide at the lane edges, solid outside, dashed 3 m in 9 m between
+    lanes; raised by ``marking_mm``, 0 for flush paint).
+
+Beyond the carriageway (the outer lane edges plus ``shoulder_m`` of paved shoulder) the
+cross section gives way to the roadside: with ``curb_mm`` > 0 a curb (a step of that
+height, a 0.15 m wide stone) then a sidewalk ``sidewalk_m`` wide sloping 2 % to the road,
+then a verge; without a curb the verge starts at the shoulder's edge, falling 4 % away
+from the road. Without curb, sidewalk and verge (``roadside=False``) the cross section
+simply continues. :meth:`RoadSurface.material` tells what covers each spot (asphalt,
+marking, patch, curb, sidewalk, verge), for the sensors' intensity, colour and class.
 
 Every random part is drawn from ``numpy.random.default_rng(seed)``.
 """
@@ -24,6 +36,80 @@ from roadmetry.errors import ConfigError
 
 #: ISO 8608 classes by their geometric-mean Gd(n0), m^3.
 ISO8608_GD0 = {"A": 16e-6, "B": 64e-6, "C": 256e-6, "D": 1024e-6, "E": 4096e-6}
+#: Marking width (m) and the dash pattern of inner markings (m painted, m period).
+MARKING_M = 0.15
+DASH_M = (3.0, 9.0)
+#: Width of a curb stone's top (m); a sidewalk's cross slope toward the road; a verge's
+#: slope away from it.
+CURB_TOP_M = 0.15
+SIDEWALK_SLOPE = 0.02
+VERGE_SLOPE = 0.04
+#: Material codes of :meth:`RoadSurface.material`.
+ASPHALT, MARKING, PATCH, CURB, SIDEWALK, VERGE = range(6)
+MATERIALS = ("asphalt", "marking", "patch", "curb", "sidewalk", "verge")
+
+
+def marking_mask(s, t, lane_edges_m) -> np.ndarray:
+    """True on the painted markings: solid at the outer edges, dashed between lanes."""
+    s = np.asarray(s)
+    t = np.asarray(t)
+    on = np.zeros(np.broadcast(s, t).shape, dtype=bool)
+    for i, edge in enumerate(lane_edges_m):
+        near = np.abs(t - edge) <= MARKING_M / 2
+        if 0 < i < len(lane_edges_m) - 1:
+            near &= np.mod(s, DASH_M[1]) < DASH_M[0]
+        on |= near
+    return on
+
+
+@dataclass(frozen=True)
+class Patch:
+    """A patch from ``s0_m`` to ``s1_m`` and ``t0_m`` to ``t1_m``, its surface
+    ``step_mm`` above (positive) or below the pavement around it, with step edges."""
+
+    s0_m: float
+    s1_m: float
+    t0_m: float
+    t1_m: float
+    step_mm: float = 6.0
+
+    def height(self, s, t):
+        return np.where(self.contains(s, t), self.step_mm / 1000.0, 0.0)
+
+    def contains(self, s, t):
+        return (s >= self.s0_m) & (s <= self.s1_m) & (t >= self.t0_m) & (t <= self.t1_m)
+
+
+@dataclass(frozen=True)
+class Crack:
+    """A groove ``width_mm`` wide and ``depth_mm`` deep along the polyline ``points``
+    ((s, t) pairs, m), V-shaped across."""
+
+    points: tuple[tuple[float, float], ...]
+    width_mm: float = 6.0
+    depth_mm: float = 8.0
+
+    def distance(self, s, t):
+        """Distance (m) from (s, t) to the crack's polyline."""
+        p = np.asarray(self.points, dtype=float)
+        s = np.asarray(s, dtype=float)
+        t = np.asarray(t, dtype=float)
+        best = np.full(np.broadcast(s, t).shape, np.inf)
+        for (s0, t0), (s1, t1) in zip(p[:-1], p[1:]):
+            ds, dt = s1 - s0, t1 - t0
+            u = np.clip(((s - s0) * ds + (t - t0) * dt) / (ds * ds + dt * dt), 0.0, 1.0)
+            best = np.minimum(best, np.hypot(s - s0 - u * ds, t - t0 - u * dt))
+        return best
+
+    def height(self, s, t):
+        half = self.width_mm / 2000.0
+        d = self.distance(s, t)
+        return np.where(d < half, -self.depth_mm / 1000.0 * (1 - d / half), 0.0)
+
+    @property
+    def length_m(self) -> float:
+        p = np.asarray(self.points, dtype=float)
+        return float(np.hypot(*np.diff(p, axis=0).T).sum())
 
 
 @dataclass(frozen=True)
@@ -103,6 +189,13 @@ class RoadSurface:
     coherence_m: float = 2.0
     length_m: float = 100.0
     seed: int = 0
+    patches: tuple[Patch, ...] = ()
+    cracks: tuple[Crack, ...] = ()
+    marking_mm: float = 0.0  # raised markings (thermoplastic: 2-3 mm); 0: flush paint
+    roadside: bool = False  # curb, sidewalk and verge beyond the carriageway
+    shoulder_m: float = 0.3
+    curb_mm: float = 0.0
+    sidewalk_m: float = 0.0
     _tracks: tuple = field(default=None, init=False, repr=False)
 
     def __post_init__(self):
@@ -173,10 +266,18 @@ class RoadSurface:
         return z
 
     def depressions_m(self, s, t):
-        z = np.zeros(np.broadcast(np.asarray(s), np.asarray(t)).shape)
-        for dep in self.depressions:
-            z += dep.height(s, t)
-        return z
+        return _local_sum(self.depressions, s, t,
+                          lambda d: (d.station_m - 1.5 * d.radius_m,
+                                     d.station_m + 1.5 * d.radius_m))
+
+    def patches_m(self, s, t):
+        return _local_sum(self.patches, s, t, lambda p: (p.s0_m, p.s1_m))
+
+    def cracks_m(self, s, t):
+        def reach(c):
+            ps = [q[0] for q in c.points]
+            return min(ps) - c.width_mm / 1000.0, max(ps) + c.width_mm / 1000.0
+        return _local_sum(self.cracks, s, t, reach)
 
     def roughness_m(self, s, t):
         shape = np.broadcast(np.asarray(s), np.asarray(t)).shape
@@ -197,13 +298,100 @@ class RoadSurface:
         """z(s, t) of the noise-free surface, metres."""
         s = np.asarray(s, dtype=float)
         t = np.asarray(t, dtype=float)
-        return (self.vertical_m(s) + self.cross_section_m(s, t) + self.ruts_m(s, t)
-                + self.depressions_m(s, t) + self.roughness_m(s, t))
+        z = (self.vertical_m(s) + self.cross_section_m(s, t) + self.ruts_m(s, t)
+             + self.depressions_m(s, t) + self.roughness_m(s, t))
+        if self.patches:
+            z = z + self.patches_m(s, t)
+        if self.cracks:
+            z = z + self.cracks_m(s, t)
+        if self.marking_mm:
+            z = z + np.where(marking_mask(s, t, self.lane_edges_m), self.marking_mm / 1000.0,
+                             0.0)
+        if self.roadside:
+            z = z + self.roadside_m(s, t)
+        return z
+
+    @property
+    def carriageway_m(self) -> tuple[float, float]:
+        """Offsets of the carriageway's edges (outer lane edges and shoulders)."""
+        return (self.lane_edges_m[0] - self.shoulder_m, self.lane_edges_m[-1] + self.shoulder_m)
+
+    def roadside_m(self, s, t):
+        """What the roadside adds to the continued cross section beyond the carriageway:
+        the cross section is held at its edge value, then curb, sidewalk and verge."""
+        s = np.asarray(s, dtype=float)
+        t = np.asarray(t, dtype=float)
+        shape = np.broadcast(s, t).shape
+        out = np.zeros(shape)
+        for edge, side in zip(self.carriageway_m, (-1.0, 1.0)):
+            u = np.broadcast_to((t - edge) * side, shape)  # distance beyond the edge, m
+            beyond = u > 0
+            if not beyond.any():
+                continue
+            held = self.cross_section_m(s, np.full(shape, edge)) - self.cross_section_m(s, t)
+            if self.curb_mm > 0:
+                curb = self.curb_mm / 1000.0
+                walk = CURB_TOP_M + self.sidewalk_m
+                rise = np.where(u <= CURB_TOP_M, curb,
+                                np.where(u <= walk, curb + SIDEWALK_SLOPE * (u - CURB_TOP_M),
+                                         curb + SIDEWALK_SLOPE * self.sidewalk_m
+                                         - VERGE_SLOPE * (u - walk)))
+            else:
+                rise = -VERGE_SLOPE * u
+            out = np.where(beyond, held + rise, out)
+        return out
+
+    def material(self, s, t) -> np.ndarray:
+        """Material code (ASPHALT, MARKING, PATCH, CURB, SIDEWALK, VERGE) at (s, t)."""
+        s = np.asarray(s, dtype=float)
+        t = np.asarray(t, dtype=float)
+        shape = np.broadcast(s, t).shape
+        m = np.full(shape, ASPHALT, dtype=np.uint8)
+        for patch in self.patches:
+            m[np.broadcast_to(patch.contains(s, t), shape)] = PATCH
+        m[np.broadcast_to(marking_mask(s, t, self.lane_edges_m), shape)] = MARKING
+        if self.roadside:
+            for edge, side in zip(self.carriageway_m, (-1.0, 1.0)):
+                u = np.broadcast_to((t - edge) * side, shape)
+                if self.curb_mm > 0:
+                    m[(u > 0) & (u <= CURB_TOP_M)] = CURB
+                    m[(u > CURB_TOP_M) & (u <= CURB_TOP_M + self.sidewalk_m)] = SIDEWALK
+                    m[u > CURB_TOP_M + self.sidewalk_m] = VERGE
+                else:
+                    m[u > 0] = VERGE
+        return m
 
     @property
     def lanes(self) -> list[tuple[float, float]]:
         e = self.lane_edges_m
         return [(e[i], e[i + 1]) for i in range(len(e) - 1)]
+
+
+def _local_sum(features, s, t, station_range):
+    """Sum of ``feature.height`` over features, each evaluated only at the points whose
+    station lies in ``station_range(feature)`` (found in the points sorted by station)."""
+    s = np.asarray(s, dtype=float)
+    t = np.asarray(t, dtype=float)
+    shape = np.broadcast(s, t).shape
+    z = np.zeros(shape)
+    if not features:
+        return z
+    if z.size < 4096:
+        for f in features:
+            z += f.height(s, t)
+        return z
+    sf = np.broadcast_to(s, shape).ravel()
+    tf = np.broadcast_to(t, shape).ravel()
+    order = np.argsort(sf, kind="stable")
+    ss = sf[order]
+    flat = z.ravel()
+    for f in features:
+        a, b = station_range(f)
+        lo, hi = np.searchsorted(ss, [a, b], side="left")
+        idx = order[lo:hi]
+        if len(idx):
+            flat[idx] += f.height(sf[idx], tf[idx])
+    return flat.reshape(shape)
 
 
 def _iso_track(gd0: float, length_m: float, rng, weight=None, *, dx_m: float = 0.05,
