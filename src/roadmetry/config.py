@@ -69,9 +69,77 @@ class GridConfig(_Section):
 
     cell_s_m: float = Field(1.0, gt=0, description="car-roof study: 1 m along the road")
     cell_t_m: float = Field(0.05, gt=0, description="car-roof study: 5 cm across")
-    per_pass: bool = Field(False, description="also grid each pass apart")
+    per_pass: bool | None = Field(None, description="also grid each pass apart; default: when "
+                                  "the survey has two passes or more")
     pass_source: Literal["auto", "point_source_id", "trajectory", "none"] = Field(
         "auto", description="where a point's pass comes from")
+
+
+class LanesConfig(_Section):
+    """Lane markings, curbs and lanes (drone study: lanes between the white lines)."""
+
+    fixed_edges_m: list[float] | None = Field(None, description="lane edges right to left, "
+                                              "m, where a road has no markings")
+    min_contrast: float = Field(0.8, gt=0, description="marking cells: brightness at least "
+                                "1 + this times the pavement's beside them")
+    window_m: float = Field(2.0, gt=0, description="width of the pavement compared with")
+    max_width_m: float = Field(0.4, gt=0, description="widest run of bright cells taken as "
+                               "one marking (markings are 0.10-0.30 m)")
+    curb_step_m: float = Field(0.08, gt=0, description="height step marking a curb")
+    knot_m: float = Field(20.0, gt=0, description="knot spacing of a marking's fitted t(s)")
+    min_length_m: float = Field(15.0, ge=0, description="shorter marking tracks are dropped")
+    wheel_paths: tuple[float, float] = Field((0.25, 0.75), description="drone study: wheel "
+                                             "paths at 1/4 and 3/4 of the lane width")
+
+
+class ProfilesConfig(_Section):
+    """Transverse and longitudinal profiles, rut depth and IRI."""
+
+    rut_method: Literal["wire", "straightedge", "r48", "mlit"] = Field(
+        "wire", description="rut depth method (the index library's)")
+    straightedge_m: float = Field(1.8, gt=0, description="straightedge length")
+    smooth_m: float = Field(0.15, ge=0, description="half-width of the robust local quadratic "
+                            "that smooths a section's transverse profile before the rut "
+                            "method (0: none)")
+    longitudinal_dx_m: float = Field(0.25, gt=0, description="drone study: longitudinal "
+                                     "profiles every 25 cm")
+    longitudinal_band_m: float = Field(0.1, gt=0, description="half-width across the wheel "
+                                       "path of the cells a longitudinal sample uses")
+
+
+class ReferenceConfig(_Section):
+    """The reference surface the deviation (depth) is measured from."""
+
+    method: Literal["road", "plane", "quadric"] = Field(
+        "road", description="road: follows the road per lane and window (default; the SfM "
+        "study found planes fail on long sloped sections); plane: RANSAC (drone study); "
+        "quadric: 2.5D quadric (SfM study), each per section of window_m")
+    window_m: float = Field(10.0, gt=0, description="station window of one fit (windows "
+                            "overlap by half)")
+    ransac_distance_m: float = Field(0.02, gt=0, description="RANSAC inlier distance")
+
+
+class DeformationConfig(_Section):
+    """Deformation regions (drone study: DBSCAN on x, y and weighted elevation)."""
+
+    threshold_mm: float = Field(10.0, gt=0, description="cells deviating more are deformed")
+    eps_m: float = Field(0.15, gt=0, description="DBSCAN neighbourhood radius")
+    min_samples: int = Field(4, ge=1, description="DBSCAN core point neighbours (itself "
+                             "included)")
+    min_area_m2: float = Field(0.1, ge=0, description="smaller regions are dropped")
+
+
+class SectionsConfig(_Section):
+    """Sections per lane."""
+
+    lengths_m: list[float] = Field([10.0, 100.0], description="section lengths")
+    min_points_per_m2: float = Field(100.0, ge=0, description="flag low point density below")
+    max_pass_spread_mm: float = Field(3.0, ge=0, description="flag rut depths whose passes "
+                                      "disagree by more (standard deviation)")
+    object_height_m: float = Field(0.05, gt=0, description="cells standing this far above "
+                                   "the reference are an object on the road (a vehicle, "
+                                   "debris); the pavement itself never does: heave and raised "
+                                   "patches stay under 3 cm")
 
 
 class RunConfig(_Section):
@@ -91,6 +159,11 @@ class RoadmetryConfig(_Section):
     centreline: CentrelineConfig = CentrelineConfig()
     frame: FrameConfig = FrameConfig()
     grid: GridConfig = GridConfig()
+    lanes: LanesConfig = LanesConfig()
+    profiles: ProfilesConfig = ProfilesConfig()
+    reference: ReferenceConfig = ReferenceConfig()
+    deformation: DeformationConfig = DeformationConfig()
+    sections: SectionsConfig = SectionsConfig()
     run: RunConfig = RunConfig()
 
     @model_validator(mode="after")

@@ -221,7 +221,7 @@ def bucket_survey(survey: Survey, store: WindowStore, config: RoadmetryConfig, p
     Returns which attributes the points carry and the pass ids seen (per-pass grids only).
     """
     kept = {"has_rgb": None, "has_intensity": None, "passes": set()}
-    per_pass = config.grid.per_pass
+    per_pass = config.grid.per_pass is not False  # None (auto): decided once the passes are known
     for chunk, s, t in frame_chunks(survey, config, progress, timers):
         a = chunk.attrs
         if kept["has_rgb"] is None:
@@ -239,12 +239,19 @@ def bucket_survey(survey: Survey, store: WindowStore, config: RoadmetryConfig, p
         if timers is not None:
             _tick(timers, "bucket", tb, cb)
     kept["passes"] = sorted(p for p in kept["passes"] if p >= 0)
+    if config.grid.per_pass is None and len(kept["passes"]) < 2:
+        kept["passes"] = []
     return kept
 
 
+#: The fine grid the longitudinal profiles are sampled from: cells along the road, m.
+PROFILE_STATS = ("count", "z_median_m")
+
+
 def grid_window(cols: dict, spec: GridSpec, *, has_rgb: bool, has_intensity: bool,
-                passes: list[int]):
-    """The grid of one station window, and of each pass in it (``passes`` empty: none)."""
+                passes: list[int], fine: GridSpec | None = None):
+    """The grid of one station window, and of each pass in it (``passes`` empty: none);
+    with ``fine``, also the fine profile grid (count and median height) as a third."""
     rgb = np.column_stack([cols["red"], cols["green"], cols["blue"]]) if has_rgb else None
     inten = cols["intensity"] if has_intensity else None
     whole = grid_points(cols["s"], cols["t"], cols["z"], spec=spec, intensity=inten, rgb=rgb)[0]
@@ -254,15 +261,22 @@ def grid_window(cols: dict, spec: GridSpec, *, has_rgb: bool, has_intensity: boo
         rank = np.where(np.isin(cols["pass"], passes), rank, -1)
         per_pass = grid_points(cols["s"], cols["t"], cols["z"], spec=spec, intensity=inten,
                                rgb=rgb, group=rank, n_groups=len(passes))
-    return whole, per_pass
+    if fine is None:
+        return whole, per_pass
+    g = grid_points(cols["s"], cols["t"], cols["z"], spec=fine)[0]
+    from roadmetry.grid import SurfaceGrid
+
+    return whole, per_pass, SurfaceGrid(g.spec, {k: g.stats[k] for k in PROFILE_STATS})
 
 
-def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress=None) -> dict:
-    """Map, bucket and grid the cloud; write grid.tif, grid.csv (and per-pass grids).
+def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress=None, *,
+                profile_grid: bool = False) -> dict:
+    """Map, bucket and grid the cloud; write grid.tif, grid.csv (and per-pass grids; with
+    ``profile_grid`` the fine grid of the longitudinal profiles, profile_grid.tif).
 
     Returns the counts and timings of the steps (``summary.json``).
     """
-    from roadmetry.export.grid import GridOutputs
+    from roadmetry.export.grid import GridOutputs, GridTiffWriter
 
     if config.run.threads:
         import numba
@@ -281,6 +295,15 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
     names = Z_STATS + (("intensity_mean",) if kept["has_intensity"] else ()) + \
         (ATTR_STATS[1:] if kept["has_rgb"] else ())
     step = int(round(config.run.window_m / g.cell_s_m))
+    dx = config.profiles.longitudinal_dx_m
+    fine = GridSpec.for_road(0.0, survey.frame.length_m, survey.frame.half_width_m,
+                             cell_s_m=dx, cell_t_m=g.cell_t_m) if profile_grid else None
+    fine_step = int(round(config.run.window_m / dx)) if profile_grid else 0
+    if profile_grid and abs(config.run.window_m / dx - fine_step) > 1e-6:
+        from roadmetry.errors import ConfigError
+
+        raise ConfigError(f"run.window_m ({config.run.window_m}) must be a whole multiple of "
+                          f"profiles.longitudinal_dx_m ({dx})")
 
     def one_window(item):
         k, cols = item
@@ -288,25 +311,36 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
         if i1 <= i0:  # stations before 0 or beyond the end: outside the grid
             return None
         c0 = time.thread_time()
+        sub = None
+        if fine is not None:
+            f0 = min(max(k * fine_step, 0), fine.n_s)
+            sub = fine.columns(f0, min(f0 + fine_step, fine.n_s))
         grids = grid_window(cols, spec.columns(i0, i1), has_rgb=kept["has_rgb"],
-                            has_intensity=kept["has_intensity"], passes=kept["passes"])
+                            has_intensity=kept["has_intensity"], passes=kept["passes"],
+                            fine=sub)
         return grids, time.thread_time() - c0
 
     cpu_grid = t_write = 0.0
     t_windows = time.perf_counter()
     outputs = GridOutputs(out_dir, spec, names, kept["passes"])
+    fine_out = GridTiffWriter(out_dir / "profile_grid.tif", fine, PROFILE_STATS) \
+        if fine is not None else None
     try:
         for result in map_windows(one_window, store.windows(),
                                   workers=config.run.threads or os.cpu_count() or 1):
             if result is not None:
-                (whole, per_pass), seconds = result
+                grids, seconds = result
                 cpu_grid += seconds
                 tw = time.perf_counter()
-                outputs.write(whole, per_pass)
+                outputs.write(grids[0], grids[1])
+                if fine_out is not None:
+                    fine_out.write(grids[2])
                 t_write += time.perf_counter() - tw
     finally:
         tw = time.perf_counter()
         outputs.close()
+        if fine_out is not None:
+            fine_out.close()
         t_write += time.perf_counter() - tw
     return {"points_in_frame": store.total, "points_spilled": store.spilled,
             "cells_filled": outputs.cells, "cells_total": spec.n_s * spec.n_t,
@@ -351,25 +385,58 @@ def survey_summary(survey: Survey) -> dict:
 
 def run(cloud, path_file, out_dir, config: RoadmetryConfig, *, overwrite: bool = False,
         path_format=None, timestamps=None, columns=None, progress=None,
-        with_summary: bool = True) -> RunResult:
-    """The main job at this stage: frame + grid + summary, written into ``out_dir``."""
+        with_summary: bool = True, analysis: bool = False) -> RunResult:
+    """Frame + grid + summary, written into ``out_dir``; with ``analysis`` (the main job)
+    also lanes, profiles, reference and deviation, deformation regions and sections
+    (:mod:`roadmetry.analysis`), and ``log.txt`` with the time of each stage."""
     from roadmetry.export import atomic_dir, check_output
 
     check_output(out_dir, overwrite=overwrite, inputs=_files(cloud, path_file))
+    t0 = time.perf_counter()
     survey = prepare(cloud, path_file, config, path_format=path_format, timestamps=timestamps,
                      columns=columns)
+    t_prepare = time.perf_counter() - t0
     out_dir = Path(out_dir)
+    extra: list[str] = []
     with atomic_dir(out_dir, overwrite=overwrite) as tmp:
-        stats = grid_survey(survey, tmp, config, progress)
+        stats = grid_survey(survey, tmp, config, progress, profile_grid=analysis)
         summary = survey_summary(survey) | stats
         (tmp / "config.yaml").write_text(dump_config(config), encoding="utf-8")
+        if analysis:
+            from roadmetry import analysis as an
+
+            timers: dict[str, float] = {}
+            grids = an.read_grids(tmp, stats["pass_ids"])
+            result = an.analyse(grids, config, timers=timers,
+                                survey_passes=max(len(survey.path.passes),
+                                                  len(stats["pass_ids"])))
+            tw = time.perf_counter()
+            extra = an.write_outputs(result, grids, tmp, frame=survey.frame,
+                                     xy_unit_m=survey.info.xy_unit_m, crs=survey.info.crs,
+                                     config=config)
+            timers["write"] = time.perf_counter() - tw
+            lanes = result["lanes"]
+            summary |= {"lanes": lanes.n_lanes, "lanes_source": lanes.source,
+                        "markings": [{"kind": m.kind, "mean_t_m": round(m.mean_t_m, 3),
+                                      "coverage": round(m.coverage, 3)}
+                                     for m in lanes.markings],
+                        "deformation_regions": len(result["regions"]),
+                        "sections": len(result["sections"]),
+                        "seconds_analysis": {k: round(v, 3) for k, v in timers.items()}}
+            log = [f"prepare (read header, path, frame)  {t_prepare:9.2f} s",
+                   f"read, frame, bucket               {stats['seconds_read_frame_bucket']:9.2f} s",
+                   f"grid and write grids              {stats['seconds_grid_write']:9.2f} s"]
+            log += [f"{k:<35s}{v:9.2f} s" for k, v in timers.items()]
+            log.append(f"{'total':<35s}{time.perf_counter() - t0:9.2f} s")
+            (tmp / "log.txt").write_text("\n".join(log) + "\n", encoding="utf-8")
+            extra += ["log.txt", "profile_grid.tif"]
         if with_summary:
             write_reference(survey, tmp / "path.csv")
             (tmp / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
     names = ["grid.tif", "grid.csv", "config.yaml"] + \
-        (["path.csv", "summary.json"] if with_summary else []) + \
-        [f"grid_pass_{p}.tif" for p in stats["pass_ids"] if config.grid.per_pass] + \
-        (["grid_passes.csv"] if config.grid.per_pass and stats["pass_ids"] else [])
+        (["path.csv", "summary.json"] if with_summary else []) + extra + \
+        [f"grid_pass_{p}.tif" for p in stats["pass_ids"]] + \
+        (["grid_passes.csv"] if stats["pass_ids"] else [])
     return RunResult({n: out_dir / n for n in names}, summary)
 
 

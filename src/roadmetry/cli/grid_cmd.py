@@ -16,7 +16,8 @@ from roadmetry.cli.options import (CellS, CellT, Cloud, Columns, ConfigFile, Crs
                                    point_progress, reported_errors)
 
 
-def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str):
+def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str,
+                   analysis: bool = False):
     """A command over a survey (cloud + path -> output folder) with the grid's options."""
 
     def command(cloud: Cloud,
@@ -38,7 +39,8 @@ def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str
             with point_progress(reader.info().point_count, label) as advance:
                 result = run(reader, path, output, cfg, overwrite=overwrite,
                              path_format=path_format, timestamps=timestamps,
-                             progress=advance, with_summary=with_summary)
+                             progress=advance, with_summary=with_summary,
+                             analysis=analysis)
         render(cloud, output, result)
 
     command.__doc__ = doc

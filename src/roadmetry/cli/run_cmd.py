@@ -23,19 +23,28 @@ def _render(cloud, output, result) -> None:
         table.add_row("gaps", f"{gaps} in the trajectory (see summary.json)")
     table.add_row("grid", f"{s['grid_shape'][0]} x {s['grid_shape'][1]} cells, "
                   f"{s['cells_filled']:,} filled")
+    if "lanes" in s:
+        kinds = ", ".join(f"{m['kind']} at {m['mean_t_m']:+.2f} m" for m in s["markings"])
+        table.add_row("lanes", f"{s['lanes']} ({s['lanes_source']}{': ' + kinds if kinds else ''})")
+        table.add_row("measures", f"{s['sections']} lane sections, {s['deformation_regions']} "
+                      "deformation regions")
     table.add_row("time", f"{s['seconds_total']:.1f} s")
     table.add_row("outputs", "\n".join(str(p) for p in result.outputs.values()))
     Console().print(table)
 
 
 run = survey_command(
-    """Run the pipeline on a survey: road frame, surface grid and a summary.
+    """Run the pipeline on a survey: road frame, surface grid, lanes, profiles, rut depth,
+    IRI, deviation, deformation regions and sections.
 
-    Writes into OUTPUT: grid.tif, grid.csv, path.csv (the frame's reference line),
-    summary.json and config.yaml (the resolved configuration).
+    Writes into OUTPUT: sections.csv, transverse_profiles.csv, longitudinal_profiles.csv
+    and longitudinal_lane<k>.erd, lanes.csv, markings.geojson, deviation.tif,
+    deformation_regions.geojson/.csv, grid.tif, grid.csv, profile_grid.tif, path.csv
+    (the frame's reference line), summary.json, log.txt (time per stage) and config.yaml
+    (the resolved configuration).
 
     Example: roadmetry run street.laz --path centreline.geojson --crs EPSG:7415 -o out/street
-    """, with_summary=True, render=_render, label="run")
+    """, with_summary=True, render=_render, label="run", analysis=True)
 
 
 def register(app: typer.Typer) -> None:

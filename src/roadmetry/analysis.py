@@ -1,0 +1,464 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""The analysis after gridding: lanes, profiles, reference and deviation, deformation
+regions and sections, from the grids a run has written; and its output files.
+
+Stages (each timed in the run's log): ``lanes`` (:mod:`roadmetry.lanes`), ``reference``
+(:mod:`roadmetry.reference`; deviation = median height - reference, with cells standing
+more than ``sections.object_height_m`` above the reference, and 0.2 m around them,
+taken out as objects on the road), ``deformation`` (:mod:`roadmetry.deformation`),
+``profiles`` (:mod:`roadmetry.profiles`) and ``sections`` (:mod:`roadmetry.sections`).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from roadmetry.config import RoadmetryConfig
+from roadmetry.deformation import find_regions, grow
+from roadmetry.iri import iri
+from roadmetry.lanes import LaneLayout, find_lanes
+from roadmetry.mci import mci
+from roadmetry.profiles import longitudinal, relative_rows, section_profile, smooth
+from roadmetry.reference import quadric_fit, quadric_height, ransac_plane, road_reference
+from roadmetry.ride import flatness_sigma_mm
+from roadmetry.rutting import five_point_rut, straightedge_rut, wire_rut
+from roadmetry.sections import COLUMNS, RANKED, distress_level_pct, dh_m, rank
+
+#: Lane edges assumed when neither markings nor a paved extent are found: one 3.5 m lane
+#: on the path.
+ASSUMED_EDGES_M = (-1.75, 1.75)
+
+
+@dataclass
+class Grids:
+    """What the analysis reads: the grid, the per-pass grids and the fine profile grid."""
+
+    stats: dict
+    stations_m: np.ndarray
+    t_m: np.ndarray
+    passes: dict = field(default_factory=dict)  # pass id -> stats
+    fine_z: np.ndarray | None = None
+    fine_stations_m: np.ndarray | None = None
+
+
+def centres(spec):
+    return (spec.s0_m + (np.arange(spec.n_s) + 0.5) * spec.cell_s_m,
+            spec.t0_m + (np.arange(spec.n_t) + 0.5) * spec.cell_t_m)
+
+
+def read_grids(folder: Path, pass_ids=()) -> Grids:
+    from roadmetry.export.grid import read_grid_tiff
+
+    g = read_grid_tiff(folder / "grid.tif")
+    s, t = centres(g.spec)
+    out = Grids(g.stats, s, t)
+    for p in pass_ids:
+        out.passes[p] = read_grid_tiff(folder / f"grid_pass_{p}.tif").stats
+    fine = folder / "profile_grid.tif"
+    if fine.exists():
+        f = read_grid_tiff(fine)
+        out.fine_z = f["z_median_m"]
+        out.fine_stations_m = centres(f.spec)[0]
+    return out
+
+
+def _rut(method, t, z, lane, straightedge_m):
+    if method == "straightedge":
+        return straightedge_rut(t, z, lane, length_m=straightedge_m)
+    if method == "r48":
+        return five_point_rut(t, z, lane)
+    return wire_rut(t, z, lane)  # wire and mlit (the deeper wheel path of the wire)
+
+
+def _object_mask(dev, height_m, grow_cells):
+    m = np.nan_to_num(dev, nan=0.0) > height_m
+    return grow(m, grow_cells) if m.any() else m
+
+
+def reference_surface(z, s, t, edges, config: RoadmetryConfig):
+    """The configured reference surface over the lanes of grid ``z`` (stations ``s``)."""
+    r = config.reference
+    if r.method == "road":
+        return road_reference(z, s, t, edges, window_m=r.window_m,
+                              switch_m=1.5 * config.deformation.threshold_mm / 1000.0)
+    ref = np.full(z.shape, np.nan)
+    lo, hi = edges[:, :1], edges[:, -1:]
+    on_road = (t[None, :] >= lo) & (t[None, :] <= hi)
+    step = max(1, int(round(r.window_m / (s[1] - s[0]))))
+    for i0 in range(0, len(s), step):
+        rows = slice(i0, i0 + step)
+        ss, tt = np.meshgrid(s[rows], t, indexing="ij")
+        ok = on_road[rows] & np.isfinite(z[rows])
+        if ok.sum() < 6:
+            continue
+        if r.method == "plane":
+            plane, _ = ransac_plane(ss[ok], tt[ok], z[rows][ok],
+                                    distance_m=r.ransac_distance_m, seed=i0)
+            ref[rows] = plane[0] + plane[1] * ss + plane[2] * tt
+        else:
+            fit, _ = quadric_fit(ss[ok], tt[ok], z[rows][ok])
+            ref[rows] = quadric_height(fit, ss, tt)
+    return np.where(on_road, ref, np.nan)
+
+
+def analyse(grids: Grids, config: RoadmetryConfig, *, survey_passes: int = 1,
+            timers: dict | None = None) -> dict:
+    """Every measure of the survey (see the module docstring), as arrays and tables."""
+    timers = {} if timers is None else timers
+    tick = time.perf_counter()
+    s, t = grids.stations_m, grids.t_m
+    lc = config.lanes
+    z = grids.stats.get("z_median_m")
+    lanes = find_lanes(grids.stats, s, t, fixed_edges=lc.fixed_edges_m,
+                       min_contrast=lc.min_contrast, window_m=lc.window_m,
+                       max_width_m=lc.max_width_m, curb_step_m=lc.curb_step_m,
+                       knot_m=lc.knot_m, min_length_m=lc.min_length_m)
+    assumed = lanes.source == "assumed"
+    if lanes.n_lanes == 0:
+        lanes = LaneLayout(s, np.tile(np.asarray(ASSUMED_EDGES_M), (len(s), 1)),
+                           lanes.markings, lanes.curbs_m, source="assumed")
+        assumed = True
+    timers["lanes"] = time.perf_counter() - tick
+
+    tick = time.perf_counter()
+    height = config.sections.object_height_m
+    ref, dev, objects, z_clean = _deviation(z, s, t, lanes.edges_m, config, height)
+    # the deviation map and the deformation regions on the fine grid (25 cm along the road)
+    # where there is one: a settlement 2 m across spans only two 1 m cells
+    fine = grids.fine_z is not None
+    fs = grids.fine_stations_m if fine else s
+    edges_f = np.column_stack([np.interp(fs, s, e) for e in lanes.edges_m.T]) if fine \
+        else lanes.edges_m
+    ref_f, dev_f, objects_f, _ = _deviation(grids.fine_z, fs, t, edges_f, config, height) \
+        if fine else (ref, dev, objects, z_clean)
+    timers["reference"] = time.perf_counter() - tick
+
+    tick = time.perf_counter()
+    wheel = lanes.wheel_paths(lc.wheel_paths)
+    wheel_f = np.stack([np.interp(fs, s, w) for w in wheel.reshape(len(s), -1).T], axis=1)
+    dc = config.deformation
+    regions = find_regions(dev_f, fs, t, threshold_m=dc.threshold_mm / 1000.0,
+                           eps_m=dc.eps_m, min_samples=dc.min_samples,
+                           min_area_m2=dc.min_area_m2, wheel_paths=wheel_f)
+    timers["deformation"] = time.perf_counter() - tick
+
+    tick = time.perf_counter()
+    rel = [relative_rows(z_clean, t, *lanes.lane(k)) for k in range(lanes.n_lanes)]
+    rel_pass = {p: [relative_rows(np.where(objects, np.nan, st["z_median_m"]), t,
+                                  *lanes.lane(k)) for k in range(lanes.n_lanes)]
+                for p, st in grids.passes.items()}
+    longi = {}
+    if grids.fine_z is not None:
+        fs = grids.fine_stations_m
+        for k in range(lanes.n_lanes):
+            for side, f in (("right", 0), ("left", 1)):
+                offsets = np.interp(fs, s, wheel[:, k, f])
+                longi[(k, side)] = (offsets, longitudinal(grids.fine_z, t, offsets,
+                                                          band_m=config.profiles
+                                                          .longitudinal_band_m))
+    timers["profiles"] = time.perf_counter() - tick
+
+    tick = time.perf_counter()
+    rows = section_rows(grids, config, lanes, rel, rel_pass, longi, (fs, dev_f, edges_f),
+                        (objects, objects_f), z_clean, survey_passes=survey_passes,
+                        assumed=assumed)
+    timers["sections"] = time.perf_counter() - tick
+    return {"lanes": lanes, "reference": ref_f, "deviation": dev_f, "objects": objects,
+            "deviation_stations_m": fs,
+            "regions": regions, "relative": rel, "relative_pass": rel_pass,
+            "longitudinal": longi, "sections": rows, "lanes_assumed": assumed}
+
+
+def _deviation(z, s, t, edges, config, object_height_m):
+    """Reference, deviation, object mask and heights without objects on one grid."""
+    dt = float(t[1] - t[0])
+    ref = reference_surface(z, s, t, edges, config)
+    objects = _object_mask(z - ref, object_height_m, int(round(0.2 / dt)))
+    z_clean = np.where(objects, np.nan, z)
+    if objects.any():  # refit without the objects
+        ref = reference_surface(z_clean, s, t, edges, config)
+    return ref, np.where(objects, np.nan, z_clean - ref), objects, z_clean
+
+
+def section_rows(grids, config, lanes, rel, rel_pass, longi, deviation, objects, z, *,
+                 survey_passes, assumed) -> list[dict]:
+    s, t = grids.stations_m, grids.t_m
+    ds = float(s[1] - s[0]) if len(s) > 1 else 1.0
+    pc, sc = config.profiles, config.sections
+    thr = config.deformation.threshold_mm / 1000.0
+    dx = pc.longitudinal_dx_m
+    end = float(s[-1] + ds / 2)
+    count = grids.stats["count"]
+    out = []
+    for length in sc.lengths_m:
+        iri_tracks = {}
+        for key, (_, h) in longi.items():
+            seg = iri(h, dx, segment_m=length, start_m=float(grids.fine_stations_m[0] - dx / 2))
+            iri_tracks[key] = seg
+        first = len(out)
+        for k in range(lanes.n_lanes):
+            lo_all, hi_all = lanes.lane(k)
+            for a in np.arange(0.0, end - 1e-9, length):
+                b = min(a + length, end)
+                rows = (s >= a) & (s < b)
+                if not rows.any():
+                    continue
+                lo, hi = float(np.nanmedian(lo_all[rows])), float(np.nanmedian(hi_all[rows]))
+                flags = []
+                in_lane = (t >= lo) & (t <= hi)
+                prof, n_st = section_profile(rel[k][rows])
+                rut = _section_rut(t, prof, lo, hi, pc)
+                per_pass = []
+                for rp in rel_pass.values():
+                    pp, _ = section_profile(rp[k][rows])
+                    r = _section_rut(t, pp, lo, hi, pc)
+                    if r is not None:
+                        per_pass.append(r.depth_mm)
+                unc = float(np.std(per_pass, ddof=1) / np.sqrt(len(per_pass))) \
+                    if len(per_pass) >= 2 else float("nan")
+                if len(per_pass) >= 2 and np.std(per_pass, ddof=1) > sc.max_pass_spread_mm:
+                    flags.append("passes_disagree")
+                if rut is None:
+                    flags.append("no_profile")
+                # IRI of this section from the continuous runs
+                iri_r = iri_l = valid = np.nan
+                sigma = np.nan
+                if longi:
+                    j = int(round(a / length))
+                    segs = (iri_tracks[(k, "right")], iri_tracks[(k, "left")])
+                    if j < len(segs[0].iri_m_per_km):
+                        iri_r, iri_l = (float(x.iri_m_per_km[j]) for x in segs)
+                        valid = float(min(x.valid_m[j] for x in segs))
+                    sig = []
+                    for side in ("right", "left"):
+                        fs = grids.fine_stations_m
+                        sel = (fs >= a) & (fs < b)
+                        try:
+                            sig.append(flatness_sigma_mm(longi[(k, side)][1][sel], dx))
+                        except Exception:  # too short or gappy: no sigma
+                            pass
+                    sigma = max(sig) if sig else np.nan
+                cells = rows[:, None] & in_lane[None, :]
+                fs, dev_f, edges_f = deviation
+                frows = (fs >= a) & (fs < b)
+                d = dev_f[frows][:, in_lane]
+                valid_d = np.isfinite(d)
+                area = (b - a) * (hi - lo)
+                defo = float(100 * np.mean(np.abs(d[valid_d]) >= thr)) if valid_d.any() \
+                    else np.nan
+                dh = dh_m(d, thr)
+                dv = dh * area if np.isfinite(dh) else np.nan
+                slope = _cross_slope(z[rows][:, in_lane], t[in_lane])
+                density = float(count[cells].sum() / area) if area > 0 else np.nan
+                if density < sc.min_points_per_m2:
+                    flags.append("low_density")
+                seen = sum(1 for st in grids.passes.values() if st["count"][cells].sum() > 0)
+                if survey_passes > 1 and seen < 2:
+                    flags.append("few_passes")
+                if assumed:
+                    flags.append("lanes_assumed")
+                if objects[0][cells].any() or objects[1][frows][:, in_lane].any():
+                    flags.append("object_on_road")
+                rut_r = rut.low.depth_mm if rut is not None else np.nan
+                rut_l = rut.high.depth_mm if rut is not None else np.nan
+                rut_max = rut.depth_mm if rut is not None else np.nan
+                m = mci(0.0, max(rut_max, 0.0) if np.isfinite(rut_max) else 0.0,
+                        sigma if np.isfinite(sigma) else None).mci \
+                    if np.isfinite(rut_max) else np.nan
+                out.append({"section_m": length, "lane": k + 1, "t_right_m": lo, "t_left_m": hi,
+                            "s_start_m": float(a), "s_end_m": float(b),
+                            "rut_right_mm": rut_r, "rut_left_mm": rut_l, "rut_max_mm": rut_max,
+                            "rut_uncertainty_mm": unc, "rut_passes": len(per_pass),
+                            "iri_right_m_per_km": iri_r, "iri_left_m_per_km": iri_l,
+                            "mri_m_per_km": float(np.mean([iri_r, iri_l])),
+                            "iri_valid_m": valid, "cross_slope_pct": slope,
+                            "deformation_area_pct": defo, "dh_mm": 1000 * dh,
+                            "dv_m3": dv, "distress_level_pct":
+                                distress_level_pct(dv, area) if np.isfinite(dv) else np.nan,
+                            "flatness_sigma_mm": sigma, "mci": m, "points_per_m2": density,
+                            "passes": seen if grids.passes else 1, "flags": ";".join(flags)})
+        block = out[first:]
+        for name in RANKED:
+            ranks = rank([r[name] for r in block], worst="min" if name == "mci" else "max")
+            for r, v in zip(block, ranks):
+                r[f"rank_{name}"] = int(v)
+    return out
+
+
+def _section_rut(t, prof, lo, hi, pc):
+    inside = (t >= lo - 1e-9) & (t <= hi + 1e-9) & np.isfinite(prof)
+    if inside.sum() < 5:
+        return None
+    tt, zz = t[inside], prof[inside]
+    if pc.smooth_m > 0:
+        zz = smooth(tt, zz, pc.smooth_m)
+        ok = np.isfinite(zz)
+        tt, zz = tt[ok], zz[ok]
+    try:
+        return _rut(pc.rut_method, tt, zz, (lo, hi), pc.straightedge_m)
+    except Exception:  # InputError: too few heights, or a 5-point sensor over a gap
+        return None
+
+
+def _cross_slope(z_rows, t):
+    slopes = []
+    for row in z_rows:
+        ok = np.isfinite(row)
+        if ok.sum() >= 5:
+            slopes.append(100.0 * np.polyfit(t[ok], row[ok], 1)[0])
+    return float(np.median(slopes)) if slopes else float("nan")
+
+
+# --------------------------------------------------------------------------- outputs
+
+
+def write_outputs(result: dict, grids: Grids, folder: Path, *, frame, xy_unit_m: float,
+                  crs, config: RoadmetryConfig) -> list[str]:
+    """sections.csv, transverse_profiles.csv, longitudinal_profiles.csv and one ERD per
+    lane, lanes.csv, markings.geojson, deviation.tif, deformation_regions.geojson/.csv."""
+    written = []
+    rows = result["sections"]
+    cols = list(COLUMNS) + [f"rank_{n}" for n in RANKED]
+    with open(folder / "sections.csv", "w", encoding="utf-8") as fh:
+        fh.write(",".join(cols) + "\n")
+        for r in rows:
+            fh.write(",".join(_fmt(r[c]) for c in cols) + "\n")
+    written.append("sections.csv")
+
+    s, t = grids.stations_m, grids.t_m
+    lanes = result["lanes"]
+    with open(folder / "transverse_profiles.csv", "w", encoding="utf-8") as fh:
+        fh.write("s_m,lane,t_m,height_mm,pass_mean_mm,pass_std_mm,pass_count\n")
+        for k, rel in enumerate(result["relative"]):
+            passes = [rp[k] for rp in result["relative_pass"].values()]
+            stack = np.array(passes) if passes else None
+            for i in range(len(s)):
+                ok = np.isfinite(rel[i])
+                if not ok.any():
+                    continue
+                for j in np.flatnonzero(ok):
+                    if stack is not None:
+                        v = stack[:, i, j]
+                        v = v[np.isfinite(v)]
+                        mean = _fmt(1000 * v.mean()) if v.size else ""
+                        std = _fmt(1000 * v.std(ddof=1)) if v.size > 1 else ""
+                        n = str(v.size)
+                    else:
+                        mean, std, n = _fmt(1000 * rel[i, j]), "", "1"
+                    fh.write(f"{s[i]:.3f},{k + 1},{t[j]:.3f},{1000 * rel[i, j]:.2f},{mean},"
+                             f"{std},{n}\n")
+    written.append("transverse_profiles.csv")
+
+    if result["longitudinal"]:
+        from roadmetry.io.profile import Profile, write_erd
+
+        fs = grids.fine_stations_m
+        with open(folder / "longitudinal_profiles.csv", "w", encoding="utf-8") as fh:
+            fh.write("s_m,lane,right_t_m,right_z_m,left_t_m,left_z_m\n")
+            for k in range(lanes.n_lanes):
+                (tr, zr), (tl, zl) = result["longitudinal"][(k, "right")], \
+                    result["longitudinal"][(k, "left")]
+                for i in range(len(fs)):
+                    fh.write(f"{fs[i]:.3f},{k + 1},{tr[i]:.3f},{_fmt(zr[i], 5)},{tl[i]:.3f},"
+                             f"{_fmt(zl[i], 5)}\n")
+                write_erd(folder / f"longitudinal_lane{k + 1}.erd",
+                          Profile(fs, (zr, zl), ("right", "left")),
+                          title=f"roadmetry lane {k + 1} wheel paths")
+                written.append(f"longitudinal_lane{k + 1}.erd")
+        written.append("longitudinal_profiles.csv")
+
+    with open(folder / "lanes.csv", "w", encoding="utf-8") as fh:
+        fh.write("s_m," + ",".join(f"edge_{e}_t_m" for e in range(lanes.edges_m.shape[1]))
+                 + "\n")
+        for i in range(len(s)):
+            fh.write(f"{s[i]:.3f}," + ",".join(f"{v:.3f}" for v in lanes.edges_m[i]) + "\n")
+    written.append("lanes.csv")
+
+    def world(ss, tt):
+        # cell outlines reach half a cell past the frame's ends and sides: clamp them in
+        ss = np.clip(np.asarray(ss, dtype=float), 0.0, frame.length_m)
+        tt = np.clip(np.asarray(tt, dtype=float), -frame.half_width_m, frame.half_width_m)
+        x, y = frame.to_world(ss, tt)
+        return np.column_stack([x / xy_unit_m, y / xy_unit_m]).tolist()
+
+    crs_name = {"type": "name", "properties": {"name": crs.to_string()}} if crs else None
+    features = []
+    for m_id, m in enumerate(lanes.markings, start=1):
+        ok = np.isfinite(m.t_m)
+        features.append({"type": "Feature", "properties": {
+            "id": m_id, "kind": m.kind, "coverage": round(m.coverage, 3),
+            "s_start_m": m.s_start_m, "s_end_m": m.s_end_m, "mean_t_m": round(m.mean_t_m, 3)},
+            "geometry": {"type": "LineString", "coordinates": world(s[ok], m.t_m[ok])}})
+    _geojson(folder / "markings.geojson", features, crs_name)
+    written.append("markings.geojson")
+
+    features = []
+    with open(folder / "deformation_regions.csv", "w", encoding="utf-8") as fh:
+        fh.write("id,kind,area_m2,max_depth_mm,mean_depth_mm,volume_m3,s_m,t_m,length_m,"
+                 "width_m\n")
+        for r in result["regions"]:
+            fh.write(f"{r.id},{r.kind},{r.area_m2:.3f},{r.max_depth_mm:.2f},"
+                     f"{r.mean_depth_mm:.2f},{r.volume_m3:.5f},{r.s_m:.2f},{r.t_m:.3f},"
+                     f"{r.length_m:.2f},{r.width_m:.2f}\n")
+            features.append({"type": "Feature", "properties": {
+                "id": r.id, "kind": r.kind, "area_m2": round(r.area_m2, 3),
+                "max_depth_mm": round(r.max_depth_mm, 2), "mean_depth_mm":
+                    round(r.mean_depth_mm, 2), "volume_m3": round(r.volume_m3, 5),
+                "s_m": round(r.s_m, 2), "t_m": round(r.t_m, 3)},
+                "geometry": _world_geometry(r.polygon, world)})
+    _geojson(folder / "deformation_regions.geojson", features, crs_name)
+    written += ["deformation_regions.csv", "deformation_regions.geojson"]
+
+    from roadmetry.export.grid import GridTiffWriter
+    from roadmetry.grid import GridSpec, SurfaceGrid
+
+    ds_ = result["deviation_stations_m"]
+    spec = GridSpec(float(ds_[0] - (ds_[1] - ds_[0]) / 2), float(ds_[1] - ds_[0]), len(ds_),
+                    float(t[0] - (t[1] - t[0]) / 2), float(t[1] - t[0]), len(t))
+    with GridTiffWriter(folder / "deviation.tif", spec,
+                        ("deviation_m", "reference_m")) as w:
+        w.write(SurfaceGrid(spec, {"deviation_m": result["deviation"],
+                                   "reference_m": result["reference"]}))
+    written.append("deviation.tif")
+    return written
+
+
+def _world_geometry(poly, world):
+    """A region's outline from (s, t) onto the map, as valid GeoJSON geometry."""
+    import shapely
+
+    polys = list(poly.geoms) if hasattr(poly, "geoms") else [poly]
+    mapped = []
+    for p in polys:
+        rings = [world(*np.asarray(p.exterior.coords).T)] + \
+            [world(*np.asarray(r.coords).T) for r in p.interiors]
+        mapped.append(shapely.make_valid(shapely.Polygon(rings[0], rings[1:])))
+    geom = shapely.make_valid(shapely.union_all(mapped))
+    if geom.geom_type not in ("Polygon", "MultiPolygon"):  # drop slivers of lower dimension
+        parts = [g for g in getattr(geom, "geoms", [geom]) if g.geom_type == "Polygon"]
+        for g in getattr(geom, "geoms", []):
+            parts += [q for q in getattr(g, "geoms", []) if q.geom_type == "Polygon"]
+        geom = shapely.MultiPolygon(parts) if len(parts) != 1 else parts[0]
+    return shapely.geometry.mapping(geom)
+
+
+def _geojson(path, features, crs_name):
+    doc = {"type": "FeatureCollection", "features": features}
+    if crs_name:
+        doc["crs"] = crs_name
+    path.write_text(json.dumps(doc), encoding="utf-8")
+
+
+def _fmt(v, decimals: int = 3) -> str:
+    if isinstance(v, str):
+        return v
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return ""
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    return f"{float(v):.{decimals}f}"

@@ -1,0 +1,154 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""Deformation regions: grid cells deviating from the reference, clustered by DBSCAN.
+
+Cells whose deviation exceeds ``threshold`` (down: ruts, settlements, potholes; up:
+heave, shoving) are clustered in two stages, sinking and rising cells apart:
+
+1. DBSCAN on the cells' (s, t): the connected deformed areas;
+2. within each, DBSCAN on (s, t, w dz) with w chosen as the drone study's eq. 15 asks,
+   so that the weighted height variance is not less than the horizontal variance
+   (:func:`roadmetry.dbscan.height_weight`), computed over that area's cells, and a
+   radius sqrt(eps^2 + (w threshold)^2): neighbouring cells stay together unless their
+   depths step by more than the threshold, so a smooth bowl stays whole and a
+   steep-walled pothole inside a shallow settlement comes apart. Where this splits the
+   area into parts of at least ``min_area`` each that together keep at least 80 % of
+   its cells, the parts become the regions; otherwise the area stays whole.
+
+Eq. 15 over a whole road would make w so large (the road's horizontal variance
+against millimetres of depth) that neighbouring cells a fraction of a millimetre
+apart in depth would never cluster; per area it weighs depth against the area's own
+size. Per region: outline polygon (the union of its
+cells, in the road frame), area, maximum and mean depth, volume (the deviation
+integrated over the cells), centre station and offset, extent along and across, and
+a class:
+
+* ``heave`` - the region stands above the reference;
+* ``pothole`` - small (under 1 m2), deep (25 mm or more) and steep-edged: the cells
+  just around it (two cells out) sink less than 30 % of its mean depth, where a
+  settlement's bowl slopes gently out past the threshold;
+* ``rut`` - at least 70 % of its cells within 0.5 m of a wheel path, and either long
+  along the road (3 m or more, at least twice as long as wide) or narrow (under 1 m:
+  a piece of a rut that dips below the threshold only here and there);
+* ``depression`` - everything else sinking: settlements and bowls.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from roadmetry.dbscan import dbscan, height_weight
+
+
+@dataclass
+class Region:
+    id: int
+    kind: str
+    sign: int
+    area_m2: float
+    max_depth_mm: float
+    mean_depth_mm: float
+    volume_m3: float
+    s_m: float
+    t_m: float
+    length_m: float
+    width_m: float
+    cells: np.ndarray  # (k, 2) grid indices (i, j)
+    polygon: object = None  # shapely geometry in (s, t)
+
+
+def find_regions(dev, stations, t_centres, *, threshold_m: float = 0.010,
+                 eps_m: float = 0.15, min_samples: int = 4, min_area_m2: float = 0.1,
+                 wheel_paths=None) -> list[Region]:
+    """Regions of ``dev`` (n_s, n_t; deviation in m, NaN off the road). ``wheel_paths``:
+    (n_s, m) offsets of the wheel paths per station, for telling ruts apart."""
+    import shapely
+
+    ds = float(stations[1] - stations[0]) if len(stations) > 1 else 1.0
+    dt = float(t_centres[1] - t_centres[0])
+    regions: list[Region] = []
+    for sign in (-1, 1):
+        mask = np.nan_to_num(sign * dev, nan=0.0) >= threshold_m
+        ii, jj = np.nonzero(mask)
+        if len(ii) < min_samples:
+            continue
+        s, t, z = stations[ii], t_centres[jj], dev[ii, jj]
+        # along the road the cells are ds apart: scale s so a cell's neighbours along the
+        # road are as near as those across (one eps reaches the next cell either way)
+        s_scaled = s * (dt / ds)
+        eps = max(eps_m, 1.01 * dt)
+        labels = dbscan(np.column_stack([s_scaled, t]), eps=eps, min_samples=min_samples)
+        parts = []
+        for lab in np.unique(labels[labels >= 0]):
+            k = np.flatnonzero(labels == lab)
+            w = height_weight(s[k], t[k], z[k])
+            sub = dbscan(np.column_stack([s_scaled[k], t[k], w * z[k]]),
+                         eps=float(np.hypot(eps, w * threshold_m)), min_samples=min_samples)
+            kept = sub >= 0
+            pieces = [k[sub == q] for q in np.unique(sub[kept])
+                      if (sub == q).sum() * ds * dt >= min_area_m2]
+            if len(pieces) >= 2 and sum(len(q) for q in pieces) >= 0.8 * len(k):
+                parts += pieces
+            else:
+                parts.append(k)
+        for idx in parts:
+            k = np.zeros(len(s), dtype=bool)
+            k[idx] = True
+            area = k.sum() * ds * dt
+            if area < min_area_m2:
+                continue
+            depth = np.abs(z[k])
+            cells = np.column_stack([ii[k], jj[k]])
+            boxes = [shapely.box(stations[a] - ds / 2, t_centres[b] - dt / 2,
+                                 stations[a] + ds / 2, t_centres[b] + dt / 2) for a, b in cells]
+            poly = shapely.union_all(boxes)
+            length = float(s[k].max() - s[k].min() + ds)
+            width = float(t[k].max() - t[k].min() + dt)
+            sc, tc = float(np.average(s[k], weights=depth)), float(np.average(t[k], weights=depth))
+            ring = _ring_depth(dev, cells, 2)
+            near = _near_wheel_path(cells, stations, t_centres, wheel_paths)
+            kind = _classify(sign, area, depth, length, width, near, ring)
+            regions.append(Region(len(regions) + 1, kind, sign, float(area),
+                                  1000 * float(depth.max()), 1000 * float(depth.mean()),
+                                  float(depth.sum() * ds * dt), sc, tc, length, width, cells,
+                                  poly))
+    return regions
+
+
+def grow(mask, k: int):
+    """``mask`` grown by ``k`` cells along both grid axes (a cross-shaped dilation)."""
+    out = mask.copy()
+    for j in range(1, k + 1):
+        out[j:, :] |= mask[:-j, :]
+        out[:-j, :] |= mask[j:, :]
+        out[:, j:] |= mask[:, :-j]
+        out[:, :-j] |= mask[:, j:]
+    return out
+
+
+def _ring_depth(dev, cells, k):
+    """Mean absolute deviation of the cells within ``k`` cells around a region."""
+    inside = np.zeros(dev.shape, dtype=bool)
+    inside[cells[:, 0], cells[:, 1]] = True
+    ring = grow(inside, k) & ~inside & np.isfinite(dev)
+    return float(np.abs(dev[ring]).mean()) if ring.any() else 0.0
+
+
+def _near_wheel_path(cells, stations, t_centres, wheel_paths):
+    """Share of a region's cells within 0.5 m of a wheel path at their station."""
+    if wheel_paths is None:
+        return 0.0
+    wp = np.asarray(wheel_paths)[cells[:, 0]]
+    d = np.nanmin(np.abs(wp - t_centres[cells[:, 1]][:, None]), axis=1)
+    return float(np.mean(d <= 0.5))
+
+
+def _classify(sign, area, depth, length, width, near, ring):
+    if sign > 0:
+        return "heave"
+    if area < 1.0 and depth.max() >= 0.025 and ring < 0.3 * depth.mean():
+        return "pothole"
+    if near >= 0.7 and ((length >= 3.0 and length >= 2 * width) or width < 1.0):
+        return "rut"
+    return "depression"

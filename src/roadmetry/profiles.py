@@ -1,0 +1,133 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""Transverse and longitudinal profiles from the surface grids.
+
+Transverse: every grid station (1 m) gives one profile at the grid's 5 cm across.
+Within a lane its heights are made relative to the line through the heights at the
+lane's two edges (the markings; the car-roof study's cross-slope cancellation), so
+profiles of different stations and passes can be stacked although the road climbs
+and banks. A section's profile is the median of its stations' relative profiles per
+offset, smoothed by a robust local quadratic (``smooth``) before a rut method runs on
+it: the taut wire rests on the highest samples, so noise left in the profile lifts it
+and biases the depth upward; the median over stations and the smoothing take that
+noise out first.
+
+Longitudinal: sampled every ``dx`` (25 cm) along each wheel path from the fine
+profile grid (median heights of 25 cm x 5 cm cells, i.e. of the points themselves,
+not of the 1 m cells): each sample is the median of the cells within ``band_m`` of the
+wheel path's offset at that station; a sample with no valid cell is NaN (a gap, which
+the IRI never bridges).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Half-width of the band at a lane edge whose heights define the edge (half a 0.15 m
+#: marking), m.
+EDGE_BAND_M = 0.075
+
+
+#: How far in from a lane edge its height may be taken where the edge's own cells are
+#: empty, m.
+EDGE_REACH_M = 0.3
+
+
+def relative_rows(z, t_centres, lo, hi, *, band_m: float = EDGE_BAND_M):
+    """Heights of each row (station) between its lane edges ``lo[i]``..``hi[i]``, less
+    the line through the mean heights within ``band_m`` of the edges (where those cells
+    are empty, of the nearest valid cells up to 0.3 m inside the lane); NaN outside the
+    lane and where an edge has no valid height."""
+    out = np.full(z.shape, np.nan)
+    for i in range(z.shape[0]):
+        if not (np.isfinite(lo[i]) and np.isfinite(hi[i])):
+            continue
+        row = z[i]
+        ok = np.isfinite(row)
+        a = (np.abs(t_centres - lo[i]) <= band_m) & ok
+        b = (np.abs(t_centres - hi[i]) <= band_m) & ok
+        if not a.any():
+            a = _nearest_inside(t_centres, ok, lo[i], +1.0, band_m)
+        if not b.any():
+            b = _nearest_inside(t_centres, ok, hi[i], -1.0, band_m)
+        if not a.any() or not b.any():
+            continue
+        ta, za = t_centres[a].mean(), row[a].mean()
+        tb, zb = t_centres[b].mean(), row[b].mean()
+        inside = (t_centres >= lo[i] - 1e-9) & (t_centres <= hi[i] + 1e-9)
+        line = za + (zb - za) * (t_centres - ta) / (tb - ta)
+        out[i, inside] = row[inside] - line[inside]
+    return out
+
+
+def _nearest_inside(t_centres, ok, edge, inward, band_m):
+    """The valid cells within ``band_m`` of the valid cell nearest to the edge, up to
+    :data:`EDGE_REACH_M` inside the lane (``inward`` +1: towards larger t)."""
+    u = (t_centres - edge) * inward
+    cand = ok & (u >= 0) & (u <= EDGE_REACH_M)
+    if not cand.any():
+        return cand
+    first = u[cand].min()
+    return cand & (u <= first + 2 * band_m)
+
+
+def smooth(t, z, half_width_m: float, *, iterations: int = 2):
+    """Robust local quadratic smoothing (tricube weights over ``half_width_m``, then Tukey
+    reweighting of outliers); NaN in, NaN out; fewer than 4 valid neighbours: NaN."""
+    t = np.asarray(t, dtype=float)
+    z = np.asarray(z, dtype=float)
+    out = np.full(len(z), np.nan)
+    if half_width_m <= 0:
+        return z.copy()
+    ok = np.isfinite(z)
+    robust = np.ones(len(z))
+    for it in range(iterations):
+        fitted = np.full(len(z), np.nan)
+        for i in np.flatnonzero(ok):
+            near = ok & (np.abs(t - t[i]) <= half_width_m)
+            if near.sum() < 4:
+                continue
+            u = (t[near] - t[i]) / half_width_m
+            w = (1 - np.abs(u) ** 3) ** 3 * robust[near]
+            if w.sum() <= 0:
+                continue
+            a = np.column_stack([np.ones(near.sum()), u, u * u])
+            aw = a * w[:, None]
+            try:
+                coef = np.linalg.solve(aw.T @ a + 1e-12 * np.eye(3), aw.T @ z[near])
+            except np.linalg.LinAlgError:
+                continue
+            fitted[i] = coef[0]
+        out = fitted
+        if it + 1 < iterations:
+            r = z - fitted
+            scale = 1.4826 * np.nanmedian(np.abs(r)) + 1e-6
+            v = np.nan_to_num(r / (6 * scale), nan=1.0)
+            robust = np.where(np.abs(v) < 1, (1 - v * v) ** 2, 0.0)
+    return out
+
+
+def section_profile(rel_rows):
+    """Median over stations per offset, and the number of stations with a height there."""
+    count = np.isfinite(rel_rows).sum(axis=0)
+    with np.errstate(all="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            med = np.nanmedian(rel_rows, axis=0)
+    return med, count
+
+
+def longitudinal(z_fine, t_centres, offsets, *, band_m: float = 0.1, min_cells: int = 1):
+    """Heights along a wheel path: per fine station i, the median of ``z_fine[i]`` within
+    ``band_m`` of ``offsets[i]``; NaN where fewer than ``min_cells`` cells are valid."""
+    n = z_fine.shape[0]
+    out = np.full(n, np.nan)
+    for i in range(n):
+        o = offsets[i]
+        if not np.isfinite(o):
+            continue
+        near = (np.abs(t_centres - o) <= band_m + 1e-9) & np.isfinite(z_fine[i])
+        if near.sum() >= min_cells:
+            out[i] = np.median(z_fine[i, near])
+    return out

@@ -1,0 +1,172 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""Reference surfaces of the pavement, and the deviation (depth) from them.
+
+* ``ransac_plane`` (the drone study): the plane with most points within a distance,
+  refined by least squares on its inliers; ``level_rotation`` turns that plane level.
+* ``quadric_fit`` (the SfM study): the 2.5D quadric z = a + b x + c y + d x^2 + e x y
+  + f y^2 by least squares, with its RMS.
+* ``road_reference`` (the default): a surface that follows the road, for long, curved
+  and graded roads where one plane fails (as the SfM study found): in the road frame,
+  per lane and station window of ``window_m``, z = a + b s + c s^2 + d t fitted with
+  Tukey biweights, harder on cells below the fit (so ruts, settlements and objects do
+  not pull it: it rests on the intact pavement), the windows
+  overlapping by half and blended with triangular weights so the surface is
+  continuous.
+
+Deviation = height - reference, signed (negative below: a rut or settlement), as a
+signed cloud-to-mesh distance measured vertically.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from roadmetry.errors import InputError
+
+
+def ransac_plane(x, y, z, *, distance_m: float = 0.02, iterations: int = 500,
+                 seed: int = 0):
+    """(a, b, c) of z = a + b x + c y with most points within ``distance_m``, refined on
+    its inliers; and the inlier mask."""
+    x, y, z = (np.asarray(v, dtype=float) for v in (x, y, z))
+    ok = np.isfinite(x) & np.isfinite(y) & np.isfinite(z)
+    if ok.sum() < 3:
+        raise InputError("a plane needs 3 or more valid points")
+    xs, ys, zs = x[ok], y[ok], z[ok]
+    rng = np.random.default_rng(seed)
+    x0, y0 = xs.mean(), ys.mean()
+    best, best_n = None, -1
+    for _ in range(iterations):
+        i = rng.choice(len(xs), 3, replace=False)
+        a = np.column_stack([np.ones(3), xs[i] - x0, ys[i] - y0])
+        if abs(np.linalg.det(a)) < 1e-9:
+            continue
+        coef = np.linalg.solve(a, zs[i])
+        n = int(np.sum(np.abs(coef[0] + coef[1] * (xs - x0) + coef[2] * (ys - y0) - zs)
+                       <= distance_m))
+        if n > best_n:
+            best, best_n = coef, n
+    inl = np.abs(best[0] + best[1] * (xs - x0) + best[2] * (ys - y0) - zs) <= distance_m
+    a = np.column_stack([np.ones(inl.sum()), xs[inl] - x0, ys[inl] - y0])
+    coef = np.linalg.lstsq(a, zs[inl], rcond=None)[0]
+    mask = np.zeros(len(x), dtype=bool)
+    mask[np.flatnonzero(ok)[inl]] = True
+    return np.array([coef[0] - coef[1] * x0 - coef[2] * y0, coef[1], coef[2]]), mask
+
+
+def level_rotation(plane) -> np.ndarray:
+    """The rotation (3 x 3) that turns the plane z = a + b x + c y level (its normal to z)."""
+    n = np.array([-plane[1], -plane[2], 1.0])
+    n /= np.linalg.norm(n)
+    axis = np.cross(n, [0.0, 0.0, 1.0])
+    s = np.linalg.norm(axis)
+    if s < 1e-15:
+        return np.eye(3)
+    axis /= s
+    c = n[2]
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + s * k + (1 - c) * (k @ k)
+
+
+def quadric_fit(x, y, z):
+    """Coefficients (a, b, c, d, e, f) of the 2.5D quadric and the RMS of its residuals."""
+    x, y, z = (np.asarray(v, dtype=float) for v in (x, y, z))
+    ok = np.isfinite(x) & np.isfinite(y) & np.isfinite(z)
+    if ok.sum() < 6:
+        raise InputError("a quadric needs 6 or more valid points")
+    x0, y0 = x[ok].mean(), y[ok].mean()
+    u, v = x[ok] - x0, y[ok] - y0
+    a = np.column_stack([np.ones_like(u), u, v, u * u, u * v, v * v])
+    coef = np.linalg.lstsq(a, z[ok], rcond=None)[0]
+    rms = float(np.sqrt(np.mean((a @ coef - z[ok]) ** 2)))
+    return (coef, (x0, y0)), rms
+
+
+def quadric_height(fit, x, y):
+    coef, (x0, y0) = fit
+    u, v = np.asarray(x) - x0, np.asarray(y) - y0
+    return coef[0] + coef[1] * u + coef[2] * v + coef[3] * u * u + coef[4] * u * v \
+        + coef[5] * v * v
+
+
+def _robust_lstsq(a, z, iterations: int = 8, c: float = 4.685, c_below: float = 2.0):
+    """Least squares with Tukey biweights, harder on points below the fit (``c_below``):
+    deformations sink far more often than they rise, and the reference is meant to
+    rest on the intact pavement, not halfway down the ruts."""
+    w = np.ones(len(z))
+    coef = np.zeros(a.shape[1])
+    for _ in range(iterations):
+        aw = a * w[:, None]
+        coef = np.linalg.lstsq(aw.T @ a + 1e-9 * np.eye(a.shape[1]), aw.T @ z, rcond=None)[0]
+        r = z - a @ coef
+        scale = 1.4826 * np.median(np.abs(r[w > 0] - np.median(r[w > 0]))) + 5e-4
+        u = r / (np.where(r < 0, c_below, c) * scale)
+        w = np.where(np.abs(u) < 1, (1 - u * u) ** 2, 0.0)
+    return coef, w
+
+
+def road_reference(z, stations, t_centres, edges, *, window_m: float = 10.0,
+                   switch_m: float = 0.015) -> np.ndarray:
+    """Reference heights (n_s, n_t) per lane of a grid of heights ``z`` (n_s, n_t).
+
+    ``edges``: (n_s, n_lanes + 1) lane edges per station (right to left); cells outside
+    every lane are NaN. See the module docstring. A window short enough to follow the
+    road's long undulations can be mostly covered by a large settlement, and its fit
+    then rests on the settlement's floor. Each window is therefore also fitted over
+    three times its length (centred on it); the wide fit replaces the narrow one where
+    the narrow one lies more than ``switch_m`` below the wide one in the window's
+    middle (a settlement, not an undulation).
+    """
+    n_s, n_t = z.shape
+    ref = np.zeros((n_s, n_t))
+    weight = np.zeros((n_s, n_t))
+    ds = float(stations[1] - stations[0]) if n_s > 1 else 1.0
+    half = max(1, int(round(window_m / ds / 2)))
+    starts = list(range(0, max(1, n_s - half), half))
+    for k in range(edges.shape[1] - 1):
+        lo, hi = edges[:, k][:, None], edges[:, k + 1][:, None]
+        inside = (t_centres[None, :] >= lo) & (t_centres[None, :] < hi)
+        for i0 in starts:
+            i1 = min(n_s, i0 + 2 * half)
+            rows = slice(i0, i1)
+            coef = _window_fit(z, stations, t_centres, inside, i0, i1, stations[i0])
+            if coef is None:
+                continue
+            wide = _window_fit(z, stations, t_centres, inside, max(0, i0 - 2 * half),
+                               min(n_s, i1 + 2 * half), stations[i0])
+            if wide is not None:
+                mid = 0.5 * (stations[i1 - 1] - stations[i0])
+                tm = t_centres[inside[(i0 + i1) // 2]]
+                if tm.size:
+                    gap = np.mean(_at(wide[0], mid, tm) - _at(coef[0], mid, tm))
+                    if gap > switch_m:
+                        coef = wide
+            coef = coef[0]
+            si = stations[rows] - stations[i0]
+            full = coef[0] + coef[1] * si[:, None] + coef[2] * si[:, None] ** 2 + \
+                coef[3] * t_centres[None, :]
+            # triangular blending weights along the window: 1 in the middle, 0 at the ends
+            u = (np.arange(i1 - i0) + 0.5) / (i1 - i0)
+            wt = np.clip(1 - np.abs(2 * u - 1), 1e-3, None)[:, None] * inside[rows]
+            ref[rows] += full * wt
+            weight[rows] += wt
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(weight > 0, ref / weight, np.nan)
+
+
+def _window_fit(z, stations, t_centres, inside, i0, i1, origin):
+    """(coefficients of a + b s + c s^2 + d t about ``origin``, share of cells given no
+    weight) over rows i0..i1 of one lane; None with too few cells."""
+    rows = slice(i0, i1)
+    sel = inside[rows] & np.isfinite(z[rows])
+    if sel.sum() < 12:
+        return None
+    ii, jj = np.nonzero(sel)
+    s_c = stations[rows][ii] - origin
+    a = np.column_stack([np.ones_like(s_c), s_c, s_c * s_c, t_centres[jj]])
+    coef, w = _robust_lstsq(a, z[rows][sel])
+    return coef, float(np.mean(w == 0))
+
+
+def _at(coef, s, t):
+    return coef[0] + coef[1] * s + coef[2] * s * s + coef[3] * t

@@ -1,0 +1,85 @@
+"""Markings, curbs and lanes found in synthetic grids with known answers."""
+
+import numpy as np
+import pytest
+
+from roadmetry.lanes import (contrast, curbs, find_lanes, fit_offset, lanes_from_markings,
+                             observations)
+
+S = np.arange(0.5, 300.0, 1.0)  # 1 m stations
+T = np.round(np.arange(-7.975, 8.0, 0.05), 3)  # 5 cm across
+
+
+def paint(bright, centre_of_s, *, dashed=False, value=6.0, width=0.15):
+    for i, s in enumerate(S):
+        if dashed and np.mod(s, 9.0) >= 3.0:
+            continue
+        bright[i, np.abs(T - centre_of_s(s)) <= width / 2 + 1e-9] = value
+
+
+def test_markings_that_follow_a_lane_change_and_a_solid_dashed_split():
+    rng = np.random.default_rng(0)
+    # asphalt brightness drifting across the road (a range effect): no global threshold
+    bright = 1.0 + 0.08 * (T[None, :] + 8) + rng.normal(0, 0.05, (len(S), len(T)))
+    shift = lambda s: 0.6 * np.clip((s - 100) / 80, 0, 1)  # noqa: E731  a lane change
+    paint(bright, lambda s: -3.5 + shift(s), value=4.0)
+    paint(bright, lambda s: 0.0 + shift(s), dashed=True, value=4.5)
+    paint(bright, lambda s: 3.5 + shift(s), value=5.0)
+    z = np.zeros_like(bright)
+    lay = find_lanes({"intensity_mean": bright, "z_median_m": z}, S, T)
+    assert [m.kind for m in lay.markings] == ["solid", "dashed", "solid"]
+    truth = np.array([[-3.5, 0.0, 3.5]]) + shift(S)[:, None]
+    np.testing.assert_allclose(lay.edges_m, truth, atol=0.03)  # follows the 0.6 m shift
+    assert lay.n_lanes == 2 and lay.source == "markings"
+    wp = lay.wheel_paths()
+    np.testing.assert_allclose(wp[0, 0], [-3.5 + 0.875, -3.5 + 2.625], atol=0.03)
+
+
+def test_a_bright_curb_is_not_a_marking():
+    bright = np.ones((len(S), len(T)))
+    paint(bright, lambda s: -3.5, value=5.0)
+    paint(bright, lambda s: 3.5, value=5.0)
+    z = np.where(T[None, :] > 3.8, 0.15, 0.0) * np.ones((len(S), 1))  # a curb at 3.8 m
+    bright[:, (T > 3.8) & (T < 4.0)] = 5.0  # its stone as bright as paint
+    lay = find_lanes({"intensity_mean": bright, "z_median_m": z}, S, T)
+    assert [round(m.mean_t_m, 2) for m in lay.markings] == [-3.5, 3.5]
+    assert lay.curbs_m[10].tolist() == pytest.approx([3.8], abs=0.05)
+    steps = curbs(z[:2], T)
+    assert steps[0][0][1] == 1.0  # the high side is to the left
+
+
+def test_contrast_is_relative_to_the_local_pavement():
+    bright = np.tile(np.linspace(1.0, 10.0, len(T)), (3, 1))
+    bright[:, 100] *= 3
+    c = contrast(bright, 0.05)
+    assert np.nanmax(np.abs(np.delete(c, 100, axis=1))) < 0.1
+    assert c[0, 100] == pytest.approx(2.0, rel=0.05)
+
+
+def test_observations_skip_wide_bright_areas_and_fit_is_robust():
+    cand = np.zeros((2, len(T)), dtype=bool)
+    cand[0, 10:13] = True  # 15 cm: a marking
+    cand[1, 50:70] = True  # 1 m: a bright patch, not a marking
+    rows, ts = observations(cand, np.ones(cand.shape), T)
+    assert rows.tolist() == [0] and ts[0] == pytest.approx(T[11])
+    rng = np.random.default_rng(1)
+    s_obs = np.sort(rng.uniform(0, 100, 300))
+    t_obs = 1.0 + 0.002 * s_obs + rng.normal(0, 0.01, 300)
+    t_obs[::25] += 0.5  # stray observations
+    fitted = fit_offset(s_obs, t_obs, np.array([10.0, 50.0, 90.0, 150.0]))
+    np.testing.assert_allclose(fitted[:3], 1.0 + 0.002 * np.array([10, 50, 90]), atol=0.01)
+    assert np.isnan(fitted[3])  # beyond the observations
+
+
+def test_lanes_between_markings_a_lane_apart_and_fixed_lanes():
+    class M:
+        def __init__(self, t):
+            self.t_m = np.full(len(S), t)
+
+    # a double centre line (0.0 and 0.2) and an edge line 0.4 m from the outer one
+    marks = [M(-3.5), M(0.0), M(0.2), M(3.7), M(4.1)]
+    edges = lanes_from_markings(marks, S)
+    np.testing.assert_allclose(edges[0], [-3.5, 0.0, 3.7])
+    lay = find_lanes({"z_median_m": np.zeros((len(S), len(T)))}, S, T,
+                     fixed_edges=[-3.0, 0.5, 4.0])
+    assert lay.source == "fixed" and lay.n_lanes == 2

@@ -1,0 +1,90 @@
+"""Reference surfaces (RANSAC plane, 2.5D quadric, road-following) and deformation
+regions on synthetic surfaces with known answers."""
+
+import numpy as np
+import pytest
+
+from roadmetry.deformation import find_regions
+from roadmetry.reference import (level_rotation, quadric_fit, quadric_height, ransac_plane,
+                                 road_reference)
+from roadmetry.simulate.surface import Depression, RoadSurface, Rut, VerticalCurve
+
+
+def test_ransac_plane_ignores_outliers_and_levels_the_road():
+    rng = np.random.default_rng(0)
+    x, y = rng.uniform(0, 30, 5000), rng.uniform(-4, 4, 5000)
+    z = 12.0 + 0.03 * x - 0.02 * y + rng.normal(0, 0.003, 5000)
+    z[:800] += rng.uniform(0.2, 2.0, 800)  # vehicles, vegetation
+    plane, inliers = ransac_plane(x, y, z, distance_m=0.01)
+    np.testing.assert_allclose(plane, [12.0, 0.03, -0.02], atol=5e-4)
+    assert not inliers[:800].any() and inliers[800:].mean() > 0.99
+    r = level_rotation(plane)
+    n = np.array([-plane[1], -plane[2], 1.0]) / np.linalg.norm([-plane[1], -plane[2], 1.0])
+    np.testing.assert_allclose(r @ n, [0, 0, 1], atol=1e-12)
+    np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-12)
+
+
+def test_quadric_exact_and_its_rms():
+    rng = np.random.default_rng(1)
+    x, y = rng.uniform(0, 50, 2000), rng.uniform(-4, 4, 2000)
+    z = 3 + 0.01 * x - 0.02 * y + 2e-4 * x * x + 1e-4 * x * y - 5e-4 * y * y
+    fit, rms = quadric_fit(x, y, z)
+    assert rms < 1e-9
+    np.testing.assert_allclose(quadric_height(fit, x, y), z, atol=1e-9)
+    _, rms_noisy = quadric_fit(x, y, z + rng.normal(0, 0.005, 2000))
+    assert rms_noisy == pytest.approx(0.005, rel=0.05)
+
+
+def _grid(surface, length, lanes):
+    s = np.arange(0.125, length, 0.25)
+    t = np.round(np.arange(-3.475, 3.5, 0.05), 3)
+    z = surface.height(s[:, None], t[None, :])
+    edges = np.tile(np.asarray(lanes), (len(s), 1))
+    return s, t, z, edges
+
+
+def test_road_reference_follows_grade_crown_and_curves_not_ruts():
+    # graded (crest curve), crowned, rutted: the reference must rest on the intact
+    # pavement where a single plane over 200 m would miss by decimetres
+    intact = RoadSurface(vertical=(VerticalCurve(0, 10), VerticalCurve(100, 13, 120),
+                                   VerticalCurve(200, 11)), cross_slope_pct=2.5, length_m=200)
+    rutted = RoadSurface(vertical=intact.vertical, cross_slope_pct=2.5, length_m=200,
+                         ruts=(Rut(-2.625, (0, 200), (8, 20)), Rut(-0.875, (0, 200), (5, 10)),
+                               Rut(0.875, (0, 200), (6, 6)), Rut(2.625, (0, 200), (12, 12))),
+                         depressions=(Depression(60, 1.5, 1.5, 30, seed=2),))
+    s, t, z, edges = _grid(rutted, 200.0, (-3.5, 0.0, 3.5))
+    ref = road_reference(z, s, t, edges)  # 10 m windows, 30 m where a settlement needs it
+    truth = intact.height(s[:, None], t[None, :])
+    err = ref - truth
+    assert np.nanpercentile(np.abs(err), 95) < 0.0015  # 1.5 mm
+    plane, _ = ransac_plane(*(a.ravel() for a in np.broadcast_arrays(s[:, None], t[None, :],
+                                                                      z)))
+    plane_err = plane[0] + plane[1] * s[:, None] + plane[2] * t[None, :] - truth
+    assert np.nanmax(np.abs(plane_err)) > 0.5  # why the default is not one plane
+
+
+def test_deformation_regions_found_measured_and_classed():
+    surface = RoadSurface(vertical=(VerticalCurve(0, 0),), cross_slope_pct=0.0, length_m=60,
+                          ruts=(Rut(-2.625, (0, 60), (18, 18)),),
+                          depressions=(Depression(20, 1.5, 1.6, 30, irregularity=0.0),
+                                       Depression(45, 1.0, 0.3, 40, kind="pothole")))
+    s, t, z, edges = _grid(surface, 60.0, (-3.5, 0.0, 3.5))
+    z = z + np.where((np.abs(s[:, None] - 30) < 0.3) & (np.abs(t[None, :] - 2.0) < 0.3),
+                     0.015, 0.0)  # a 15 mm heave
+    wheel = np.tile([-2.625, -0.875, 0.875, 2.625], (len(s), 1))
+    regions = find_regions(z, s, t, threshold_m=0.010, wheel_paths=wheel)
+    kinds = sorted(r.kind for r in regions)
+    assert kinds == ["depression", "heave", "pothole", "rut"]
+    by = {r.kind: r for r in regions}
+    # the settlement (raised cosine, 30 mm, R 1.6 m): deeper than 10 mm inside
+    # rho = acos(2 x 10 / 30 - 1) / pi = 0.608 R
+    r10 = 1.6 * np.arccos(2 * 10 / 30 - 1) / np.pi
+    assert by["depression"].area_m2 == pytest.approx(np.pi * r10 ** 2, rel=0.08)
+    assert by["depression"].max_depth_mm == pytest.approx(30.0, abs=0.5)
+    assert (by["depression"].s_m, by["depression"].t_m) == pytest.approx((20.0, 1.5), abs=0.05)
+    assert by["pothole"].area_m2 == pytest.approx(np.pi * 0.3 ** 2, rel=0.15)
+    assert by["pothole"].max_depth_mm == pytest.approx(40.0, abs=0.01)
+    assert by["pothole"].volume_m3 == pytest.approx(0.040 * np.pi * 0.09, rel=0.15)
+    assert by["rut"].length_m == pytest.approx(60.0, abs=0.5)
+    assert by["heave"].max_depth_mm == pytest.approx(15.0, abs=0.01)
+    assert by["depression"].polygon.area == pytest.approx(by["depression"].area_m2)

@@ -1,0 +1,211 @@
+"""roadmetry run end to end: a simulated survey against its ground truth, a street full of
+clutter, and the real Amsterdam tile."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+import shapely
+from typer.testing import CliRunner
+
+from conftest import AMSTERDAM, AMSTERDAM_PATH
+from roadmetry.cli import app
+from roadmetry.io.profile import read_profile
+from roadmetry.iri import iri
+from roadmetry.simulate.objects import Obstacle
+from roadmetry.simulate.presets import preset
+from roadmetry.simulate.run import write_survey
+
+runner = CliRunner()
+REQUIRED = ("lane, t_left_m, t_right_m, s_start_m, s_end_m, rut_left_mm, rut_right_mm, "
+            "rut_max_mm, iri_left_m_per_km, iri_right_m_per_km, mri_m_per_km, cross_slope_pct, "
+            "deformation_area_pct, dh_mm, distress_level_pct, mci, flags").split(", ")
+
+
+def _rows(path):
+    with open(path, encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _f(v):
+    return float(v) if v != "" else np.nan
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("demo")
+    sc = preset("demo", 3)
+    sc.spacing_m = 0.03
+    sim = folder / "sim"
+    sim.mkdir()
+    write_survey(sc, sim, seed=3)
+    out = folder / "run"
+    result = runner.invoke(app, ["run", str(sim / "cloud.laz"), "--path",
+                                 str(sim / "centreline.csv"), "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    return sc, sim, out
+
+
+def test_outputs_and_columns(demo):
+    _, _, out = demo
+    for name in ("sections.csv", "transverse_profiles.csv", "longitudinal_profiles.csv",
+                 "longitudinal_lane1.erd", "longitudinal_lane2.erd", "lanes.csv",
+                 "markings.geojson", "deviation.tif", "deformation_regions.geojson",
+                 "deformation_regions.csv", "config.yaml", "log.txt", "summary.json"):
+        assert (out / name).exists(), name
+    header = (out / "sections.csv").read_text().splitlines()[0].split(",")
+    assert set(REQUIRED) <= set(header)
+    log = (out / "log.txt").read_text()
+    for stage in ("lanes", "reference", "deformation", "profiles", "sections", "total"):
+        assert stage in log
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["lanes"] == 2 and summary["lanes_source"] == "markings"
+    kinds = [m["kind"] for m in summary["markings"]]
+    assert kinds == ["solid", "dashed", "solid"]
+
+
+def test_rut_depth_per_10_m_section_within_1_mm_of_truth(demo):
+    _, sim, out = demo
+    truth = np.genfromtxt(sim / "truth" / "rut.csv", delimiter=",", names=True)
+    errors = []
+    for r in _rows(out / "sections.csv"):
+        if float(r["section_m"]) != 10 or float(r["s_end_m"]) - float(r["s_start_m"]) < 10:
+            continue
+        sel = (truth["lane"] == int(r["lane"]) - 1) & (truth["s_m"] >= float(r["s_start_m"])) \
+            & (truth["s_m"] < float(r["s_end_m"]))
+        for ours, col in (("rut_right_mm", "wire_low_mm"), ("rut_left_mm", "wire_high_mm")):
+            errors.append(_f(r[ours]) - truth[col][sel].mean())
+        assert r["flags"] == "", r["flags"]
+    errors = np.array(errors)
+    assert len(errors) == 48
+    assert np.mean(np.abs(errors)) <= 1.0
+    assert abs(np.mean(errors)) <= 0.7  # bias, not only scatter
+
+
+def test_iri_per_100_m_within_10_percent_and_the_erd_gives_it_again(demo):
+    _, sim, out = demo
+    truth = np.genfromtxt(sim / "truth" / "iri.csv", delimiter=",", names=True)
+    rows = [r for r in _rows(out / "sections.csv") if float(r["section_m"]) == 100
+            and float(r["s_start_m"]) == 0]
+    assert len(rows) == 2
+    for r in rows:
+        lane = int(r["lane"]) - 1
+        t = truth[(truth["segment_m"] == 100) & (truth["lane"] == lane)
+                  & (truth["start_m"] == 0)]
+        right, left = t["iri_m_per_km"][np.argsort(t["offset_m"])]
+        assert _f(r["iri_right_m_per_km"]) == pytest.approx(right, rel=0.10)
+        assert _f(r["iri_left_m_per_km"]) == pytest.approx(left, rel=0.10)
+        erd = read_profile(out / f"longitudinal_lane{lane + 1}.erd")
+        again = iri(erd.tracks[0], erd.dx_m, segment_m=100.0,
+                    start_m=erd.distance_m[0] - erd.dx_m / 2)
+        assert again.iri_m_per_km[0] == pytest.approx(_f(r["iri_right_m_per_km"]), rel=1e-3)
+
+
+def test_transverse_heights_correlate_with_truth(demo):
+    sc, _, out = demo
+    rows = np.genfromtxt(out / "transverse_profiles.csv", delimiter=",", names=True)
+    keep = rows["lane"] == 1
+    s, t, h = rows["s_m"][keep], rows["t_m"][keep], rows["height_mm"][keep]
+    # the frame's offsets are the centreline's: the same as the simulator's t
+    z = sc.surface.height(s, t)
+    lo, hi = sc.surface.lanes[0]
+    edge = lambda e: sc.surface.height(s, np.full_like(s, e))  # noqa: E731
+    true_rel = 1000 * (z - (edge(lo) + (edge(hi) - edge(lo)) * (t - lo) / (hi - lo)))
+    r = np.corrcoef(h, true_rel)[0, 1]
+    assert r >= 0.95
+
+
+def test_settlement_and_pothole_found_no_false_regions(demo):
+    sc, _, out = demo
+    regions = json.loads((out / "deformation_regions.geojson").read_text())["features"]
+    found = [shapely.geometry.shape(f["geometry"]) for f in regions]
+    kinds = [f["properties"]["kind"] for f in regions]
+    thr = 0.010
+    truth_polys = []
+    for dep in sc.surface.depressions:
+        ss, tt = np.meshgrid(np.arange(dep.station_m - 3, dep.station_m + 3, 0.02),
+                             np.arange(dep.offset_m - 3, dep.offset_m + 3, 0.02),
+                             indexing="ij")
+        deep = -dep.height(ss, tt) >= thr
+        x, y = sc.alignment.to_world(ss[deep], tt[deep])
+        cells = [shapely.box(a - 0.01, b - 0.01, a + 0.01, b + 0.01) for a, b in zip(x, y)]
+        truth_polys.append(shapely.union_all(cells))
+    for dep, poly in zip(sc.surface.depressions, truth_polys):
+        best = max(found, key=lambda g: g.intersection(poly).area)
+        iou = best.intersection(poly).area / best.union(poly).area
+        assert iou >= 0.5, (dep, iou)
+        assert kinds[found.index(best)] == ("pothole" if dep.kind == "pothole" else "depression")
+    # every other region lies on a true rut deeper than the threshold (the ruts' zones)
+    for g, kind in zip(found, kinds):
+        if any(g.intersects(p) for p in truth_polys):
+            continue
+        assert kind == "rut", kind
+
+
+def _street(folder, clutter: bool):
+    sc = preset("demo", 5)
+    surf = sc.surface
+    surf.roadside, surf.curb_mm, surf.sidewalk_m, surf.shoulder_m = True, 150.0, 2.0, 0.3
+    surf.ruts = ()
+    surf.depressions = ()
+    surf.marking_mm = 2.0
+    if clutter:
+        sc.obstacles = (Obstacle("vehicle", 30.0, -5.3, 4.4, 1.8, 1.5),  # on the sidewalk
+                        Obstacle("vehicle", 70.0, 1.75, 4.6, 1.9, 1.6, pass_id=1),  # in a lane
+                        Obstacle("debris", 50.0, -1.5, 0.4, 0.3, 0.12),
+                        Obstacle("pole", 90.0, 4.6, 0.16, 0.16, 6.0, shape="cylinder"))
+    sc.spacing_m = 0.03
+    sim = folder / ("sim_clutter" if clutter else "sim_clear")
+    sim.mkdir()
+    write_survey(sc, sim, seed=5)
+    out = folder / ("run_clutter" if clutter else "run_clear")
+    result = runner.invoke(app, ["run", str(sim / "cloud.laz"), "--path",
+                                 str(sim / "centreline.csv"), "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    return out
+
+
+@pytest.fixture(scope="module")
+def street(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("street")
+    return _street(folder, True), _street(folder, False)
+
+
+def test_clutter_causes_no_rut_or_deformation(street):
+    out, clear = street
+    summary = json.loads((out / "summary.json").read_text())
+    # the markings at +-3.5 m are found, the bright curbs at +-3.8 m are not
+    assert [round(m["mean_t_m"], 1) for m in summary["markings"]] == [-3.5, 0.0, 3.5]
+    rows = [r for r in _rows(out / "sections.csv") if float(r["section_m"]) == 10]
+    same = [r for r in _rows(clear / "sections.csv") if float(r["section_m"]) == 10]
+    assert len(rows) == len(same) == 24
+    for r, c in zip(rows, same):
+        near_car = float(r["lane"]) == 2 and float(r["s_start_m"]) <= 72 \
+            and float(r["s_end_m"]) >= 68
+        near_debris = float(r["lane"]) == 1 and float(r["s_start_m"]) in (40, 50)  # at 50 m
+        assert ("object_on_road" in r["flags"]) == (near_car or near_debris), r
+        # the same road without the clutter: the same rut depths and no deformation
+        assert _f(r["rut_max_mm"]) == pytest.approx(_f(c["rut_max_mm"]), abs=1.0), (r, c)
+        assert _f(r["deformation_area_pct"]) < 2.0, r
+    regions = json.loads((out / "deformation_regions.geojson").read_text())["features"]
+    assert len(regions) <= 2  # at most one false region per 100 m of lane
+
+
+def test_real_amsterdam_tile(tmp_path):
+    # the street has no lane markings; its paved part lies 0.7 to 5.4 m right of the
+    # digitised centreline, up to the gutter (read off the grid): two lanes given
+    out = tmp_path / "ams"
+    result = runner.invoke(app, ["run", str(AMSTERDAM), "--path", str(AMSTERDAM_PATH),
+                                 "--crs", "EPSG:7415", "-o", str(out),
+                                 "--set", "lanes.fixed_edges_m=[-5.4,-3.0,-0.7]"])
+    assert result.exit_code == 0, result.output
+    rows = [r for r in _rows(out / "sections.csv") if float(r["section_m"]) == 10]
+    assert len(rows) == 16  # 76 m, two lanes, the corner included
+    straight = [r for r in rows if float(r["s_end_m"]) <= 40]  # before the corner
+    slopes = np.array([_f(r["cross_slope_pct"]) for r in straight])
+    ruts = np.array([_f(r["rut_max_mm"]) for r in straight])
+    assert np.all((slopes < 0) & (slopes > -5.0))  # falling 2-4 % to the gutter
+    assert np.all((ruts >= 0.0) & (ruts <= 30.0))
+    for name in ("deviation.tif", "deformation_regions.geojson", "longitudinal_lane1.erd"):
+        assert (out / name).exists()
