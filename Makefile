@@ -2,8 +2,6 @@
 PYTHON ?= python3
 VENV   ?= .venv
 BIN     = $(VENV)/bin
-DEMO_CLOUD = examples/amsterdam/road_ground_labelled_2293_9698.laz
-DEMO_PATH  = examples/amsterdam/centreline_2293_9698.geojson
 
 .PHONY: demo test bench clean
 
@@ -14,8 +12,9 @@ $(BIN)/.installed: pyproject.toml
 	touch $@
 
 demo: $(BIN)/.installed
-	$(BIN)/roadmetry run $(DEMO_CLOUD) --path $(DEMO_PATH) --crs EPSG:7415 -o out/demo --overwrite
-	@echo "outputs in out/demo/: grid.tif (road-frame GeoTIFF), grid.csv, path.csv, summary.json, config.yaml"
+	$(BIN)/roadmetry simulate demo -o out/sim --overwrite
+	$(BIN)/roadmetry run out/sim/cloud.laz --path out/sim/centreline.csv -o out/demo --overwrite
+	@echo "outputs in out/demo/ (sections.csv, profiles, deviation.tif, deformation regions, ...); the survey and its truth in out/sim/"
 
 test: $(BIN)/.installed
 	$(BIN)/python -m pytest

@@ -122,12 +122,17 @@ def road_reference(z, stations, t_centres, edges, *, window_m: float = 10.0,
     weight = np.zeros((n_s, n_t))
     ds = float(stations[1] - stations[0]) if n_s > 1 else 1.0
     half = max(1, int(round(window_m / ds / 2)))
-    starts = list(range(0, max(1, n_s - half), half))
+    # windows of 2 half rows every half rows, the first and last reaching half a window
+    # past the ends, so every row lies in two windows and the road's ends in a window's
+    # middle rather than at its extrapolated edge
+    starts = list(range(-half, n_s, half))
     for k in range(edges.shape[1] - 1):
         lo, hi = edges[:, k][:, None], edges[:, k + 1][:, None]
         inside = (t_centres[None, :] >= lo) & (t_centres[None, :] < hi)
-        for i0 in starts:
-            i1 = min(n_s, i0 + 2 * half)
+        for w0 in starts:
+            i0, i1 = max(0, w0), min(n_s, w0 + 2 * half)
+            if i1 <= i0:
+                continue
             rows = slice(i0, i1)
             coef = _window_fit(z, stations, t_centres, inside, i0, i1, stations[i0])
             if coef is None:
@@ -145,8 +150,9 @@ def road_reference(z, stations, t_centres, edges, *, window_m: float = 10.0,
             si = stations[rows] - stations[i0]
             full = coef[0] + coef[1] * si[:, None] + coef[2] * si[:, None] ** 2 + \
                 coef[3] * t_centres[None, :]
-            # triangular blending weights along the window: 1 in the middle, 0 at the ends
-            u = (np.arange(i1 - i0) + 0.5) / (i1 - i0)
+            # triangular blending weights along the whole window: 1 in its middle, 0 at its
+            # ends (which may lie past the road's)
+            u = (np.arange(i0, i1) - w0 + 0.5) / (2 * half)
             wt = np.clip(1 - np.abs(2 * u - 1), 1e-3, None)[:, None] * inside[rows]
             ref[rows] += full * wt
             weight[rows] += wt

@@ -1,0 +1,79 @@
+"""Accuracy of ``roadmetry run`` against the simulator's truth, per preset.
+
+    python bench/bench_accuracy.py demo rural-1km-uav six-lane-uav-settlement \
+        two-lane-shallow-ruts
+
+Each preset is simulated once into bench/data/accuracy/<preset>/sim (kept for reruns),
+run with the default configuration, and scored by roadmetry.simulate.score. For the
+car-roof LiDAR presets the first pass alone is run and scored as well. One line of JSON
+per run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+
+def run(cloud, path, out):
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "roadmetry.cli", "run", str(cloud), "--path", str(path),
+                    "-o", str(out), "--overwrite"], check=True, stdout=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def one_pass(cloud, out, pass_id=1):
+    import laspy
+
+    las = laspy.read(cloud)
+    keep = las.point_source_id == pass_id
+    sub = laspy.LasData(las.header)
+    sub.points = las.points[keep]
+    sub.write(out)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("presets", nargs="+")
+    ap.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args(argv)
+    from roadmetry.simulate.presets import preset
+    from roadmetry.simulate.run import write_survey
+    from roadmetry.simulate.score import score
+
+    for name in a.presets:
+        base = HERE / "data" / "accuracy" / name
+        sim = base / "sim"
+        sc = preset(name, a.seed)
+        t_sim = None
+        if not (sim / "truth" / "truth.json").exists():
+            sim.mkdir(parents=True, exist_ok=True)
+            t0 = time.perf_counter()
+            write_survey(sc, sim, seed=a.seed)
+            t_sim = time.perf_counter() - t0
+        summary = json.loads((sim / "truth" / "truth.json").read_text())
+        runs = [("all passes", sim / "cloud.laz")]
+        if summary["sensor"] == "vlp16":
+            single = base / "pass1.laz"
+            if not single.exists():
+                one_pass(sim / "cloud.laz", single)
+            runs.append(("pass 1", single))
+        for label, cloud in runs:
+            out = base / ("run" if label == "all passes" else "run_pass1")
+            seconds = run(cloud, sim / "centreline.csv", out)
+            result = {"preset": name, "sensor": summary["sensor"], "points":
+                      summary["points"], "run": label, "seconds_run": round(seconds, 1),
+                      "seconds_simulate": round(t_sim, 1) if t_sim else None}
+            result |= {k: (round(v, 3) if isinstance(v, float) else v)
+                       for k, v in score(sc, sim, out).items()}
+            print(json.dumps(result), flush=True)
+
+
+if __name__ == "__main__":
+    main()

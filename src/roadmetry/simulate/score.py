@@ -1,0 +1,140 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""Scores of a run against the ground truth of the simulated survey it measured.
+
+* rut depth per 10 m lane section against the truth by the same method (the mean of
+  the truth's per-metre depths in the section): mean absolute error and bias, both
+  wheel paths;
+* IRI per 100 m wheel path against the truth's: the median and largest relative
+  error over the full 100 m segments;
+* transverse heights against the truth's (both relative to the lane's edges): Pearson r;
+* deformation: the share of true settlements and potholes (1 m2 or more, or potholes,
+  10 mm or deeper) found with an intersection over union of 0.5 or more, against the
+  truth's area deeper than the threshold; and, per 100 m of lane, the false regions:
+  those that touch no place where the surface truly deforms (ruts, settlements,
+  potholes, patches; not its roughness) by half the threshold or more.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+def _rows(path):
+    with open(path, encoding="utf-8") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _f(v):
+    return float(v) if v not in ("", None) else np.nan
+
+
+def score(scenario, sim: Path, run: Path, *, threshold_m: float = 0.010) -> dict:
+    sim, run = Path(sim), Path(run)
+    out: dict = {}
+    truth = np.genfromtxt(sim / "truth" / "rut.csv", delimiter=",", names=True)
+    rows = _rows(run / "sections.csv")
+    errs = []
+    for r in rows:
+        if _f(r["section_m"]) != 10 or _f(r["s_end_m"]) - _f(r["s_start_m"]) < 10:
+            continue
+        sel = (truth["lane"] == int(r["lane"]) - 1) & (truth["s_m"] >= _f(r["s_start_m"])) \
+            & (truth["s_m"] < _f(r["s_end_m"]))
+        if not sel.any():
+            continue
+        for ours, col in (("rut_right_mm", "wire_low_mm"), ("rut_left_mm", "wire_high_mm")):
+            errs.append(_f(r[ours]) - truth[col][sel].mean())
+    e = np.array(errs)
+    out["rut_sections"] = int(np.isfinite(e).sum())
+    out["rut_mae_mm"] = float(np.nanmean(np.abs(e))) if e.size else np.nan
+    out["rut_bias_mm"] = float(np.nanmean(e)) if e.size else np.nan
+
+    iri_t = np.genfromtxt(sim / "truth" / "iri.csv", delimiter=",", names=True)
+    rel = []
+    for r in rows:
+        if _f(r["section_m"]) != 100 or _f(r["s_end_m"]) - _f(r["s_start_m"]) < 100:
+            continue
+        lane = int(r["lane"]) - 1
+        t = iri_t[(iri_t["segment_m"] == 100) & (iri_t["lane"] == lane)
+                  & (np.abs(iri_t["start_m"] - _f(r["s_start_m"])) < 1e-6)]
+        if len(t) != 2:
+            continue
+        right, left = t["iri_m_per_km"][np.argsort(t["offset_m"])]
+        for ours, true in ((_f(r["iri_right_m_per_km"]), right),
+                           (_f(r["iri_left_m_per_km"]), left)):
+            rel.append(ours / true - 1)
+    rel = np.abs(np.array(rel))
+    out["iri_segments"] = int(np.isfinite(rel).sum())
+    out["iri_median_error_pct"] = float(100 * np.nanmedian(rel)) if rel.size else np.nan
+    out["iri_max_error_pct"] = float(100 * np.nanmax(rel)) if rel.size else np.nan
+
+    tp = np.genfromtxt(run / "transverse_profiles.csv", delimiter=",", names=True)
+    surf = scenario.surface
+    lanes = surf.lanes
+    ours_all, true_all = [], []
+    for k, (lo, hi) in enumerate(lanes):
+        keep = tp["lane"] == k + 1
+        s, t, h = tp["s_m"][keep], tp["t_m"][keep], tp["height_mm"][keep]
+        z = surf.height(s, t)
+        a, b = surf.height(s, np.full_like(s, lo)), surf.height(s, np.full_like(s, hi))
+        ours_all.append(h)
+        true_all.append(1000 * (z - (a + (b - a) * (t - lo) / (hi - lo))))
+    if ours_all:
+        h, tr = np.concatenate(ours_all), np.concatenate(true_all)
+        ok = np.isfinite(h) & np.isfinite(tr)
+        out["transverse_r"] = float(np.corrcoef(h[ok], tr[ok])[0, 1]) if ok.sum() > 2 \
+            else np.nan
+
+    out |= _deformation(scenario, run, threshold_m)
+    return out
+
+
+def _deformation(scenario, run, threshold_m):
+    import shapely
+
+    regions = json.loads((run / "deformation_regions.geojson").read_text())["features"]
+    found = [shapely.make_valid(shapely.geometry.shape(f["geometry"])) for f in regions]
+    al, surf = scenario.alignment, scenario.surface
+    truth = []
+    for dep in surf.depressions:
+        reach = 2 * dep.radius_m
+        ss, tt = np.meshgrid(np.arange(dep.station_m - reach, dep.station_m + reach, 0.02),
+                             np.arange(dep.offset_m - reach, dep.offset_m + reach, 0.02),
+                             indexing="ij")
+        deep = -dep.height(ss, tt) >= threshold_m
+        if not deep.any():
+            continue
+        area = deep.sum() * 0.02 ** 2
+        x, y = al.to_world(ss[deep], tt[deep])
+        poly = shapely.union_all([shapely.box(a - 0.0101, b - 0.0101, a + 0.0101, b + 0.0101)
+                                  for a, b in zip(x, y)])
+        counts = dep.kind == "pothole" or area >= 1.0
+        truth.append((poly, counts))
+    # where the surface truly deforms by half the threshold or more (ruts, settlements,
+    # potholes, patches, cracks; not the roughness): a region there is not false
+    st = np.arange(0.125, scenario.length_m, 0.25)
+    tt = np.arange(surf.lane_edges_m[0] + 0.05, surf.lane_edges_m[-1], 0.1)
+    ss, tg = np.meshgrid(st, tt, indexing="ij")
+    true_dev = surf.ruts_m(ss, tg) + surf.depressions_m(ss, tg) + surf.patches_m(ss, tg)
+    deformed = np.abs(true_dev) >= 0.5 * threshold_m
+    x, y = al.to_world(ss[deformed], tg[deformed])
+    zone = shapely.union_all([shapely.box(a - 0.2, b - 0.2, a + 0.2, b + 0.2)
+                              for a, b in zip(x, y)]) if deformed.any() else None
+    hits = []
+    for poly, counts in truth:
+        best = max(found, key=lambda g: g.intersection(poly).area, default=None)
+        iou = best.intersection(poly).area / best.union(poly).area if best is not None else 0
+        if counts:
+            hits.append(iou >= 0.5)
+    false = 0
+    for g in found:
+        if any(g.intersects(p) for p, _ in truth) or (zone is not None and g.intersects(zone)):
+            continue
+        false += 1
+    lane_km = len(surf.lanes) * scenario.length_m / 100.0
+    return {"settlements": len(hits), "settlements_found_pct":
+            float(100 * np.mean(hits)) if hits else np.nan,
+            "false_regions_per_100m_lane": float(false / lane_km), "regions": len(found)}
