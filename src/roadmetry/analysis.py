@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from roadmetry.config import RoadmetryConfig
-from roadmetry.deformation import find_regions, grow
+from roadmetry.deformation import deformation_regions, grow
 from roadmetry.iri import iri
 from roadmetry.lanes import LaneLayout, find_lanes
 from roadmetry.mci import mci
@@ -134,17 +134,26 @@ def analyse(grids: Grids, config: RoadmetryConfig, *, survey_passes: int = 1,
     fs = grids.fine_stations_m if fine else s
     edges_f = np.column_stack([np.interp(fs, s, e) for e in lanes.edges_m.T]) if fine \
         else lanes.edges_m
-    ref_f, dev_f, objects_f, _ = _deviation(grids.fine_z, fs, t, edges_f, config, height) \
-        if fine else (ref, dev, objects, z_clean)
+    ref_f, dev_f, objects_f, fine_clean = \
+        _deviation(grids.fine_z, fs, t, edges_f, config, height) if fine \
+        else (ref, dev, objects, z_clean)
+    if fine:  # an object seen in a fine cell takes out the 1 m cell around it too
+        step = max(1, int(round((s[1] - s[0]) / (fs[1] - fs[0])))) if len(s) > 1 else 1
+        rows = np.minimum(np.arange(len(fs)) // step, len(s) - 1)
+        coarse = np.zeros_like(objects)
+        np.logical_or.at(coarse, rows, objects_f)
+        objects = objects | coarse
+        z_clean = np.where(objects, np.nan, z_clean)
     timers["reference"] = time.perf_counter() - tick
 
     tick = time.perf_counter()
     wheel = lanes.wheel_paths(lc.wheel_paths)
     wheel_f = np.stack([np.interp(fs, s, w) for w in wheel.reshape(len(s), -1).T], axis=1)
     dc = config.deformation
-    regions = find_regions(dev_f, fs, t, threshold_m=dc.threshold_mm / 1000.0,
-                           eps_m=dc.eps_m, min_samples=dc.min_samples,
-                           min_area_m2=dc.min_area_m2, wheel_paths=wheel_f)
+    regions = deformation_regions(dev_f, fs, t, rut_window_m=dc.rut_window_m,
+                                  threshold_m=dc.threshold_mm / 1000.0, eps_m=dc.eps_m,
+                                  min_samples=dc.min_samples, min_area_m2=dc.min_area_m2,
+                                  wheel_paths=wheel_f)
     timers["deformation"] = time.perf_counter() - tick
 
     tick = time.perf_counter()
@@ -158,7 +167,7 @@ def analyse(grids: Grids, config: RoadmetryConfig, *, survey_passes: int = 1,
         for k in range(lanes.n_lanes):
             for side, f in (("right", 0), ("left", 1)):
                 offsets = np.interp(fs, s, wheel[:, k, f])
-                longi[(k, side)] = (offsets, longitudinal(grids.fine_z, t, offsets,
+                longi[(k, side)] = (offsets, longitudinal(fine_clean, t, offsets,
                                                           band_m=config.profiles
                                                           .longitudinal_band_m))
     timers["profiles"] = time.perf_counter() - tick

@@ -1,6 +1,13 @@
 # SPDX-License-Identifier: BSD-3-Clause
 """Deformation regions: grid cells deviating from the reference, clustered by DBSCAN.
 
+The deviation is first split in two (:func:`split_along`): its running median along the
+road over ``rut_window_m`` (20 m) at each offset, the deformation that runs along the
+road (ruts, and shoving beside them), and the rest, the local deformation (settlements,
+potholes, local heave). A settlement in a rutted wheel path would otherwise merge with
+the rut into one region hundreds of metres long. Regions of the along-road part are
+ruts (sinking) or shoving (rising); regions of the local part are classed as below.
+
 Cells whose deviation exceeds ``threshold`` (down: ruts, settlements, potholes; up:
 heave, shoving) are clustered in two stages, sinking and rising cells apart:
 
@@ -22,7 +29,8 @@ cells, in the road frame), area, maximum and mean depth, volume (the deviation
 integrated over the cells), centre station and offset, extent along and across, and
 a class:
 
-* ``heave`` - the region stands above the reference;
+* ``heave`` - the region stands above the reference (``shoving`` where it runs along
+  the road);
 * ``pothole`` - small (under 1 m2), deep (25 mm or more) and steep-edged: the cells
   just around it (two cells out) sink less than 30 % of its mean depth, where a
   settlement's bowl slopes gently out past the threshold;
@@ -36,6 +44,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from roadmetry.dbscan import dbscan, height_weight
@@ -58,11 +67,52 @@ class Region:
     polygon: object = None  # shapely geometry in (s, t)
 
 
+def split_along(dev, stations, *, window_m: float = 20.0):
+    """(along, local): the running median of ``dev`` along the road (axis 0) over
+    ``window_m`` at each offset, NaN ignored; and ``dev`` less it."""
+    ds = float(stations[1] - stations[0]) if len(stations) > 1 else 1.0
+    half = max(1, int(round(window_m / ds / 2)))
+    along = _running_median(np.ascontiguousarray(dev, dtype=np.float64), half)
+    return along, dev - along
+
+
+@numba.njit(parallel=True, cache=True)
+def _running_median(z, half):
+    n, m = z.shape
+    out = np.full((n, m), np.nan)
+    for j in numba.prange(m):
+        buf = np.empty(2 * half + 1)
+        for i in range(n):
+            k = 0
+            for q in range(max(0, i - half), min(n, i + half + 1)):
+                v = z[q, j]
+                if v == v:
+                    buf[k] = v
+                    k += 1
+            if k >= half:  # at least half a window of data
+                out[i, j] = np.median(buf[:k])
+    return out
+
+
+def deformation_regions(dev, stations, t_centres, *, rut_window_m: float = 20.0,
+                        **kw) -> list[Region]:
+    """Regions of the along-road part (ruts, shoving) and of the local part of ``dev``
+    (see the module docstring), numbered together."""
+    along, local = split_along(dev, stations, window_m=rut_window_m)
+    out = find_regions(along, stations, t_centres, along_road=True, **kw)
+    out += find_regions(local, stations, t_centres, along_road=False, **kw)
+    for k, r in enumerate(out, start=1):
+        r.id = k
+    return out
+
+
 def find_regions(dev, stations, t_centres, *, threshold_m: float = 0.010,
                  eps_m: float = 0.15, min_samples: int = 4, min_area_m2: float = 0.1,
-                 wheel_paths=None) -> list[Region]:
+                 wheel_paths=None, along_road: bool | None = None) -> list[Region]:
     """Regions of ``dev`` (n_s, n_t; deviation in m, NaN off the road). ``wheel_paths``:
-    (n_s, m) offsets of the wheel paths per station, for telling ruts apart."""
+    (n_s, m) offsets of the wheel paths per station, for telling ruts apart;
+    ``along_road`` True: every sinking region is a rut, every rising one shoving; False:
+    never a rut; None: classed by shape."""
     import shapely
 
     ds = float(stations[1] - stations[0]) if len(stations) > 1 else 1.0
@@ -108,7 +158,11 @@ def find_regions(dev, stations, t_centres, *, threshold_m: float = 0.010,
             sc, tc = float(np.average(s[k], weights=depth)), float(np.average(t[k], weights=depth))
             ring = _ring_depth(dev, cells, 2)
             near = _near_wheel_path(cells, stations, t_centres, wheel_paths)
-            kind = _classify(sign, area, depth, length, width, near, ring)
+            if along_road:
+                kind = "rut" if sign < 0 else "shoving"
+            else:
+                kind = _classify(sign, area, depth, length, width,
+                                 near if along_road is None else 0.0, ring)
             regions.append(Region(len(regions) + 1, kind, sign, float(area),
                                   1000 * float(depth.max()), 1000 * float(depth.mean()),
                                   float(depth.sum() * ds * dt), sc, tc, length, width, cells,

@@ -6,7 +6,8 @@
   wheel paths;
 * IRI per 100 m wheel path against the truth's: the median and largest relative
   error over the full 100 m segments;
-* transverse heights against the truth's (both relative to the lane's edges): Pearson r;
+* transverse heights against the truth's (both relative to the lane's edges; the truth
+  of a 1 m cell the median of ten true heights along it): Pearson r;
 * deformation: the share of true settlements and potholes (1 m2 or more, or potholes,
   10 mm or deeper) found with an intersection over union of 0.5 or more, against the
   truth's area deeper than the threshold; and, per 100 m of lane, the false regions:
@@ -75,13 +76,18 @@ def score(scenario, sim: Path, run: Path, *, threshold_m: float = 0.010) -> dict
     surf = scenario.surface
     lanes = surf.lanes
     ours_all, true_all = [], []
+    offsets = np.linspace(-0.45, 0.45, 10)  # the truth of a 1 m cell: its median height
     for k, (lo, hi) in enumerate(lanes):
         keep = tp["lane"] == k + 1
         s, t, h = tp["s_m"][keep], tp["t_m"][keep], tp["height_mm"][keep]
-        z = surf.height(s, t)
-        a, b = surf.height(s, np.full_like(s, lo)), surf.height(s, np.full_like(s, hi))
+        rel = []
+        for d in offsets:
+            z = surf.height(s + d, t)
+            a = surf.height(s + d, np.full_like(s, lo))
+            b = surf.height(s + d, np.full_like(s, hi))
+            rel.append(z - (a + (b - a) * (t - lo) / (hi - lo)))
         ours_all.append(h)
-        true_all.append(1000 * (z - (a + (b - a) * (t - lo) / (hi - lo))))
+        true_all.append(1000 * np.median(rel, axis=0))
     if ours_all:
         h, tr = np.concatenate(ours_all), np.concatenate(true_all)
         ok = np.isfinite(h) & np.isfinite(tr)
