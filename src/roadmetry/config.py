@@ -126,7 +126,8 @@ class DeformationConfig(_Section):
     eps_m: float = Field(0.15, gt=0, description="DBSCAN neighbourhood radius")
     min_samples: int = Field(4, ge=1, description="DBSCAN core point neighbours (itself "
                              "included)")
-    min_area_m2: float = Field(0.1, ge=0, description="smaller regions are dropped")
+    min_area_m2: float = Field(0.25, ge=0, description="smaller regions are dropped, unless "
+                               "25 mm deep or more (a pothole)")
     rut_window_m: float = Field(20.0, gt=0, description="running median along the road that "
                                 "separates ruts (along the road) from local deformation")
 

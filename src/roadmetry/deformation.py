@@ -8,6 +8,9 @@ potholes, local heave). A settlement in a rutted wheel path would otherwise merg
 the rut into one region hundreds of metres long. Regions of the along-road part are
 ruts (sinking) or shoving (rising); regions of the local part are classed as below.
 
+Regions under ``min_area`` are dropped (noise in a dense cloud makes small ones) unless
+they are 0.05 m2 or more and 25 mm deep or more (a pothole).
+
 Cells whose deviation exceeds ``threshold`` (down: ruts, settlements, potholes; up:
 heave, shoving) are clustered in two stages, sinking and rising cells apart:
 
@@ -48,6 +51,12 @@ import numba
 import numpy as np
 
 from roadmetry.dbscan import dbscan, height_weight
+
+
+#: A region smaller than ``min_area`` is kept only if it is at least this large and this
+#: deep (a pothole), m2 and m.
+SMALL_AREA_M2 = 0.05
+POTHOLE_DEPTH_M = 0.025
 
 
 @dataclass
@@ -107,7 +116,7 @@ def deformation_regions(dev, stations, t_centres, *, rut_window_m: float = 20.0,
 
 
 def find_regions(dev, stations, t_centres, *, threshold_m: float = 0.010,
-                 eps_m: float = 0.15, min_samples: int = 4, min_area_m2: float = 0.1,
+                 eps_m: float = 0.15, min_samples: int = 4, min_area_m2: float = 0.25,
                  wheel_paths=None, along_road: bool | None = None) -> list[Region]:
     """Regions of ``dev`` (n_s, n_t; deviation in m, NaN off the road). ``wheel_paths``:
     (n_s, m) offsets of the wheel paths per station, for telling ruts apart;
@@ -146,9 +155,11 @@ def find_regions(dev, stations, t_centres, *, threshold_m: float = 0.010,
             k = np.zeros(len(s), dtype=bool)
             k[idx] = True
             area = k.sum() * ds * dt
-            if area < min_area_m2:
-                continue
             depth = np.abs(z[k])
+            # small regions are noise unless deep: a pothole is small and deep
+            if area < min_area_m2 and not (area >= SMALL_AREA_M2 and
+                                           depth.max() >= POTHOLE_DEPTH_M):
+                continue
             cells = np.column_stack([ii[k], jj[k]])
             boxes = [shapely.box(stations[a] - ds / 2, t_centres[b] - dt / 2,
                                  stations[a] + ds / 2, t_centres[b] + dt / 2) for a, b in cells]
