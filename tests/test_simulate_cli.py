@@ -172,3 +172,17 @@ survey: {sensor: drone, spacing_m: 0.05, noise_mm: 6}
                    "t_m: 0, length_m: 1, width_m: 1, height_m: 1}]}\n")
     result = CliRunner().invoke(app, ["simulate", str(bad), "-o", str(tmp_path / "b")])
     assert result.exit_code == 2 and "obstacle kind 'ufo'" in result.stderr
+
+
+def test_truth_surface_grid_is_the_noise_free_surface(tmp_path):
+    from roadmetry.export.grid import read_grid_tiff
+
+    sc = _coarse(2)
+    write_survey(sc, tmp_path, seed=2)
+    g = read_grid_tiff(tmp_path / "truth" / "surface.tif")
+    s, t = g.spec.s_centres_m, g.spec.t0_m + (np.arange(g.spec.n_t) + 0.5) * g.spec.cell_t_m
+    assert g.spec.cell_s_m == 0.25 and g.spec.cell_t_m == 0.05
+    assert s[-1] == 120.125  # as a run's grids: the end station gets its cell
+    assert t[0] < -3.5 and t[-1] > 3.5
+    i, j = np.array([3, 200, 470]), np.array([10, 70, 150])
+    np.testing.assert_allclose(g["z_m"][i, j], sc.surface.height(s[i], t[j]), atol=1e-6)

@@ -7,7 +7,9 @@ and with ``raw_scans`` ``scans/pass<k>/NNNNNN.bin``, one KITTI-style scan a revo
 ``centreline.csv`` (the true path, x and y every 0.5 m), ``truth/rut.csv`` (per lane and
 metre), ``truth/iri.csv`` (per wheel path and 100 m / 20 m segment),
 ``truth/depressions.gpkg`` (outlines on the map, with area, depth and volume),
-``truth/objects.csv`` (every obstacle: kind, station, offset, size, pass, map position),
+``truth/surface.tif`` (the noise-free surface on a 0.25 m x 0.05 m grid in the road
+frame, the same layout as a run's grids: columns along s from 0, rows across from the
+left), ``truth/objects.csv`` (every obstacle: kind, station, offset, size, pass, map position),
 ``truth/cracks.csv`` (crack length and cracked 0.5 m cells per lane and 100 m),
 ``truth/truth.json`` (lanes, markings, carriageway, curbs, patches, cross slope) and
 ``scenario.json``.
@@ -94,6 +96,7 @@ def write_survey(scenario: Scenario, folder: Path, *, seed: int, sensor: str | N
     np.savetxt(folder / "centreline.csv", np.column_stack([x, y]), delimiter=",",
                header="x,y", comments="", fmt="%.4f")
 
+    write_surface_truth(sc, truth_dir / "surface.tif")
     ruts = rut_truth(sc.surface, length_m=sc.length_m)
     np.savetxt(truth_dir / "rut.csv", np.column_stack(list(ruts.values())), delimiter=",",
                header=",".join(ruts), comments="", fmt="%.4f")
@@ -154,3 +157,25 @@ def write_survey(scenario: Scenario, folder: Path, *, seed: int, sensor: str | N
                                                       "sensor": sensor}, indent=2),
                                           encoding="utf-8")
     return summary
+
+
+def write_surface_truth(scenario: Scenario, path: Path, *, cell_s_m: float = 0.25,
+                        cell_t_m: float = 0.05) -> None:
+    """The noise-free surface sampled at cell centres (band ``z_m``), road frame."""
+    from roadmetry.export.grid import GridTiffWriter
+    from roadmetry.grid import GridSpec, SurfaceGrid
+    from roadmetry.simulate.sensors import cover_m
+
+    lo, hi = cover_m(scenario.surface, None, beyond_m=1.0)
+    half = max(abs(lo), abs(hi))
+    spec = GridSpec.for_road(0.0, scenario.length_m, half, cell_s_m=cell_s_m,
+                             cell_t_m=cell_t_m)
+    s = spec.s0_m + (np.arange(spec.n_s) + 0.5) * cell_s_m
+    t = spec.t0_m + (np.arange(spec.n_t) + 0.5) * cell_t_m
+    with GridTiffWriter(path, spec, ("z_m",)) as w:
+        step = max(1, int(4_000_000 // max(1, spec.n_t)))
+        for i0 in range(0, spec.n_s, step):
+            sub = spec.columns(i0, min(spec.n_s, i0 + step))
+            ss = s[i0:i0 + step]
+            z = scenario.surface.height(np.repeat(ss, spec.n_t), np.tile(t, len(ss)))
+            w.write(SurfaceGrid(sub, {"z_m": z.reshape(len(ss), spec.n_t)}))
