@@ -21,10 +21,11 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 
 
-def run(cloud, path, out):
+def run(cloud, path, out, half_width):
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-m", "roadmetry.cli", "run", str(cloud), "--path", str(path),
-                    "-o", str(out), "--overwrite"], check=True, stdout=subprocess.DEVNULL)
+                    "-o", str(out), "--overwrite", "--half-width", f"{half_width:g}"],
+                   check=True, stdout=subprocess.DEVNULL)
     return time.perf_counter() - t0
 
 
@@ -66,7 +67,10 @@ def main(argv=None):
             runs.append(("pass 1", single))
         for label, cloud in runs:
             out = base / ("run" if label == "all passes" else "run_pass1")
-            seconds = run(cloud, sim / "centreline.csv", out)
+            # the frame reaches 2 m past the outer markings (10 m, the default, is too
+            # narrow for six lanes)
+            half = max(10.0, max(abs(m) for m in summary["markings_m"]) + 2.0)
+            seconds = run(cloud, sim / "centreline.csv", out, half)
             result = {"preset": name, "sensor": summary["sensor"], "points":
                       summary["points"], "run": label, "seconds_run": round(seconds, 1),
                       "seconds_simulate": round(t_sim, 1) if t_sim else None}

@@ -200,7 +200,7 @@ def test_real_amsterdam_tile(tmp_path):
     out = tmp_path / "ams"
     result = runner.invoke(app, ["run", str(AMSTERDAM), "--path", str(AMSTERDAM_PATH),
                                  "--crs", "EPSG:7415", "-o", str(out),
-                                 "--set", "lanes.fixed_edges_m=[-5.4,-3.0,-0.7]"])
+                                 "--lanes=-5.4,-3.0,-0.7"])
     assert result.exit_code == 0, result.output
     rows = [r for r in _rows(out / "sections.csv") if float(r["section_m"]) == 10]
     assert len(rows) == 16  # 76 m, two lanes, the corner included
@@ -211,3 +211,7 @@ def test_real_amsterdam_tile(tmp_path):
     assert np.all((ruts >= 0.0) & (ruts <= 30.0))
     for name in ("deviation.tif", "deformation_regions.geojson", "longitudinal_lane1.erd"):
         assert (out / name).exists()
+    bad = runner.invoke(app, ["run", str(AMSTERDAM), "--path", str(AMSTERDAM_PATH), "--crs",
+                              "EPSG:7415", "-o", str(tmp_path / "b"), "--lanes=3,0"])
+    assert bad.exit_code == 2 and "rising from right to left" in bad.stderr
+    assert not (tmp_path / "b").exists()

@@ -11,9 +11,9 @@ from typing import Annotated, Callable
 import typer
 
 from roadmetry.cli.options import (CellS, CellT, Cloud, Columns, ConfigFile, Crs, DropInvalid,
-                                   HalfWidth, Overwrite, PathFormat, PathOpt, PerPass, Set,
-                                   Timestamps, Units, ZUnits, build_config, parse_columns,
-                                   point_progress, reported_errors)
+                                   HalfWidth, Lanes, Overwrite, PathFormat, PathOpt, PerPass,
+                                   Set, Timestamps, Units, ZUnits, build_config, parse_columns,
+                                   parse_lanes, point_progress, reported_errors)
 
 
 def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str,
@@ -27,14 +27,15 @@ def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str
                 z_units: ZUnits = None, columns: Columns = None, half_width: HalfWidth = None,
                 cell_s: CellS = None, cell_t: CellT = None, per_pass: PerPass = None,
                 config: ConfigFile = None, set_: Set = None, overwrite: Overwrite = False,
-                drop_invalid: DropInvalid = False):
+                drop_invalid: DropInvalid = False, lanes: Lanes = None):
         from roadmetry.pipeline import open_survey_cloud, run
 
         with reported_errors():
             cfg = build_config(config, set_, **{
                 "read.crs": crs, "read.units": units, "read.z_units": z_units,
                 "read.drop_invalid": drop_invalid or None, "frame.half_width_m": half_width,
-                "grid.cell_s_m": cell_s, "grid.cell_t_m": cell_t, "grid.per_pass": per_pass})
+                "grid.cell_s_m": cell_s, "grid.cell_t_m": cell_t, "grid.per_pass": per_pass,
+                "lanes.fixed_edges_m": parse_lanes(lanes)})
             reader = open_survey_cloud(cloud, cfg, columns=parse_columns(columns))
             with point_progress(reader.info().point_count, label) as advance:
                 result = run(reader, path, output, cfg, overwrite=overwrite,

@@ -42,6 +42,25 @@ CellT = Annotated[Optional[float], typer.Option("--cell-t", help="cell width acr
                                                 "(default 0.05)")]
 PerPass = Annotated[Optional[bool], typer.Option("--per-pass/--no-per-pass",
                                                  help="also grid each pass apart")]
+Lanes = Annotated[Optional[str], typer.Option("--lanes", help="fixed lane edges right to left, "
+                                              "m, e.g. -3.5,0,3.5 (a road without markings)",
+                                              show_default=False)]
+
+
+def parse_lanes(text):
+    """``-3.5,0,3.5`` -> [-3.5, 0.0, 3.5], rising; None passes through."""
+    if text is None:
+        return None
+    from roadmetry.errors import ConfigError
+
+    try:
+        edges = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise ConfigError(f"--lanes {text!r}: give lane edges in m, right to left, "
+                          "e.g. -3.5,0,3.5") from None
+    if len(edges) < 2 or any(b <= a for a, b in zip(edges, edges[1:])):
+        raise ConfigError(f"--lanes {text!r}: two or more edges, rising from right to left")
+    return edges
 
 
 def parse_columns(text: str | None) -> dict[str, str] | None:

@@ -33,22 +33,35 @@ def _f(v):
     return float(v) if v not in ("", None) else np.nan
 
 
+def _truth_lane(scenario, row) -> int:
+    """The truth's lane (0-based) holding the middle of a run's lane; -1: none."""
+    mid = 0.5 * (_f(row["t_right_m"]) + _f(row["t_left_m"]))
+    for k, (lo, hi) in enumerate(scenario.surface.lanes):
+        if lo <= mid < hi:
+            return k
+    return -1
+
+
 def score(scenario, sim: Path, run: Path, *, threshold_m: float = 0.010) -> dict:
     sim, run = Path(sim), Path(run)
     out: dict = {}
     truth = np.genfromtxt(sim / "truth" / "rut.csv", delimiter=",", names=True)
     rows = _rows(run / "sections.csv")
+    for r in rows:  # lanes matched by offset: a run may find fewer lanes than there are
+        r["truth_lane"] = _truth_lane(scenario, r)
     errs = []
     for r in rows:
         if _f(r["section_m"]) != 10 or _f(r["s_end_m"]) - _f(r["s_start_m"]) < 10:
             continue
-        sel = (truth["lane"] == int(r["lane"]) - 1) & (truth["s_m"] >= _f(r["s_start_m"])) \
+        sel = (truth["lane"] == r["truth_lane"]) & (truth["s_m"] >= _f(r["s_start_m"])) \
             & (truth["s_m"] < _f(r["s_end_m"]))
         if not sel.any():
             continue
         for ours, col in (("rut_right_mm", "wire_low_mm"), ("rut_left_mm", "wire_high_mm")):
             errs.append(_f(r[ours]) - truth[col][sel].mean())
     e = np.array(errs)
+    out["lanes_found"] = len({r["lane"] for r in rows})
+    out["lanes"] = len(scenario.surface.lanes)
     out["rut_sections"] = int(np.isfinite(e).sum())
     out["rut_mae_mm"] = float(np.nanmean(np.abs(e))) if e.size else np.nan
     out["rut_bias_mm"] = float(np.nanmean(e)) if e.size else np.nan
@@ -58,7 +71,7 @@ def score(scenario, sim: Path, run: Path, *, threshold_m: float = 0.010) -> dict
     for r in rows:
         if _f(r["section_m"]) != 100 or _f(r["s_end_m"]) - _f(r["s_start_m"]) < 100:
             continue
-        lane = int(r["lane"]) - 1
+        lane = r["truth_lane"]
         t = iri_t[(iri_t["segment_m"] == 100) & (iri_t["lane"] == lane)
                   & (np.abs(iri_t["start_m"] - _f(r["s_start_m"])) < 1e-6)]
         if len(t) != 2:
@@ -74,11 +87,14 @@ def score(scenario, sim: Path, run: Path, *, threshold_m: float = 0.010) -> dict
 
     tp = np.genfromtxt(run / "transverse_profiles.csv", delimiter=",", names=True)
     surf = scenario.surface
-    lanes = surf.lanes
+    lane_of = {int(r["lane"]): r["truth_lane"] for r in rows}
     ours_all, true_all = [], []
     offsets = np.linspace(-0.45, 0.45, 10)  # the truth of a 1 m cell: its median height
-    for k, (lo, hi) in enumerate(lanes):
-        keep = tp["lane"] == k + 1
+    for ours, k in lane_of.items():
+        if k < 0:
+            continue
+        lo, hi = surf.lanes[k]
+        keep = tp["lane"] == ours
         s, t, h = tp["s_m"][keep], tp["t_m"][keep], tp["height_mm"][keep]
         rel = []
         for d in offsets:
