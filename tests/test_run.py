@@ -215,3 +215,25 @@ def test_real_amsterdam_tile(tmp_path):
                               "EPSG:7415", "-o", str(tmp_path / "b"), "--lanes=3,0"])
     assert bad.exit_code == 2 and "rising from right to left" in bad.stderr
     assert not (tmp_path / "b").exists()
+
+
+def test_deviation_per_point(demo, tmp_path):
+    import laspy
+
+    sc, sim, _ = demo
+    out = tmp_path / "pts"
+    result = runner.invoke(app, ["run", str(sim / "cloud.laz"), "--path",
+                                 str(sim / "centreline.csv"), "-o", str(out),
+                                 "--set", "run.point_deviation=true"])
+    assert result.exit_code == 0, result.output
+    las = laspy.read(out / "points.laz")
+    dev = np.asarray(las.deviation_m)
+    s, t = np.asarray(las.station_m), np.asarray(las.offset_m)
+    # at the pothole's centre the points sit about 35 mm below the reference (3 mm noise)
+    pot = sc.surface.depressions[1]
+    near = np.hypot(s - pot.station_m, t - pot.offset_m) < 0.1
+    assert near.sum() > 10
+    assert np.median(dev[near]) == pytest.approx(-pot.depth_mm / 1000, abs=0.004)
+    # on intact pavement between the wheel paths the deviation is the noise and roughness
+    flat = (np.abs(t - 1.75) < 0.2) & (s > 20) & (s < 60)
+    assert abs(np.nanmedian(dev[flat])) < 0.002

@@ -152,6 +152,10 @@ class RunConfig(_Section):
     memory_points: int = Field(20_000_000, gt=0, description="points held in memory before the "
                                "windows spill to disk")
     threads: int | None = Field(None, gt=0, description="threads for the numba kernels")
+    point_deviation: bool = Field(False, description="run: also write points.laz, every "
+                                  "point in the frame with station_m, offset_m and its "
+                                  "deviation_m from the reference (one more pass over the "
+                                  "cloud)")
 
 
 class RoadmetryConfig(_Section):

@@ -415,6 +415,11 @@ def run(cloud, path_file, out_dir, config: RoadmetryConfig, *, overwrite: bool =
                                      xy_unit_m=survey.info.xy_unit_m, crs=survey.info.crs,
                                      config=config)
             timers["write"] = time.perf_counter() - tw
+            if config.run.point_deviation:
+                tw = time.perf_counter()
+                an.write_point_deviation(result, grids, survey, config, tmp / "points.laz")
+                extra.append("points.laz")
+                timers["point deviation"] = time.perf_counter() - tw
             lanes = result["lanes"]
             summary |= {"lanes": lanes.n_lanes, "lanes_source": lanes.source,
                         "markings": [{"kind": m.kind, "mean_t_m": round(m.mean_t_m, 3),
