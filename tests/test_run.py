@@ -49,7 +49,8 @@ def demo(tmp_path_factory):
 
 def test_outputs_and_columns(demo):
     _, _, out = demo
-    for name in ("sections.csv", "transverse_profiles.csv", "longitudinal_profiles.csv",
+    for name in ("sections.csv", "section_profiles.csv", "transverse_profiles.csv",
+                 "longitudinal_profiles.csv",
                  "longitudinal_lane1.erd", "longitudinal_lane2.erd", "lanes.csv",
                  "markings.geojson", "deviation.tif", "deformation_regions.geojson",
                  "deformation_regions.csv", "config.yaml", "log.txt", "summary.json"):

@@ -220,11 +220,24 @@ def section_rows(grids, config, lanes, rel, rel_pass, longi, deviation, objects,
                 lo, hi = float(np.nanmedian(lo_all[rows])), float(np.nanmedian(hi_all[rows]))
                 flags = []
                 in_lane = (t >= lo) & (t <= hi)
-                prof, n_st = section_profile(rel[k][rows])
-                rut = _section_rut(t, prof, lo, hi, pc)
+                # the section's profile: with several passes the mean of the passes' own
+                # profiles, each relative to its own lane edges, so that passes whose
+                # heights differ by their pose errors are not mixed cell by cell
+                pass_profiles = [section_profile(rp[k][rows])[0] for rp in rel_pass.values()]
+                pass_profiles = [q for q in pass_profiles if np.isfinite(q).sum() >= 5]
+                if len(pass_profiles) >= 2:
+                    with np.errstate(all="ignore"):
+                        import warnings
+
+                        with warnings.catch_warnings():
+                            warnings.simplefilter("ignore", RuntimeWarning)
+                            prof = np.nanmean(pass_profiles, axis=0)
+                else:
+                    prof, _ = section_profile(rel[k][rows])
+                kept: list = []
+                rut = _section_rut(t, prof, lo, hi, pc, keep=kept)
                 per_pass = []
-                for rp in rel_pass.values():
-                    pp, _ = section_profile(rp[k][rows])
+                for pp in pass_profiles:
                     r = _section_rut(t, pp, lo, hi, pc)
                     if r is not None:
                         per_pass.append(r.depth_mm)
@@ -290,7 +303,8 @@ def section_rows(grids, config, lanes, rel, rel_pass, longi, deviation, objects,
                             "dv_m3": dv, "distress_level_pct":
                                 distress_level_pct(dv, area) if np.isfinite(dv) else np.nan,
                             "flatness_sigma_mm": sigma, "mci": m, "points_per_m2": density,
-                            "passes": seen if grids.passes else 1, "flags": ";".join(flags)})
+                            "passes": seen if grids.passes else 1, "flags": ";".join(flags),
+                            "_profile": kept[0] if kept else None})
         block = out[first:]
         for name in RANKED:
             ranks = rank([r[name] for r in block], worst="min" if name == "mci" else "max")
@@ -299,7 +313,9 @@ def section_rows(grids, config, lanes, rel, rel_pass, longi, deviation, objects,
     return out
 
 
-def _section_rut(t, prof, lo, hi, pc):
+def _smoothed(t, prof, lo, hi, pc):
+    """The section profile's offsets and heights inside the lane, smoothed; None if too
+    few."""
     inside = (t >= lo - 1e-9) & (t <= hi + 1e-9) & np.isfinite(prof)
     if inside.sum() < 5:
         return None
@@ -308,6 +324,16 @@ def _section_rut(t, prof, lo, hi, pc):
         zz = smooth(tt, zz, pc.smooth_m)
         ok = np.isfinite(zz)
         tt, zz = tt[ok], zz[ok]
+    return tt, zz
+
+
+def _section_rut(t, prof, lo, hi, pc, keep=None):
+    got = _smoothed(t, prof, lo, hi, pc)
+    if got is None:
+        return None
+    tt, zz = got
+    if keep is not None:
+        keep.append((tt, zz))
     try:
         return _rut(pc.rut_method, tt, zz, (lo, hi), pc.straightedge_m)
     except Exception:  # InputError: too few heights, or a 5-point sensor over a gap
@@ -341,6 +367,15 @@ def write_outputs(result: dict, grids: Grids, folder: Path, *, frame, xy_unit_m:
 
     s, t = grids.stations_m, grids.t_m
     lanes = result["lanes"]
+    with open(folder / "section_profiles.csv", "w", encoding="utf-8") as fh:
+        fh.write("section_m,lane,s_start_m,s_end_m,t_m,height_mm\n")
+        for r in rows:
+            if r.get("_profile") is None:
+                continue
+            for tt, zz in zip(*r["_profile"]):
+                fh.write(f"{r['section_m']:g},{r['lane']},{r['s_start_m']:.3f},"
+                         f"{r['s_end_m']:.3f},{tt:.3f},{1000 * zz:.2f}\n")
+    written.append("section_profiles.csv")
     with open(folder / "transverse_profiles.csv", "w", encoding="utf-8") as fh:
         fh.write("s_m,lane,t_m,height_mm,pass_mean_mm,pass_std_mm,pass_count\n")
         for k, rel in enumerate(result["relative"]):

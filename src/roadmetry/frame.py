@@ -107,7 +107,9 @@ class RoadFrame:
         order = None
         if len(x) >= _SORT_MIN_POINTS:
             probe, _ = self._map(x[:_PROBE_POINTS], y[:_PROBE_POINTS])
-            if np.nanmean(np.abs(np.diff(probe))) > _UNORDERED_STEP_M:
+            step = np.abs(np.diff(probe))
+            step = step[np.isfinite(step)]
+            if step.size and step.mean() > _UNORDERED_STEP_M:
                 origin, cell, shape, _, _ = self.lookup
                 order = _cell_order(x, y, origin, shape, cell)
                 x, y = x[order], y[order]

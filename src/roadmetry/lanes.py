@@ -18,7 +18,8 @@ piecewise-linear curve with knots every ``knot_m`` and a light penalty on the
 second differences of its knots (so a dashed line's gaps are bridged straight),
 refitted with Tukey biweights, so it follows curves of the path and lane changes.
 A marking painted over more than 60 % of its span is ``solid``, otherwise
-``dashed``. Tracks shorter than ``min_length_m`` are dropped.
+``dashed``; tracks shorter than ``min_length_m`` or painted over less than 20 % of their
+span (bright bits of cars and debris in a row) are dropped.
 
 Lanes lie between neighbouring markings 2.4-5.5 m apart; they are numbered from the
 rightmost in the direction of rising station (t positive to the left). Fixed lane
@@ -36,6 +37,9 @@ from scipy.ndimage import median_filter
 
 #: Lane widths accepted between neighbouring markings, m.
 LANE_WIDTH_M = (2.4, 5.5)
+#: A track painted over less of its span than this is not a marking (a dashed line,
+#: 3 m in 9 m, has a third).
+MIN_COVERAGE = 0.2
 
 
 @dataclass
@@ -237,6 +241,8 @@ def find_markings(bright, z, stations, t_centres, *, min_contrast: float = 0.8,
         fitted = fit_offset(s_obs, t_obs, stations, knot_m=knot_m)
         span = s_obs.max() - s_obs.min() + ds
         coverage = float(min(1.0, len(np.unique(s_obs)) * ds / span))
+        if coverage < MIN_COVERAGE:  # scattered bright spots (cars, debris), not paint
+            continue
         markings.append(Marking(fitted, "solid" if coverage > 0.6 else "dashed", coverage,
                                 float(s_obs.min()), float(s_obs.max()), int(len(s_obs))))
     markings.sort(key=lambda m: m.mean_t_m)

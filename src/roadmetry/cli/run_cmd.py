@@ -37,7 +37,8 @@ run = survey_command(
     """Run the pipeline on a survey: road frame, surface grid, lanes, profiles, rut depth,
     IRI, deviation, deformation regions and sections.
 
-    Writes into OUTPUT: sections.csv, transverse_profiles.csv, longitudinal_profiles.csv
+    Writes into OUTPUT: sections.csv, section_profiles.csv, transverse_profiles.csv,
+    longitudinal_profiles.csv
     and longitudinal_lane<k>.erd, lanes.csv, markings.geojson, deviation.tif,
     deformation_regions.geojson/.csv, grid.tif, grid.csv, profile_grid.tif, path.csv
     (the frame's reference line), summary.json, log.txt (time per stage) and config.yaml

@@ -7,7 +7,8 @@
 * IRI per 100 m wheel path against the truth's: the median and largest relative
   error over the full 100 m segments;
 * transverse heights against the truth's (both relative to the lane's edges; the truth
-  of a 1 m cell the median of ten true heights along it): Pearson r;
+  of a 1 m cell the median of ten true heights along it): Pearson r, per 1 m station
+  and for the 10 m section profiles the rut depths are measured on;
 * deformation: the share of true settlements and potholes (1 m2 or more, or potholes,
   10 mm or deeper) found with an intersection over union of 0.5 or more, against the
   truth's area deeper than the threshold; and, per 100 m of lane, the false regions:
@@ -109,9 +110,41 @@ def score(scenario, sim: Path, run: Path, *, threshold_m: float = 0.010) -> dict
         ok = np.isfinite(h) & np.isfinite(tr)
         out["transverse_r"] = float(np.corrcoef(h[ok], tr[ok])[0, 1]) if ok.sum() > 2 \
             else np.nan
+    out["section_profile_r"] = _section_profile_r(scenario, run, lane_of)
 
     out |= _deformation(scenario, run, threshold_m)
     return out
+
+
+def _section_profile_r(scenario, run, lane_of):
+    """Pearson r of the 10 m section profiles (the profiles the rut method measures)
+    against the truth's: the median over the section's metres of the true heights
+    relative to the lane's edges."""
+    path = run / "section_profiles.csv"
+    if not path.exists():
+        return np.nan
+    sp = np.genfromtxt(path, delimiter=",", names=True)
+    sp = sp[sp["section_m"] == 10]
+    surf = scenario.surface
+    ours, true = [], []
+    for (lane, a, b) in {(int(x["lane"]), x["s_start_m"], x["s_end_m"]) for x in sp}:
+        k = lane_of.get(lane, -1)
+        if k < 0:
+            continue
+        lo, hi = surf.lanes[k]
+        sel = (sp["lane"] == lane) & (sp["s_start_m"] == a)
+        t = sp["t_m"][sel]
+        rel = []
+        for s in np.arange(a + 0.5, b, 1.0):
+            ss = np.full_like(t, s)
+            za, zb = surf.height(ss, np.full_like(t, lo)), surf.height(ss, np.full_like(t, hi))
+            rel.append(surf.height(ss, t) - (za + (zb - za) * (t - lo) / (hi - lo)))
+        ours.append(sp["height_mm"][sel])
+        true.append(1000 * np.median(rel, axis=0))
+    if not ours:
+        return np.nan
+    h, tr = np.concatenate(ours), np.concatenate(true)
+    return float(np.corrcoef(h, tr)[0, 1])
 
 
 def _deformation(scenario, run, threshold_m):
