@@ -83,3 +83,19 @@ def test_lanes_between_markings_a_lane_apart_and_fixed_lanes():
     lay = find_lanes({"z_median_m": np.zeros((len(S), len(T)))}, S, T,
                      fixed_edges=[-3.0, 0.5, 4.0])
     assert lay.source == "fixed" and lay.n_lanes == 2
+
+
+def test_lanes_assumed_over_the_paved_extent_between_curbs():
+    from roadmetry.lanes import paved_lanes
+
+    count = np.zeros((len(S), len(T)), dtype=int)
+    count[:, (T > -3.6) & (T < 4.2)] = 5  # pavement with data from -3.6 to 4.2 m
+    count[::2, (T > -5.0) & (T < -3.6)] = 5  # a sidewalk behind a curb, half covered
+    curbs_at = [[-3.62] for _ in S]  # a curb step found at -3.62 m on every station
+    edges = paved_lanes(count, None, S, T, curbs_at)
+    # the run from the curb to the last covered offset, 7.8 m: two lanes of 3.9 m
+    np.testing.assert_allclose(edges[0], [-3.5, 0.4, 4.2], atol=0.06)
+    z = np.where(T[None, :] < -3.62, 0.15, 0.0) * np.ones((len(S), 1))  # the curb itself
+    lay = find_lanes({"count": count, "z_median_m": z}, S, T)
+    assert lay.source == "assumed" and lay.n_lanes == 2
+    np.testing.assert_allclose(lay.edges_m[0], [-3.5, 0.4, 4.2], atol=0.11)

@@ -238,3 +238,17 @@ def test_deviation_per_point(demo, tmp_path):
     # on intact pavement between the wheel paths the deviation is the noise and roughness
     flat = (np.abs(t - 1.75) < 0.2) & (s > 20) & (s < 60)
     assert abs(np.nanmedian(dev[flat])) < 0.002
+
+
+def test_section_profiles_give_the_sections_rut_depths(demo):
+    from roadmetry.rutting import wire_rut
+
+    _, _, out = demo
+    prof = np.genfromtxt(out / "section_profiles.csv", delimiter=",", names=True)
+    rows = [r for r in _rows(out / "sections.csv") if float(r["section_m"]) == 10]
+    for r in rows[:6]:
+        sel = (prof["section_m"] == 10) & (prof["lane"] == int(r["lane"])) \
+            & (prof["s_start_m"] == float(r["s_start_m"]))
+        rut = wire_rut(prof["t_m"][sel], prof["height_mm"][sel] / 1000,
+                       (float(r["t_right_m"]), float(r["t_left_m"])))
+        assert rut.depth_mm == pytest.approx(_f(r["rut_max_mm"]), abs=0.02)

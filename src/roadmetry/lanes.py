@@ -308,18 +308,22 @@ def paved_lanes(count, z, stations, t_centres, curb_offsets, *, lane_m: float = 
 
 def find_lanes(stats: dict, stations, t_centres, *, fixed_edges=None, **kw) -> LaneLayout:
     """Lanes from the grid's statistics (``intensity_mean`` or colour, ``z_median_m``), or
-    from ``fixed_edges`` (offsets right to left) when given or when no marking pair is
-    found."""
+    from ``fixed_edges`` (offsets right to left) when given; lanes over the paved extent
+    (``source="assumed"``) when no marking pair is found."""
     bright = brightness(stats)
     z = stats.get("z_median_m", stats.get("z_mean_m"))
-    markings, curbs = ([], [np.zeros(0)] * len(stations)) if bright is None else \
-        find_markings(bright, z, stations, t_centres, **kw)
+    if bright is None:  # no brightness: no markings, but the curbs are in the heights
+        markings = []
+        steps = curbs(z, t_centres, step_m=kw.get("curb_step_m", 0.08))
+        curb_offsets = [np.array([c[0] for c in row]) for row in steps]
+    else:
+        markings, curb_offsets = find_markings(bright, z, stations, t_centres, **kw)
     if fixed_edges is not None:
         edges = np.tile(np.asarray(fixed_edges, dtype=float), (len(stations), 1))
-        return LaneLayout(stations, edges, markings, curbs, source="fixed")
+        return LaneLayout(stations, edges, markings, curb_offsets, source="fixed")
     edges = lanes_from_markings(markings, stations)
     if edges.shape[1] >= 2:
-        return LaneLayout(stations, edges, markings, curbs, source="markings")
-    edges = paved_lanes(stats["count"], z, stations, t_centres, curbs) if "count" in stats \
-        else edges
-    return LaneLayout(stations, edges, markings, curbs, source="assumed")
+        return LaneLayout(stations, edges, markings, curb_offsets, source="markings")
+    if "count" in stats:
+        edges = paved_lanes(stats["count"], z, stations, t_centres, curb_offsets)
+    return LaneLayout(stations, edges, markings, curb_offsets, source="assumed")
