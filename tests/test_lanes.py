@@ -48,6 +48,20 @@ def test_a_bright_curb_is_not_a_marking():
     assert steps[0][0][1] == 1.0  # the high side is to the left
 
 
+def test_bright_things_off_the_pavement_are_not_markings():
+    bright = np.ones((len(S), len(T)))
+    paint(bright, lambda s: -3.5, value=5.0)
+    paint(bright, lambda s: 0.0, value=5.0)
+    paint(bright, lambda s: 3.5, value=5.0)
+    z = np.zeros_like(bright)
+    face = np.abs(T - 7.4) <= 0.1  # a bright wall face 3.9 m beyond the edge line
+    bright[:, face] = 6.0
+    z[:, face] = 1.5  # the median height of a cell on a vertical face
+    lay = find_lanes({"intensity_mean": bright, "z_median_m": z}, S, T)
+    assert [round(m.mean_t_m, 2) for m in lay.markings] == [-3.5, 0.0, 3.5]
+    assert lay.n_lanes == 2
+
+
 def test_contrast_is_relative_to_the_local_pavement():
     bright = np.tile(np.linspace(1.0, 10.0, len(T)), (3, 1))
     bright[:, 100] *= 3

@@ -5,10 +5,12 @@ Markings are found in the grid's brightness (intensity for LiDAR; the mean of re
 green and blue for coloured clouds) by their contrast with the pavement next to
 them, never by one global value: each cell is compared with the median of its row
 within ``window_m`` across the road. A run of bright cells across the road no wider
-than ``max_width_m`` is one observation of a marking at its brightness-weighted
-offset. Curbs are height steps of ``curb_step_m`` (8 cm) or more over ``0.3 m``
-across the road; bright cells within 0.3 m of a curb are never markings (a curb's
-stone is as bright as paint to a LiDAR).
+than ``max_width_m``, each within 5 cm of the median height beside it (paint lies on the
+pavement; a wall's face or a car's body does not), is one observation of a marking at
+its brightness-weighted offset. Curbs are height steps of ``curb_step_m`` (8 cm) or
+more over 0.3 m across the road; bright cells on a curb's face and stone (0.1 m on its
+low side to 0.3 m on its high side) are never markings (a curb's stone is as bright as
+paint to a LiDAR).
 
 Observations are tracked along the road (each joins the track whose last offset lies
 within ``track_gap_m`` across and 30 m along; else it starts a track), a statistical
@@ -93,11 +95,22 @@ def brightness(stats: dict) -> np.ndarray | None:
 
 def contrast(bright: np.ndarray, cell_t_m: float, *, window_m: float = 2.0) -> np.ndarray:
     """Brightness over the median of its row within ``window_m`` across, minus 1."""
-    k = max(3, int(round(window_m / cell_t_m)) | 1)
-    filled = np.where(np.isfinite(bright), bright, np.nanmedian(bright))
-    local = median_filter(filled, size=(1, k), mode="nearest")
+    local = _local_median(bright, cell_t_m, window_m)
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(np.isfinite(bright) & (local > 0), bright / local - 1.0, np.nan)
+
+
+def _local_median(values, cell_t_m, window_m):
+    """Median of each row within ``window_m`` across (NaN cells filled with the row's)."""
+    k = max(3, int(round(window_m / cell_t_m)) | 1)
+    with np.errstate(all="ignore"):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            row_median = np.nanmedian(values, axis=1, keepdims=True)
+    filled = np.where(np.isfinite(values), values, np.nan_to_num(row_median))
+    return median_filter(filled, size=(1, k), mode="nearest")
 
 
 def curb_mask(z: np.ndarray, cell_t_m: float, *, step_m: float = 0.08,
@@ -215,6 +228,9 @@ def find_markings(bright, z, stations, t_centres, *, min_contrast: float = 0.8,
     con = contrast(bright, dt, window_m=window_m)
     steps = curbs(z, t_centres, step_m=curb_step_m)
     candidate = np.nan_to_num(con, nan=0.0) >= min_contrast
+    # paint lies on the pavement: a bright cell standing off the pavement beside it (a
+    # wall's face, a car's body, a sign) is not a marking
+    candidate &= np.nan_to_num(np.abs(z - _local_median(z, dt, window_m)), nan=1.0) <= 0.05
     for i, row in enumerate(steps):  # the curb's stone and its face are never paint
         for t_step, high in row:
             u = (t_centres - t_step) * high  # positive on the high side
