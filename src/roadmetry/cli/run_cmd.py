@@ -34,17 +34,17 @@ def _render(cloud, output, result) -> None:
 
 
 run = survey_command(
-    """Run the pipeline on a survey: road frame, surface grid, lanes, profiles, rut depth,
-    IRI, deviation, deformation regions and sections.
+    """Run the pipeline on a survey: road frame, surface grid, lanes,
+    profiles, rut depth, IRI, deviation, deformation regions, sections.
 
-    Writes into OUTPUT: sections.csv, section_profiles.csv, transverse_profiles.csv,
-    longitudinal_profiles.csv
-    and longitudinal_lane<k>.erd, lanes.csv, markings.geojson, deviation.tif,
-    deformation_regions.geojson/.csv, grid.tif, grid.csv, profile_grid.tif, path.csv
-    (the frame's reference line), summary.json, log.txt (time per stage) and config.yaml
-    (the resolved configuration).
+    Writes into OUTPUT: sections.csv, section_profiles.csv,
+    transverse_profiles.csv, longitudinal_profiles.csv and
+    longitudinal_lane<k>.erd, lanes.csv, markings.geojson, deviation.tif,
+    deformation_regions.geojson/.csv, grid.tif, grid.csv,
+    profile_grid.tif, path.csv (the frame's reference line),
+    summary.json, log.txt (time per stage) and config.yaml.
 
-    Example: roadmetry run street.laz --path centreline.geojson --crs EPSG:7415 -o out/street
+    Example: roadmetry run street.laz --path centreline.geojson -o out/street
     """, with_summary=True, render=_render, label="run", analysis=True)
 
 
