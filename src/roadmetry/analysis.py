@@ -508,43 +508,24 @@ def _fmt(v, decimals: int = 3) -> str:
     return f"{float(v):.{decimals}f}"
 
 
-def reference_at(result: dict, grids: Grids, s, t):
-    """The reference height at road-frame points (s, t), bilinear between the deviation
-    map's cell centres; NaN off the lanes."""
+def reference_at(result: dict, grids: Grids):
+    """A function of road-frame points (s, t) giving the reference height there, bilinear
+    between the deviation map's cell centres; NaN off the lanes."""
     from scipy.interpolate import RegularGridInterpolator
 
-    ref = result["reference"]
-    fs = result["deviation_stations_m"]
-    f = RegularGridInterpolator((fs, grids.t_m), ref, bounds_error=False, fill_value=np.nan)
-    return f(np.column_stack([s, t]))
+    f = RegularGridInterpolator((result["deviation_stations_m"], grids.t_m),
+                                result["reference"], bounds_error=False, fill_value=np.nan)
+    return lambda s, t: f(np.column_stack([s, t]))
 
 
 def write_point_deviation(result: dict, grids: Grids, survey, config, path) -> int:
     """Every point in the frame with station_m, offset_m and deviation_m (z minus the
     reference at its (s, t); NaN off the lanes), in the input's CRS and units."""
-    from roadmetry.export.las import STANDARD, FrameLasWriter
-    from roadmetry.pipeline import frame_chunks
+    from roadmetry.pipeline import write_frame_points
 
-    info = survey.info
-    writer = None
-    written = 0
-    try:
-        for chunk, s, t in frame_chunks(survey, config):
-            dev = chunk.z - reference_at(result, grids, s, t)
-            chunk.attrs["deviation_m"] = dev
-            if writer is None:
-                extra = {k: v.dtype for k, v in chunk.attrs.items()
-                         if k not in STANDARD and k != "scan_angle"}
-                lo = np.floor(np.array([chunk.x.min() / info.xy_unit_m,
-                                        chunk.y.min() / info.xy_unit_m, 0.0]))
-                writer = FrameLasWriter(path, crs=info.crs, xy_unit_m=info.xy_unit_m,
-                                        z_unit_m=info.z_unit_m,
-                                        has_rgb=all(c in chunk.attrs for c in
-                                                    ("red", "green", "blue")),
-                                        extra=extra, offsets=lo, compress=True)
-            writer.write(chunk, s, t)
-            written += len(chunk)
-    finally:
-        if writer is not None:
-            writer.close()
-    return written
+    ref = reference_at(result, grids)  # built once, used for every chunk
+
+    def add(chunk, s, t):
+        chunk.attrs["deviation_m"] = chunk.z - ref(s, t)
+
+    return write_frame_points(survey, config, path, compress=True, add=add)

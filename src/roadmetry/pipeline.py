@@ -449,36 +449,48 @@ def frame_to_las(cloud, path_file, out, config: RoadmetryConfig, *, overwrite: b
                  path_format=None, timestamps=None, columns=None, progress=None) -> RunResult:
     """Points inside the frame, written to LAS/LAZ with station_m and offset_m dimensions."""
     from roadmetry.export import atomic_file, check_output
-    from roadmetry.export.las import STANDARD, FrameLasWriter
 
     check_output(out, overwrite=overwrite, inputs=_files(cloud, path_file))
     survey = prepare(cloud, path_file, config, path_format=path_format, timestamps=timestamps,
                      columns=columns)
-    info = survey.info
-    written = 0
     config_out = Path(str(out) + ".config.yaml")
     check_output(config_out, overwrite=overwrite)
     with atomic_file(out, overwrite=overwrite) as tmp, \
             atomic_file(config_out, overwrite=overwrite) as tmp_config:
-        writer = None
-        try:
-            for chunk, s, t in frame_chunks(survey, config, progress):
-                if writer is None:
-                    extra = {k: v.dtype for k, v in chunk.attrs.items()
-                             if k not in STANDARD and k != "scan_angle"}
-                    lo = np.floor(np.array([chunk.x.min() / info.xy_unit_m,
-                                            chunk.y.min() / info.xy_unit_m, 0.0]))
-                    writer = FrameLasWriter(tmp, crs=info.crs, xy_unit_m=info.xy_unit_m,
-                                            z_unit_m=info.z_unit_m,
-                                            has_rgb=all(c in chunk.attrs for c in
-                                                        ("red", "green", "blue")),
-                                            extra=extra, offsets=lo,
-                                            compress=str(out).lower().endswith(".laz"))
-                writer.write(chunk, s, t)
-                written += len(chunk)
-        finally:
-            if writer is not None:
-                writer.close()
+        written = write_frame_points(survey, config, tmp, progress=progress,
+                                     compress=str(out).lower().endswith(".laz"))
         tmp_config.write_text(dump_config(config), encoding="utf-8")
     return RunResult({"points": Path(out), "config": config_out},
                      survey_summary(survey) | {"points_in_frame": written})
+
+
+def write_frame_points(survey: Survey, config: RoadmetryConfig, path, *, compress: bool,
+                       progress=None, add=None) -> int:
+    """Every point in the frame to LAS/LAZ ``path``, in the input's CRS and units, with
+    ``station_m`` and ``offset_m``; ``add(chunk, s, t)`` may put more attributes on each
+    chunk first (they become extra dimensions). Returns the points written."""
+    from roadmetry.export.las import STANDARD, FrameLasWriter
+
+    info = survey.info
+    writer = None
+    written = 0
+    try:
+        for chunk, s, t in frame_chunks(survey, config, progress):
+            if add is not None:
+                add(chunk, s, t)
+            if writer is None:
+                extra = {k: v.dtype for k, v in chunk.attrs.items()
+                         if k not in STANDARD and k != "scan_angle"}
+                lo = np.floor(np.array([chunk.x.min() / info.xy_unit_m,
+                                        chunk.y.min() / info.xy_unit_m, 0.0]))
+                writer = FrameLasWriter(path, crs=info.crs, xy_unit_m=info.xy_unit_m,
+                                        z_unit_m=info.z_unit_m,
+                                        has_rgb=all(c in chunk.attrs for c in
+                                                    ("red", "green", "blue")),
+                                        extra=extra, offsets=lo, compress=compress)
+            writer.write(chunk, s, t)
+            written += len(chunk)
+    finally:
+        if writer is not None:
+            writer.close()
+    return written
