@@ -23,7 +23,8 @@ from roadmetry.deformation import deformation_regions, grow
 from roadmetry.iri import iri
 from roadmetry.lanes import LaneLayout, find_lanes
 from roadmetry.mci import mci
-from roadmetry.profiles import longitudinal, relative_rows, section_profile, smooth
+from roadmetry.profiles import (longitudinal, quiet, relative_rows, section_profile,
+                                smooth)
 from roadmetry.reference import quadric_fit, quadric_height, ransac_plane, road_reference
 from roadmetry.ride import flatness_sigma_mm
 from roadmetry.rutting import five_point_rut, straightedge_rut, wire_rut
@@ -203,6 +204,7 @@ def section_rows(grids, config, lanes, rel, rel_pass, longi, deviation, objects,
     dx = pc.longitudinal_dx_m
     end = float(s[-1] + ds / 2)
     count = grids.stats["count"]
+    fs, dev_f, _ = deviation
     out = []
     for length in sc.lengths_m:
         iri_tracks = {}
@@ -217,6 +219,7 @@ def section_rows(grids, config, lanes, rel, rel_pass, longi, deviation, objects,
                 rows = (s >= a) & (s < b)
                 if not rows.any():
                     continue
+                frows = (fs >= a) & (fs < b)  # the same section on the fine grid
                 lo, hi = float(np.nanmedian(lo_all[rows])), float(np.nanmedian(hi_all[rows]))
                 flags = []
                 in_lane = (t >= lo) & (t <= hi)
@@ -226,12 +229,7 @@ def section_rows(grids, config, lanes, rel, rel_pass, longi, deviation, objects,
                 pass_profiles = [section_profile(rp[k][rows])[0] for rp in rel_pass.values()]
                 pass_profiles = [q for q in pass_profiles if np.isfinite(q).sum() >= 5]
                 if len(pass_profiles) >= 2:
-                    with np.errstate(all="ignore"):
-                        import warnings
-
-                        with warnings.catch_warnings():
-                            warnings.simplefilter("ignore", RuntimeWarning)
-                            prof = np.nanmean(pass_profiles, axis=0)
+                    prof = quiet(np.nanmean, pass_profiles, axis=0)
                 else:
                     prof, _ = section_profile(rel[k][rows])
                 kept: list = []
@@ -257,17 +255,13 @@ def section_rows(grids, config, lanes, rel, rel_pass, longi, deviation, objects,
                         iri_r, iri_l = (float(x.iri_m_per_km[j]) for x in segs)
                         valid = float(min(x.valid_m[j] for x in segs))
                     sig = []
-                    for side in ("right", "left"):
-                        fs = grids.fine_stations_m
-                        sel = (fs >= a) & (fs < b)
+                    for side in ("right", "left"):  # longitudinal profiles are on fs
                         try:
-                            sig.append(flatness_sigma_mm(longi[(k, side)][1][sel], dx))
+                            sig.append(flatness_sigma_mm(longi[(k, side)][1][frows], dx))
                         except Exception:  # too short or gappy: no sigma
                             pass
                     sigma = max(sig) if sig else np.nan
                 cells = rows[:, None] & in_lane[None, :]
-                fs, dev_f, edges_f = deviation
-                frows = (fs >= a) & (fs < b)
                 d = dev_f[frows][:, in_lane]
                 valid_d = np.isfinite(d)
                 area = (b - a) * (hi - lo)

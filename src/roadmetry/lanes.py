@@ -37,6 +37,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.ndimage import median_filter
 
+from roadmetry.profiles import quiet
+
 #: Lane widths accepted between neighbouring markings, m.
 LANE_WIDTH_M = (2.4, 5.5)
 #: A track painted over less of its span than this is not a marking (a dashed line,
@@ -103,12 +105,7 @@ def contrast(bright: np.ndarray, cell_t_m: float, *, window_m: float = 2.0) -> n
 def _local_median(values, cell_t_m, window_m):
     """Median of each row within ``window_m`` across (NaN cells filled with the row's)."""
     k = max(3, int(round(window_m / cell_t_m)) | 1)
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            row_median = np.nanmedian(values, axis=1, keepdims=True)
+    row_median = quiet(np.nanmedian, values, axis=1, keepdims=True)
     filled = np.where(np.isfinite(values), values, np.nan_to_num(row_median))
     return median_filter(filled, size=(1, k), mode="nearest")
 

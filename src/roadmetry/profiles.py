@@ -106,16 +106,19 @@ def smooth(t, z, half_width_m: float, *, iterations: int = 2):
     return out
 
 
+def quiet(reduce, values, **kw):
+    """``reduce`` (np.nanmedian, np.nanmean, ...) without the warning an all-NaN slice
+    gives: such a slice is NaN, which is the answer wanted."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return reduce(values, **kw)
+
+
 def section_profile(rel_rows):
     """Median over stations per offset, and the number of stations with a height there."""
-    count = np.isfinite(rel_rows).sum(axis=0)
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            med = np.nanmedian(rel_rows, axis=0)
-    return med, count
+    return quiet(np.nanmedian, rel_rows, axis=0), np.isfinite(rel_rows).sum(axis=0)
 
 
 def longitudinal(z_fine, t_centres, offsets, *, band_m: float = 0.1, min_cells: int = 1):
