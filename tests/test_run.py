@@ -252,3 +252,13 @@ def test_section_profiles_give_the_sections_rut_depths(demo):
         rut = wire_rut(prof["t_m"][sel], prof["height_mm"][sel] / 1000,
                        (float(r["t_right_m"]), float(r["t_left_m"])))
         assert rut.depth_mm == pytest.approx(_f(r["rut_max_mm"]), abs=0.02)
+
+
+def test_bad_section_lengths_are_refused_before_anything_is_written(tmp_path):
+    out = tmp_path / "o"
+    result = runner.invoke(app, ["run", str(AMSTERDAM), "--path", str(AMSTERDAM_PATH), "--crs",
+                                 "EPSG:7415", "-o", str(out), "--set", "sections.lengths_m=[10,0]"])
+    assert result.exit_code == 2
+    lines = [ln for ln in result.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "sections.lengths_m" in lines[0] and "> 0 m" in lines[0]
+    assert not out.exists()

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 
 class _Section(BaseModel):
@@ -135,7 +135,15 @@ class DeformationConfig(_Section):
 class SectionsConfig(_Section):
     """Sections per lane."""
 
-    lengths_m: list[float] = Field([10.0, 100.0], description="section lengths")
+    @field_validator("lengths_m")
+    @classmethod
+    def _positive(cls, v):
+        if any(x <= 0 for x in v):
+            raise ValueError("every section length must be > 0 m")
+        return v
+
+    lengths_m: list[float] = Field([10.0, 100.0], min_length=1,
+                                   description="section lengths, each > 0")
     min_points_per_m2: float = Field(100.0, ge=0, description="flag low point density below")
     max_pass_spread_mm: float = Field(3.0, ge=0, description="flag rut depths whose passes "
                                       "disagree by more (standard deviation)")
