@@ -45,6 +45,8 @@ class Grids:
     passes: dict = field(default_factory=dict)  # pass id -> stats
     fine_z: np.ndarray | None = None
     fine_stations_m: np.ndarray | None = None
+    fine_passes: dict = field(default_factory=dict)  # pass id -> (count, z) on the fine grid
+    alignment: dict = field(default_factory=dict)  # pass id -> align.PassCorrection
 
 
 def centres(spec):
@@ -65,7 +67,69 @@ def read_grids(folder: Path, pass_ids=()) -> Grids:
         f = read_grid_tiff(fine)
         out.fine_z = f["z_median_m"]
         out.fine_stations_m = centres(f.spec)[0]
+        for p in pass_ids:
+            fp = folder / f"profile_grid_pass_{p}.tif"
+            if fp.exists():
+                g_p = read_grid_tiff(fp)
+                out.fine_passes[p] = (g_p["count"], g_p["z_median_m"])
     return out
+
+
+def align_grids(grids: Grids, config: RoadmetryConfig) -> Grids:
+    """The grids with their passes aligned to one another (:mod:`roadmetry.align`): each
+    pass's 1 m and fine grids corrected, the combined heights re-formed from the aligned
+    passes. Unchanged with fewer than two passes or ``align.enabled`` false."""
+    from roadmetry import align
+
+    ac = config.align
+    if not ac.enabled or len(grids.passes) < 2:
+        return grids
+    s, t = grids.stations_m, grids.t_m
+    ids = sorted(grids.passes)
+    zs = {p: grids.passes[p]["z_median_m"] for p in ids}
+    counts = {p: grids.passes[p]["count"] for p in ids}
+    corr = align.align_passes(zs, counts, s, t, window_m=ac.window_m,
+                              max_shift_m=ac.max_shift_m)
+    passes = {}
+    for p in ids:
+        st = dict(grids.passes[p])
+        st["z_median_m"] = align.apply(corr[p], zs[p], s, t)
+        moved = align.apply(corr[p], counts[p].astype(float), s, t, heights=False)
+        st["count"] = np.rint(np.nan_to_num(moved)).astype(counts[p].dtype)
+        if "intensity_mean" in st:
+            st["intensity_mean"] = align.apply(corr[p], st["intensity_mean"], s, t,
+                                               heights=False)
+        passes[p] = st
+    stats = dict(grids.stats)
+    z_new, kept = align.consensus([passes[p]["z_median_m"] for p in ids],
+                                  [passes[p]["count"] for p in ids], outlier_m=ac.outlier_m,
+                                  masks=True)
+    for p, k in zip(ids, kept):  # what the others do not see (a vehicle) leaves the pass
+        passes[p]["z_median_m"] = np.where(k, passes[p]["z_median_m"], np.nan)
+    # a cell no aligned pass covers has no height (the combined one would be misaligned)
+    stats["z_median_m"] = z_new
+    if "intensity_mean" in stats and all("intensity_mean" in passes[p] for p in ids):
+        i_new = align.consensus([passes[p]["intensity_mean"] for p in ids],
+                                [passes[p]["count"] for p in ids])
+        stats["intensity_mean"] = np.where(np.isfinite(i_new), i_new,
+                                           stats["intensity_mean"])
+    fine_z = grids.fine_z
+    fine_passes = {}
+    if grids.fine_z is not None and set(grids.fine_passes) >= set(ids):
+        fs = grids.fine_stations_m
+        # which pass a fine cell may use is decided on its 1 m cell (a fine cell holds a
+        # few points, and their noise would pass for a vehicle)
+        ds = float(s[1] - s[0]) if len(s) > 1 else 1.0
+        parent = np.clip(np.floor((fs - (s[0] - ds / 2)) / ds).astype(int), 0, len(s) - 1)
+        for p, k in zip(ids, kept):
+            c_p, z_p = grids.fine_passes[p]
+            moved = align.apply(corr[p], c_p.astype(float), fs, t, heights=False)
+            fine_passes[p] = (np.rint(np.nan_to_num(moved)).astype(c_p.dtype),
+                              np.where(k[parent], align.apply(corr[p], z_p, fs, t), np.nan))
+        f_new = align.consensus([fine_passes[p][1] for p in ids],
+                                [fine_passes[p][0] for p in ids])
+        fine_z = f_new
+    return Grids(stats, s, t, passes, fine_z, grids.fine_stations_m, fine_passes, corr)
 
 
 def _rut(method, t, z, lane, straightedge_m):
@@ -315,7 +379,17 @@ def _smoothed(t, prof, lo, hi, pc):
         return None
     tt, zz = t[inside], prof[inside]
     if pc.smooth_m > 0:
+        raw = zz
         zz = smooth(tt, zz, pc.smooth_m)
+        # the lane's edges lie on its markings, which may stand proud of the pavement (a
+        # few mm of paint, where the wire rests): the smoother would round that narrow
+        # step off, so the cells on the marking's inner half take the mean of their own
+        # heights instead (a mean, not each cell: the wire rests on the highest point,
+        # and a single noisy cell would lift it)
+        for edge in (lo, hi):
+            band = (np.abs(tt - edge) <= pc.edge_band_m + 1e-9) & np.isfinite(raw)
+            if band.any():
+                zz = np.where(band, raw[band].mean(), zz)
         ok = np.isfinite(zz)
         tt, zz = tt[ok], zz[ok]
     return tt, zz
@@ -346,11 +420,43 @@ def _cross_slope(z_rows, t):
 # --------------------------------------------------------------------------- outputs
 
 
+def alignment_summary(alignment: dict) -> dict:
+    """Per pass: the corrections' median and range, and the misfit to the other passes
+    before and after (median RMS over the windows, mm)."""
+    out = {}
+    for p, c in sorted(alignment.items()):
+        out[str(p)] = {
+            "dt_median_mm": round(1000 * float(np.median(c.dt_m)), 1),
+            "dt_range_mm": [round(1000 * float(c.dt_m.min()), 1),
+                            round(1000 * float(c.dt_m.max()), 1)],
+            "dz_median_mm": round(1000 * float(np.median(c.dz_m)), 1),
+            "dz_range_mm": [round(1000 * float(c.dz_m.min()), 1),
+                            round(1000 * float(c.dz_m.max()), 1)],
+            "roll_median_pct": round(100 * float(np.median(c.roll)), 3),
+            "rms_before_mm": round(1000 * float(np.nanmedian(c.rms_before_m)), 2),
+            "rms_after_mm": round(1000 * float(np.nanmedian(c.rms_after_m)), 2)}
+    return out
+
+
+def write_alignment(alignment: dict, path: Path) -> None:
+    """pass_alignment.csv: every pass's corrections per window centre."""
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write("pass,s_m,dt_mm,dz_mm,roll_pct,rms_before_mm,rms_after_mm,sharpness\n")
+        for p, c in sorted(alignment.items()):
+            for i in range(len(c.s_m)):
+                fh.write(f"{p},{c.s_m[i]:.2f},{1000 * c.dt_m[i]:.2f},{1000 * c.dz_m[i]:.2f},"
+                         f"{100 * c.roll[i]:.4f},{_fmt(1000 * c.rms_before_m[i])},"
+                         f"{_fmt(1000 * c.rms_after_m[i])},{_fmt(c.sharpness[i])}\n")
+
+
 def write_outputs(result: dict, grids: Grids, folder: Path, *, frame, xy_unit_m: float,
                   crs, config: RoadmetryConfig) -> list[str]:
     """sections.csv, transverse_profiles.csv, longitudinal_profiles.csv and one ERD per
     lane, lanes.csv, markings.geojson, deviation.tif, deformation_regions.geojson/.csv."""
     written = []
+    if grids.alignment:
+        write_alignment(grids.alignment, folder / "pass_alignment.csv")
+        written.append("pass_alignment.csv")
     rows = result["sections"]
     cols = list(COLUMNS) + [f"rank_{n}" for n in RANKED]
     with open(folder / "sections.csv", "w", encoding="utf-8") as fh:

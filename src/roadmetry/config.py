@@ -75,6 +75,19 @@ class GridConfig(_Section):
         "auto", description="where a point's pass comes from")
 
 
+class AlignConfig(_Section):
+    """Pass-to-pass alignment on the road surface (several passes only)."""
+
+    enabled: bool = Field(True, description="align the passes to one another before they are "
+                          "combined (lateral shift, height, roll per window)")
+    window_m: float = Field(20.0, gt=0, description="station window of one match (windows "
+                            "overlap by half)")
+    max_shift_m: float = Field(0.3, gt=0, description="largest lateral shift searched")
+    outlier_m: float = Field(0.05, gt=0, description="combining the aligned passes, a pass this "
+                             "far from the others' median in a cell (a vehicle one pass saw) "
+                             "is left out there")
+
+
 class LanesConfig(_Section):
     """Lane markings, curbs and lanes (drone study: lanes between the white lines)."""
 
@@ -101,6 +114,8 @@ class ProfilesConfig(_Section):
     smooth_m: float = Field(0.15, ge=0, description="half-width of the robust local quadratic "
                             "that smooths a section's transverse profile before the rut "
                             "method (0: none)")
+    edge_band_m: float = Field(0.075, ge=0, description="cells this close to a lane edge (the "
+                               "inner half of its marking) keep their mean height, unsmoothed")
     longitudinal_dx_m: float = Field(0.25, gt=0, description="drone study: longitudinal "
                                      "profiles every 25 cm")
     longitudinal_band_m: float = Field(0.1, gt=0, description="half-width across the wheel "
@@ -174,6 +189,7 @@ class RoadmetryConfig(_Section):
     centreline: CentrelineConfig = CentrelineConfig()
     frame: FrameConfig = FrameConfig()
     grid: GridConfig = GridConfig()
+    align: AlignConfig = AlignConfig()
     lanes: LanesConfig = LanesConfig()
     profiles: ProfilesConfig = ProfilesConfig()
     reference: ReferenceConfig = ReferenceConfig()

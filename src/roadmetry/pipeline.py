@@ -251,7 +251,8 @@ PROFILE_STATS = ("count", "z_median_m")
 def grid_window(cols: dict, spec: GridSpec, *, has_rgb: bool, has_intensity: bool,
                 passes: list[int], fine: GridSpec | None = None):
     """The grid of one station window, and of each pass in it (``passes`` empty: none);
-    with ``fine``, also the fine profile grid (count and median height) as a third."""
+    with ``fine``, also the fine profile grid (count and median height) as a third, and
+    that of each pass as a fourth."""
     rgb = np.column_stack([cols["red"], cols["green"], cols["blue"]]) if has_rgb else None
     inten = cols["intensity"] if has_intensity else None
     whole = grid_points(cols["s"], cols["t"], cols["z"], spec=spec, intensity=inten, rgb=rgb)[0]
@@ -263,10 +264,18 @@ def grid_window(cols: dict, spec: GridSpec, *, has_rgb: bool, has_intensity: boo
                                rgb=rgb, group=rank, n_groups=len(passes))
     if fine is None:
         return whole, per_pass
-    g = grid_points(cols["s"], cols["t"], cols["z"], spec=fine)[0]
     from roadmetry.grid import SurfaceGrid
 
-    return whole, per_pass, SurfaceGrid(g.spec, {k: g.stats[k] for k in PROFILE_STATS})
+    def profile(g):
+        return SurfaceGrid(g.spec, {k: g.stats[k] for k in PROFILE_STATS})
+
+    g = grid_points(cols["s"], cols["t"], cols["z"], spec=fine)[0]
+    fine_pass = []
+    if passes:  # each pass's fine grid too: the passes are aligned before they are combined
+        fine_pass = [profile(f) for f in grid_points(cols["s"], cols["t"], cols["z"],
+                                                     spec=fine, group=rank,
+                                                     n_groups=len(passes))]
+    return whole, per_pass, profile(g), fine_pass
 
 
 def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress=None, *,
@@ -325,6 +334,9 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
     outputs = GridOutputs(out_dir, spec, names, kept["passes"])
     fine_out = GridTiffWriter(out_dir / "profile_grid.tif", fine, PROFILE_STATS) \
         if fine is not None else None
+    fine_pass_out = [GridTiffWriter(out_dir / f"profile_grid_pass_{p}.tif", fine,
+                                    PROFILE_STATS, tags={"PASS": str(p)})
+                     for p in kept["passes"]] if fine is not None else []
     try:
         for result in map_windows(one_window, store.windows(),
                                   workers=config.run.threads or os.cpu_count() or 1):
@@ -335,12 +347,16 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
                 outputs.write(grids[0], grids[1])
                 if fine_out is not None:
                     fine_out.write(grids[2])
+                    for w, g_pass in zip(fine_pass_out, grids[3]):
+                        w.write(g_pass)
                 t_write += time.perf_counter() - tw
     finally:
         tw = time.perf_counter()
         outputs.close()
         if fine_out is not None:
             fine_out.close()
+        for w in fine_pass_out:
+            w.close()
         t_write += time.perf_counter() - tw
     return {"points_in_frame": store.total, "points_spilled": store.spilled,
             "cells_filled": outputs.cells, "cells_total": spec.n_s * spec.n_t,
@@ -407,6 +423,10 @@ def run(cloud, path_file, out_dir, config: RoadmetryConfig, *, overwrite: bool =
 
             timers: dict[str, float] = {}
             grids = an.read_grids(tmp, stats["pass_ids"])
+            tick = time.perf_counter()
+            grids = an.align_grids(grids, config)
+            if grids.alignment:
+                timers["pass alignment"] = time.perf_counter() - tick
             result = an.analyse(grids, config, timers=timers,
                                 survey_passes=max(len(survey.path.passes),
                                                   len(stats["pass_ids"])))
@@ -421,6 +441,8 @@ def run(cloud, path_file, out_dir, config: RoadmetryConfig, *, overwrite: bool =
                 extra.append("points.laz")
                 timers["point deviation"] = time.perf_counter() - tw
             lanes = result["lanes"]
+            if grids.alignment:
+                summary["pass_alignment"] = an.alignment_summary(grids.alignment)
             summary |= {"lanes": lanes.n_lanes, "lanes_source": lanes.source,
                         "markings": [{"kind": m.kind, "mean_t_m": round(m.mean_t_m, 3),
                                       "coverage": round(m.coverage, 3)}
@@ -434,7 +456,8 @@ def run(cloud, path_file, out_dir, config: RoadmetryConfig, *, overwrite: bool =
             log += [f"{k:<35s}{v:9.2f} s" for k, v in timers.items()]
             log.append(f"{'total':<35s}{time.perf_counter() - t0:9.2f} s")
             (tmp / "log.txt").write_text("\n".join(log) + "\n", encoding="utf-8")
-            extra += ["log.txt", "profile_grid.tif"]
+            extra += ["log.txt", "profile_grid.tif"] + \
+                [f"profile_grid_pass_{p}.tif" for p in stats["pass_ids"]]
         if with_summary:
             write_reference(survey, tmp / "path.csv")
             (tmp / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")

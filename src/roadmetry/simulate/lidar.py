@@ -223,8 +223,9 @@ def _cast(surface, frame, xs, ys, zs, direction, elevation, model, iterations: i
     """Horizontal distance to where each beam meets the surface, and the road-frame
     (s, t) of that spot (NaN: no hit in range).
 
-    The beam starts above the road and, within range, ends below it (else no hit);
-    bisection between the two finds the crossing (27 halvings of 100 m: under 1 um).
+    The beam starts above the road and, within range and 2 m of sinking below the road
+    at the sensor, ends below it (else no hit); bisection between the two finds the
+    crossing (27 halvings of 100 m: under 1 um).
     Where the surface along a grazing beam is steeper than the beam (a rut flank seen
     from far), the crossing found may lie behind the first one.
     """
@@ -237,7 +238,12 @@ def _cast(surface, frame, xs, ys, zs, direction, elevation, model, iterations: i
         return np.where(ok, zs - rho * down - z, np.nan)
 
     lo = np.full(len(xs), 0.05)
-    hi = np.full(len(xs), model.max_range_m * np.cos(elevation))
+    # the search ends where the beam has sunk 2 m below the road at the sensor (or at the
+    # sensor's range): a beam's far end past the road's end would otherwise leave the
+    # scene and lose a hit a few metres ahead of the car
+    z0 = surface.height(*frame.to_road(xs, ys)[:2])
+    sink = (zs - z0 + 2.0) / max(down, 1e-9)
+    hi = np.minimum(model.max_range_m * np.cos(elevation), sink)
     g_hi = gap(hi)
     valid = np.isfinite(gap(lo)) & np.isfinite(g_hi) & (g_hi < 0)
     for _ in range(iterations):

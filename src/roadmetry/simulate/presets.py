@@ -20,7 +20,9 @@ from roadmetry.simulate.surface import (ISO8608_GD0, Crack, Depression, Patch, R
 class Scenario:
     """A road, what stands on it and how it is surveyed. ``sensor``: the preset's own
     (``mms``, ``vlp16`` or ``drone``); ``spacing_m``/``noise_mm`` are the mobile-mapping
-    or drone cloud's; ``round_trips`` the car-roof LiDAR's."""
+    or drone cloud's; ``round_trips`` and ``pose_error_m`` the car-roof LiDAR's (each
+    pass's pose is off by an offset of that standard deviation per axis, plus a drift of
+    1 cm per 100 m and 0.02 degree of roll and pitch)."""
 
     name: str
     alignment: Alignment
@@ -34,6 +36,7 @@ class Scenario:
     sensor: str = "mms"
     round_trips: int = 2
     yellow_centre: bool = False
+    pose_error_m: float = 0.02  # car-roof LiDAR: standard deviation of a pass's pose offset
 
 
 def demo(seed: int = 0) -> Scenario:
@@ -281,7 +284,7 @@ def from_yaml(path, seed: int = 0) -> Scenario:
                                          # or obstacles: [{kind: vehicle, s_m: 30, t_m: -5,
                                          #   length_m: 4.4, width_m: 1.8, height_m: 1.5}]
         survey: {sensor: mms, spacing_m: 0.02, noise_mm: 3, crs: EPSG:28992,
-                 round_trips: 2, yellow_centre: false}
+                 round_trips: 2, yellow_centre: false, pose_error_m: 0.02}
     """
     import yaml
 
@@ -355,5 +358,6 @@ def from_yaml(path, seed: int = 0) -> Scenario:
                     noise_mm=float(survey.get("noise_mm", 3.0)),
                     crs=survey.get("crs", "EPSG:28992"), obstacles=tuple(obstacles),
                     sensor=sensor, round_trips=trips,
-                    yellow_centre=bool(survey.get("yellow_centre", False)))
+                    yellow_centre=bool(survey.get("yellow_centre", False)),
+                    pose_error_m=float(survey.get("pose_error_m", 0.02)))
 

@@ -47,7 +47,8 @@ def lidar_passes(scenario: Scenario, folder: Path, *, seed: int, round_trips: in
         run = drive(scenario.surface, scenario.alignment, model,
                     start_m=scenario.length_m if back else 0.0,
                     end_m=0.0 if back else scenario.length_m, reverse=back,
-                    pose_error=PoseError.random(rng), pass_id=k + 1, seed=seed * 100 + k,
+                    pose_error=PoseError.random(rng, offset_m=scenario.pose_error_m),
+                    pass_id=k + 1, seed=seed * 100 + k,
                     time_offset_s=t0, world=world)
         for name, poses in (("true", run.true_poses), ("estimated", run.estimated_poses)):
             np.savetxt(folder / "trajectories" / f"pass{k + 1}_{name}.txt",
