@@ -16,3 +16,22 @@ def rng():
     import numpy as np
 
     return np.random.default_rng(7)
+
+
+def simulated_run(folder, sc, *, seed: int, run_args=()):
+    """Simulate scenario ``sc`` into folder/sim and run `roadmetry run` on it into
+    folder/run; returns (sim, run) folders."""
+    from typer.testing import CliRunner
+
+    from roadmetry.cli import app
+    from roadmetry.simulate.run import write_survey
+
+    sim = Path(folder) / "sim"
+    sim.mkdir()
+    write_survey(sc, sim, seed=seed)
+    out = Path(folder) / "run"
+    result = CliRunner().invoke(app, ["run", str(sim / "cloud.laz"), "--path",
+                                      str(sim / "centreline.csv"), "-o", str(out),
+                                      *run_args])
+    assert result.exit_code == 0, result.output
+    return sim, out

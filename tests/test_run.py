@@ -9,7 +9,7 @@ import pytest
 import shapely
 from typer.testing import CliRunner
 
-from conftest import AMSTERDAM, AMSTERDAM_PATH
+from conftest import AMSTERDAM, AMSTERDAM_PATH, simulated_run
 from roadmetry.cli import app
 from roadmetry.io.profile import read_profile
 from roadmetry.iri import iri
@@ -34,16 +34,9 @@ def _f(v):
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("demo")
     sc = preset("demo", 3)
     sc.spacing_m = 0.03
-    sim = folder / "sim"
-    sim.mkdir()
-    write_survey(sc, sim, seed=3)
-    out = folder / "run"
-    result = runner.invoke(app, ["run", str(sim / "cloud.laz"), "--path",
-                                 str(sim / "centreline.csv"), "-o", str(out)])
-    assert result.exit_code == 0, result.output
+    sim, out = simulated_run(tmp_path_factory.mktemp("demo"), sc, seed=3)
     return sc, sim, out
 
 

@@ -290,8 +290,9 @@ def section_rows(grids, config, lanes, rel, rel_pass, longi, deviation, objects,
                 # the section's profile: with several passes the mean of the passes' own
                 # profiles, each relative to its own lane edges, so that passes whose
                 # heights differ by their pose errors are not mixed cell by cell
-                pass_profiles = [section_profile(rp[k][rows])[0] for rp in rel_pass.values()]
-                pass_profiles = [q for q in pass_profiles if np.isfinite(q).sum() >= 5]
+                by_pass = [(p, section_profile(rp[k][rows])[0]) for p, rp in rel_pass.items()]
+                by_pass = [(p, q) for p, q in by_pass if np.isfinite(q).sum() >= 5]
+                pass_profiles = [q for _, q in by_pass]
                 if len(pass_profiles) >= 2:
                     prof = quiet(np.nanmean, pass_profiles, axis=0)
                 else:
@@ -362,7 +363,8 @@ def section_rows(grids, config, lanes, rel, rel_pass, longi, deviation, objects,
                                 distress_level_pct(dv, area) if np.isfinite(dv) else np.nan,
                             "flatness_sigma_mm": sigma, "mci": m, "points_per_m2": density,
                             "passes": seen if grids.passes else 1, "flags": ";".join(flags),
-                            "_profile": kept[0] if kept else None})
+                            "_profile": kept[0] if kept else None,
+                            "_pass_profiles": [(p, q[in_lane]) for p, q in by_pass]})
         block = out[first:]
         for name in RANKED:
             ranks = rank([r[name] for r in block], worst="min" if name == "mci" else "max")
@@ -476,6 +478,18 @@ def write_outputs(result: dict, grids: Grids, folder: Path, *, frame, xy_unit_m:
                 fh.write(f"{r['section_m']:g},{r['lane']},{r['s_start_m']:.3f},"
                          f"{r['s_end_m']:.3f},{tt:.3f},{1000 * zz:.2f}\n")
     written.append("section_profiles.csv")
+    if any(r.get("_pass_profiles") for r in rows):
+        with open(folder / "section_profiles_passes.csv", "w", encoding="utf-8") as fh:
+            fh.write("section_m,lane,s_start_m,s_end_m,pass,t_m,height_mm\n")
+            for r in rows:
+                lo, hi = r["t_right_m"], r["t_left_m"]
+                tt = t[(t >= lo) & (t <= hi)]
+                for p, q in r.get("_pass_profiles") or ():
+                    for ti, zi in zip(tt, q):
+                        if np.isfinite(zi):
+                            fh.write(f"{r['section_m']:g},{r['lane']},{r['s_start_m']:.3f},"
+                                     f"{r['s_end_m']:.3f},{p},{ti:.3f},{1000 * zi:.2f}\n")
+        written.append("section_profiles_passes.csv")
     with open(folder / "transverse_profiles.csv", "w", encoding="utf-8") as fh:
         fh.write("s_m,lane,t_m,height_mm,pass_mean_mm,pass_std_mm,pass_count\n")
         for k, rel in enumerate(result["relative"]):
@@ -544,11 +558,13 @@ def write_outputs(result: dict, grids: Grids, folder: Path, *, frame, xy_unit_m:
     features = []
     with open(folder / "deformation_regions.csv", "w", encoding="utf-8") as fh:
         fh.write("id,kind,area_m2,max_depth_mm,mean_depth_mm,volume_m3,s_m,t_m,length_m,"
-                 "width_m\n")
+                 "width_m,s_min_m,s_max_m,t_min_m,t_max_m\n")
         for r in result["regions"]:
+            b = r.polygon.bounds
             fh.write(f"{r.id},{r.kind},{r.area_m2:.3f},{r.max_depth_mm:.2f},"
                      f"{r.mean_depth_mm:.2f},{r.volume_m3:.5f},{r.s_m:.2f},{r.t_m:.3f},"
-                     f"{r.length_m:.2f},{r.width_m:.2f}\n")
+                     f"{r.length_m:.2f},{r.width_m:.2f},{b[0]:.2f},{b[2]:.2f},{b[1]:.3f},"
+                     f"{b[3]:.3f}\n")
             features.append({"type": "Feature", "properties": {
                 "id": r.id, "kind": r.kind, "area_m2": round(r.area_m2, 3),
                 "max_depth_mm": round(r.max_depth_mm, 2), "mean_depth_mm":
@@ -569,6 +585,17 @@ def write_outputs(result: dict, grids: Grids, folder: Path, *, frame, xy_unit_m:
         w.write(SurfaceGrid(spec, {"deviation_m": result["deviation"],
                                    "reference_m": result["reference"]}))
     written.append("deviation.tif")
+    # the height and point-density rasters of the road frame (resampled onto the map by
+    # roadmetry.export.gpkg.write_map_rasters)
+    with GridTiffWriter(folder / "height.tif", spec, ("height_m",)) as w:
+        z_f = grids.fine_z if grids.fine_z is not None else grids.stats["z_median_m"]
+        w.write(SurfaceGrid(spec, {"height_m": z_f}))
+    g_spec = GridSpec(float(s[0] - (s[1] - s[0]) / 2), float(s[1] - s[0]), len(s),
+                      float(t[0] - (t[1] - t[0]) / 2), float(t[1] - t[0]), len(t))
+    with GridTiffWriter(folder / "density.tif", g_spec, ("points_per_m2",)) as w:
+        area = g_spec.cell_s_m * g_spec.cell_t_m
+        w.write(SurfaceGrid(g_spec, {"points_per_m2": grids.stats["count"] / area}))
+    written += ["height.tif", "density.tif"]
     return written
 
 

@@ -168,6 +168,16 @@ class SectionsConfig(_Section):
                                    "patches stay under 3 cm")
 
 
+class ReportConfig(_Section):
+    """What ``roadmetry run`` writes for the map and the reader."""
+
+    geopackage: bool = Field(True, description="survey.gpkg and the map rasters (height, "
+                             "deviation, density in the survey's CRS)")
+    html: bool = Field(True, description="report.html (self-contained) and figures/*.png")
+    map_cell_m: float = Field(0.25, gt=0, description="cell of the rasters resampled into "
+                              "the survey's CRS")
+
+
 class RunConfig(_Section):
     """Processing by station windows."""
 
@@ -195,6 +205,7 @@ class RoadmetryConfig(_Section):
     reference: ReferenceConfig = ReferenceConfig()
     deformation: DeformationConfig = DeformationConfig()
     sections: SectionsConfig = SectionsConfig()
+    report: ReportConfig = ReportConfig()
     run: RunConfig = RunConfig()
 
     @model_validator(mode="after")

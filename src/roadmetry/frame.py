@@ -85,6 +85,17 @@ class RoadFrame:
         station = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(nodes, axis=0).T))])
         # The quads reach _MARGIN_M beyond W so that the chords of their outer edges do not
         # cut off points lying within W of a curved path; points beyond W are then dropped.
+        return cls.from_nodes(nodes, normals, station, half_width_m=half_width_m,
+                              lookup_cell_m=lookup_cell_m)
+
+    @classmethod
+    def from_nodes(cls, nodes, normals, station_m, *, half_width_m: float,
+                   lookup_cell_m: float = 0.5) -> "RoadFrame":
+        """The frame of given nodes, unit left normals and stations (metres): a finished
+        run's frame again, from its ``path.csv``."""
+        nodes = np.asarray(nodes, dtype=np.float64)
+        normals = np.asarray(normals, dtype=np.float64)
+        station = np.asarray(station_m, dtype=np.float64)
         w_quad = half_width_m + _MARGIN_M
         tri = _triangles(nodes, normals, station, w_quad)
         lookup = _build_lookup(nodes, normals, w_quad, lookup_cell_m)

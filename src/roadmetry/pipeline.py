@@ -387,7 +387,9 @@ def survey_summary(survey: Survey) -> dict:
     return {
         "software": f"roadmetry {__version__}",
         "cloud": str(info.path), "format": info.format, "points": info.point_count,
-        "crs": crs_label(info.crs), "xy_unit_m": info.xy_unit_m, "z_unit_m": info.z_unit_m,
+        "crs": crs_label(info.crs),
+        "crs_wkt": info.crs.to_wkt() if info.crs is not None else None,
+        "xy_unit_m": info.xy_unit_m, "z_unit_m": info.z_unit_m,
         "path": survey.reference.source, "path_kind": survey.reference.kind,
         "path_poses": p.input_poses, "poses_dropped": p.dropped_poses,
         "passes": len(p.passes),
@@ -461,6 +463,16 @@ def run(cloud, path_file, out_dir, config: RoadmetryConfig, *, overwrite: bool =
         if with_summary:
             write_reference(survey, tmp / "path.csv")
             (tmp / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
+        rc = config.report
+        if analysis and with_summary and (rc.geopackage or rc.html):
+            from roadmetry.report import export_run
+
+            tw = time.perf_counter()
+            extra += export_run(tmp, geopackage=rc.geopackage, report=rc.html,
+                                map_cell_m=rc.map_cell_m)
+            with open(tmp / "log.txt", "a", encoding="utf-8") as fh:
+                fh.write(f"{'geopackage and report (after total)':<35s}"
+                         f"{time.perf_counter() - tw:9.2f} s\n")
     names = ["grid.tif", "grid.csv", "config.yaml"] + \
         (["path.csv", "summary.json"] if with_summary else []) + extra + \
         [f"grid_pass_{p}.tif" for p in stats["pass_ids"]] + \
