@@ -3,11 +3,12 @@ ruts and its stations starting 3 m further along; matched, trended, ranked; re-a
 is idempotent and a failed add leaves the database as it was."""
 
 import hashlib
+import json
+import os
 from dataclasses import replace
 
 import numpy as np
 import pyogrio
-import pyogrio.raw
 import pytest
 from typer.testing import CliRunner
 
@@ -20,13 +21,8 @@ runner = CliRunner()
 START_M = 3.0  # the second survey's path starts 3 m further along the road
 
 
-def _layer(path, name):
-    meta, _, geom, fields = pyogrio.raw.read(str(path), layer=name)
-    return dict(zip(meta["fields"], fields)), geom
-
-
 @pytest.fixture(scope="module")
-def network(tmp_path_factory):
+def runs(tmp_path_factory):
     folder = tmp_path_factory.mktemp("network")
     a = preset("demo", 6)
     a.spacing_m = 0.05
@@ -48,18 +44,64 @@ def network(tmp_path_factory):
     r = runner.invoke(app, ["run", str(sim_b / "cloud.laz"), "--path", str(path_b), "-o",
                             str(run_b), "--set", "report.html=false"])
     assert r.exit_code == 0, r.output
-    db = folder / "net.gpkg"
+    return folder, run_a, run_b
+
+
+def _postgres_url():
+    url = os.environ.get("ROADMETRY_TEST_POSTGRES")
+    if url:
+        return url
+    if os.environ.get("ROADMETRY_REQUIRE_POSTGRES"):
+        pytest.fail("a PostgreSQL server with PostGIS is required here: set "
+                    "ROADMETRY_TEST_POSTGRES (.ci/run starts one)")
+    pytest.skip("no PostgreSQL server given (ROADMETRY_TEST_POSTGRES; .ci/run starts one)")
+
+
+@pytest.fixture(scope="module", params=["gpkg", "postgis"])
+def network(request, runs):
+    folder, run_a, run_b = runs
+    if request.param == "gpkg":
+        db = str(folder / "net.gpkg")
+    else:
+        import psycopg
+
+        db = _postgres_url()
+        with psycopg.connect(db, autocommit=True) as conn:
+            conn.execute("DROP TABLE IF EXISTS trends, sections, profiles, surveys CASCADE")
     for run, day in ((run_a, "2025-05-01"), (run_b, "2026-05-01")):
         r = runner.invoke(app, ["db", "add", str(run), "--road", "Demo St", "--date", day,
-                                "--db", str(db)])
+                                "--db", db])
         assert r.exit_code == 0, r.output
     return db, run_a, run_b
 
 
+def _rows(db, layer):
+    from roadmetry.network import open_store
+
+    with open_store(db) as store:
+        return store.rows(layer)
+
+
+def _column(db, layer, name):
+    return np.array([r[name] for r in _rows(db, layer)])
+
+
+def _fingerprint(db):
+    if "://" not in db:
+        return hashlib.sha256(open(db, "rb").read()).hexdigest()
+    return json.dumps({layer: sorted(json.dumps(r, sort_keys=True, default=str)
+                                     for r in _rows(db, layer))
+                       for layer in ("surveys", "sections", "trends")})
+
+
 def test_second_survey_matched_to_the_first(network):
     db, run_a, run_b = network
-    assert set(dict(pyogrio.list_layers(db))) == {"surveys", "sections", "profiles", "trends"}
-    surveys, _ = _layer(db, "surveys")
+    if "://" not in db:
+        assert set(dict(pyogrio.list_layers(db))) == {"surveys", "sections", "profiles",
+                                                      "trends"}
+        assert pyogrio.read_info(db, layer="trends")["geometry_type"] == "MultiPolygon"
+    surveys = {k: [r[k] for r in sorted(_rows(db, "surveys"), key=lambda r: r["date"])]
+               for k in ("date", "station_offset_m")}
     assert list(surveys["date"]) == ["2025-05-01", "2026-05-01"]
     assert surveys["station_offset_m"][0] == 0.0
     # found from 1 m cells: to a fraction of a cell (sections are matched by 10 m)
@@ -68,7 +110,9 @@ def test_second_survey_matched_to_the_first(network):
 
 def test_trends_show_the_ruts_deepening(network):
     db, run_a, run_b = network
-    t, geom = _layer(db, "trends")
+    t = {k: _column(db, "trends", k) for k in ("section_m", "surveys", "lane",
+                                                "s_common_start_m", "rut_max_mm_per_year",
+                                                "rut_max_mm_latest")}
     sel = (t["section_m"] == 10) & (t["surveys"] == 2) & (t["lane"] == 1) & \
         (t["s_common_start_m"] >= 10) & (t["s_common_start_m"] <= 100)
     assert sel.sum() >= 8
@@ -77,7 +121,6 @@ def test_trends_show_the_ruts_deepening(network):
     # ruts 1.5 times deeper a year later: the rate is a third of the latest depth
     assert np.all(np.abs(rate - latest / 3) <= 1.2)
     assert np.all(rate > 1.0)
-    assert pyogrio.read_info(db, layer="trends")["geometry_type"] == "MultiPolygon"
 
 
 def test_rank_and_idempotent_add_and_failed_add(network):
@@ -90,13 +133,12 @@ def test_rank_and_idempotent_add_and_failed_add(network):
     r = runner.invoke(app, ["db", "rank", "--db", str(db), "--measure", "rut_max_mm_per_year",
                             "--top", "3"])
     assert r.exit_code == 0 and "Demo St" in r.output
-    n_sections = pyogrio.read_info(db, layer="sections")["features"]
+    n_sections = len(_rows(db, "sections"))
     r = runner.invoke(app, ["db", "add", str(run_b), "--road", "Demo St", "--date",
                             "2026-05-01", "--db", str(db)])
     assert r.exit_code == 0, r.output
-    assert pyogrio.read_info(db, layer="surveys")["features"] == 2
-    assert pyogrio.read_info(db, layer="sections")["features"] == n_sections
-    before = hashlib.sha256(db.read_bytes()).hexdigest()
+    assert len(_rows(db, "surveys")) == 2 and len(_rows(db, "sections")) == n_sections
+    before = _fingerprint(db)
     r = runner.invoke(app, ["db", "add", str(run_b / "nowhere"), "--road", "Demo St",
                             "--date", "2027-05-01", "--db", str(db)])
     assert r.exit_code == 2 and "not a finished `roadmetry run` folder" in r.stderr
@@ -105,4 +147,4 @@ def test_rank_and_idempotent_add_and_failed_add(network):
     assert r.exit_code == 2 and "YYYY-MM-DD" in r.stderr
     r = runner.invoke(app, ["db", "rank", "--db", str(db), "--measure", "colour"])
     assert r.exit_code == 2 and "not in the database" in r.stderr
-    assert hashlib.sha256(db.read_bytes()).hexdigest() == before
+    assert _fingerprint(db) == before

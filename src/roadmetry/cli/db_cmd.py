@@ -13,16 +13,17 @@ from roadmetry.cli.options import reported_errors
 db_app = typer.Typer(name="db", no_args_is_help=True, help="The network database: surveys "
                      "of many roads over time, trends and the worst sections.")
 
-DbPath = Annotated[str, typer.Option("--db", help="the database: a GeoPackage file")]
+DbPath = Annotated[str, typer.Option("--db", help="the database: a GeoPackage file, or a "
+                                     "PostgreSQL/PostGIS URL (postgresql://...)")]
 
 
-def _check(db: str) -> Path:
+def _check(db: str) -> str:
     from roadmetry.errors import ConfigError
 
-    if "://" in db:
-        raise ConfigError(f"--db {db}: only GeoPackage files are supported as yet; give a "
-                          "path such as network.gpkg")
-    return Path(db)
+    if "://" in db and not db.startswith(("postgresql://", "postgres://")):
+        raise ConfigError(f"--db {db}: give a GeoPackage path (network.gpkg) or a "
+                          "postgresql:// URL")
+    return db
 
 
 @db_app.command("add")
