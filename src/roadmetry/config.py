@@ -118,8 +118,9 @@ class ProfilesConfig(_Section):
                                "inner half of its marking) keep their mean height, unsmoothed")
     longitudinal_dx_m: float = Field(0.25, gt=0, description="drone study: longitudinal "
                                      "profiles every 25 cm")
-    longitudinal_band_m: float = Field(0.1, gt=0, description="half-width across the wheel "
-                                       "path of the cells a longitudinal sample uses")
+    longitudinal_band_m: float = Field(0.25, gt=0, description="half-width across the wheel "
+                                       "path of the cells a longitudinal sample uses (measured "
+                                       "on the presets: 0.25 m halves the IRI error of 0.1 m)")
 
 
 class ReferenceConfig(_Section):
