@@ -113,7 +113,8 @@ def apart(tmp_path_factory):
     sim.mkdir()
     write_survey(sc, sim, seed=4)
     runs = {}
-    for name, extra in (("aligned", []), ("as_mapped", ["--set", "align.enabled=false"])):
+    for name, extra in (("aligned", ["--set", "run.point_deviation=true"]),
+                        ("as_mapped", ["--set", "align.enabled=false"])):
         out = folder / name
         r = CliRunner().invoke(app, ["run", str(sim / "cloud.laz"), "--path",
                                      str(sim / "centreline.csv"), "-o", str(out), *extra])
@@ -154,3 +155,18 @@ def test_aligned_passes_measure_ruts_better_than_as_mapped(apart):
     assert abs(aligned["rut_bias_mm"]) < abs(mapped["rut_bias_mm"])
     assert aligned["transverse_r"] >= 0.85 > 0.7 >= mapped["transverse_r"]
     assert aligned["false_regions_per_100m_lane"] <= 1.0
+
+
+def test_points_of_each_pass_deviate_from_the_aligned_reference_alike(apart):
+    import laspy
+
+    sc, sim, runs = apart
+    las = laspy.read(runs["aligned"] / "points.laz")
+    dev = np.asarray(las["deviation_m"])
+    t = np.asarray(las["offset_m"])
+    s = np.asarray(las["station_m"])
+    pid = np.asarray(las.point_source_id)
+    # between the ruts, on intact pavement: each pass's points read the surface at 0
+    between = (np.abs(np.abs(t) - 1.75) < 0.3) & (s > 5) & (s < 45) & np.isfinite(dev)
+    med = [float(np.median(dev[between & (pid == p)])) for p in (1, 2)]
+    assert all(abs(m) < 0.004 for m in med)  # the passes lie 3 cm apart as mapped

@@ -647,12 +647,25 @@ def reference_at(result: dict, grids: Grids):
 
 def write_point_deviation(result: dict, grids: Grids, survey, config, path) -> int:
     """Every point in the frame with station_m, offset_m and deviation_m (z minus the
-    reference at its (s, t); NaN off the lanes), in the input's CRS and units."""
-    from roadmetry.pipeline import write_frame_points
+    reference at its (s, t); NaN off the lanes), in the input's CRS and units. With the
+    passes aligned, each point is first moved by its pass's correction."""
+    from roadmetry.pipeline import pass_ids, write_frame_points
 
     ref = reference_at(result, grids)  # built once, used for every chunk
+    corr = grids.alignment
 
     def add(chunk, s, t):
-        chunk.attrs["deviation_m"] = chunk.z - ref(s, t)
+        z = chunk.z
+        if corr:  # a point of an aligned pass: moved as its pass's grids were
+            pid = pass_ids(chunk, survey, config.grid.pass_source)
+            t = np.array(t, dtype=float)
+            z = np.array(z, dtype=float)
+            for p, c in corr.items():
+                m = pid == p
+                if m.any():
+                    dt, dz, roll = c.at(s[m])
+                    t[m] = t[m] - dt
+                    z[m] = z[m] - dz - roll * t[m]
+        chunk.attrs["deviation_m"] = z - ref(s, t)
 
     return write_frame_points(survey, config, path, compress=True, add=add)
