@@ -192,7 +192,12 @@ def figure_deviation(run: RunFolder, path: Path) -> bytes:
         rows = run.read_csv("deformation_regions.csv") \
             if (run.folder / "deformation_regions.csv").exists() else []
         for r in rows:
-            s0, s1, t0, t1 = (_f(r[k]) for k in ("s_min_m", "s_max_m", "t_min_m", "t_max_m"))
+            if "s_min_m" in r:
+                s0, s1, t0, t1 = (_f(r[k]) for k in ("s_min_m", "s_max_m", "t_min_m",
+                                                     "t_max_m"))
+            else:  # a run from before the regions' extents were written: about the centre
+                s0, s1 = _f(r["s_m"]) - _f(r["length_m"]) / 2, _f(r["s_m"]) + _f(r["length_m"]) / 2
+                t0, t1 = _f(r["t_m"]) - _f(r["width_m"]) / 2, _f(r["t_m"]) + _f(r["width_m"]) / 2
             ax.add_patch(Rectangle((s0, t0), s1 - s0, t1 - t0, fill=False, lw=0.7,
                                    color="k"))
         if rows:
