@@ -14,7 +14,7 @@ $(BIN)/.installed: pyproject.toml
 demo: $(BIN)/.installed
 	$(BIN)/roadmetry simulate demo -o out/sim --overwrite
 	$(BIN)/roadmetry run out/sim/cloud.laz --path out/sim/centreline.csv -o out/demo --overwrite
-	@echo "outputs in out/demo/ (sections.csv, profiles, deviation.tif, deformation regions, ...); the survey and its truth in out/sim/"
+	@echo "outputs in out/demo/ (report.html, survey.gpkg, sections.csv, profiles, rasters, deformation regions, ...); the survey and its truth in out/sim/"
 
 test: $(BIN)/.installed
 	$(BIN)/python -m pytest
