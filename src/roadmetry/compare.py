@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -247,7 +246,8 @@ def profile_agreement(a, b, dx_m: float, *, max_lag_m: float = 3.0) -> dict:
 
 
 def write_comparison(out_dir, ds, pairs, overall, per, *, longitudinal=None) -> list[str]:
-    """heights.csv, locations.csv, summary.json and scatter.png into ``out_dir``."""
+    """heights.csv, locations.csv, summary.json and scatter.png into ``out_dir`` (a
+    temporary folder the caller renames into place: :func:`roadmetry.export.atomic_dir`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -257,9 +257,7 @@ def write_comparison(out_dir, ds, pairs, overall, per, *, longitudinal=None) -> 
     written = []
 
     def put(name, text):
-        tmp = out_dir / f".{name}.part"
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, out_dir / name)
+        (out_dir / name).write_text(text, encoding="utf-8")
         written.append(name)
 
     put("heights.csv", "station_m,lane,t_m,reference_mm,ours_mm\n" + "".join(
@@ -288,10 +286,8 @@ def write_comparison(out_dir, ds, pairs, overall, per, *, longitudinal=None) -> 
     ax.set_title(f"r = {overall['pearson_r']:.3f}, RMSE {overall['rmse_mm']:.2f} mm, "
                  f"bias {overall['bias_mm']:+.2f} mm", fontsize=9)
     ax.legend(fontsize=8)
-    tmp = out_dir / ".scatter.part.png"
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    fig.savefig(out_dir / "scatter.png", dpi=110, bbox_inches="tight")
     plt.close(fig)
-    os.replace(tmp, out_dir / "scatter.png")
     written.append("scatter.png")
     return written
 

@@ -22,13 +22,14 @@ database as it was, and adding a survey again (same road and date) replaces it.
 
 from __future__ import annotations
 
-import os
 from datetime import date as Date
 from pathlib import Path
 
 import numpy as np
 
 from roadmetry.errors import InputError
+from roadmetry.export.files import atomic_file
+from roadmetry.export.gpkg import csv_float as _num
 
 #: Measures kept per section (all numeric columns of sections.csv are; these trend).
 TRENDED = ("rut_max_mm", "mri_m_per_km")
@@ -84,13 +85,6 @@ def _write_layers(path: Path, layers: dict) -> None:
         pyogrio.raw.write(str(path), np.array(geoms, dtype=object) if geoms is not None
                           else None, data, names, layer=name, driver="GPKG",
                           append=path.exists(), **kw)
-
-
-def _num(v):
-    try:
-        return float(v)
-    except (TypeError, ValueError):
-        return np.nan
 
 
 def _profiles_dict(rows, survey_id, shift_m: float = 0.0):
@@ -234,16 +228,9 @@ class GpkgStore:
         kept = [k for k, r in enumerate(tr) if r["road"] != road]
         tr = [tr[k] for k in kept] + trends
         tg = [tg[k] for k in kept] + trend_geoms
-        tmp = self.path.with_name(f".{self.path.stem}.part.gpkg")
-        if tmp.exists():
-            tmp.unlink()
-        try:
+        with atomic_file(self.path, overwrite=True, fresh=True) as tmp:
             _write_layers(tmp, {"surveys": (s_all, None, None), "sections": (sec, geo, crs),
                                 "profiles": (prof, None, None), "trends": (tr, tg, crs)})
-            os.replace(tmp, self.path)
-        finally:
-            if tmp.exists():
-                tmp.unlink()
 
     def rows(self, layer):
         return self.layers.get(layer, ([], None, None))[0]

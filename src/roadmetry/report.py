@@ -22,12 +22,13 @@ from __future__ import annotations
 import base64
 import html
 import io
-import os
 from pathlib import Path
 
 import numpy as np
 
-from roadmetry.export.gpkg import CONDITIONS, RunFolder, condition, section_polygon
+from roadmetry.export.files import atomic_file
+from roadmetry.export.gpkg import CONDITIONS, RunFolder, condition, csv_float as _f, \
+    section_polygon
 
 #: The figures, in the report's order: file name and caption.
 FIGURES = (
@@ -40,13 +41,6 @@ FIGURES = (
     ("deviation.png", "Deviation from the reference surface (the depth map) with the "
      "deformation regions"),
 )
-
-
-def _f(v):
-    try:
-        return float(v)
-    except (TypeError, ValueError):
-        return np.nan
 
 
 def _rgb(name):
@@ -63,9 +57,8 @@ def _save(fig, path: Path) -> bytes:
 
     plt.close(fig)
     data = buf.getvalue()
-    tmp = path.with_name(f".{path.stem}.part.png")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    with atomic_file(path, overwrite=True) as tmp:
+        tmp.write_bytes(data)
     return data
 
 
@@ -355,9 +348,8 @@ def write_report(run: RunFolder, out_html, figures_dir) -> list[str]:
               "<h2>Parameters</h2>", f"<pre>{html.escape(cfg)}</pre>", LOADED_SCRIPT,
               "</body></html>"]
     out_html = Path(out_html)
-    tmp = out_html.with_name(f".{out_html.stem}.part.html")
-    tmp.write_text("\n".join(parts), encoding="utf-8")
-    os.replace(tmp, out_html)
+    with atomic_file(out_html, overwrite=True) as tmp:
+        tmp.write_text("\n".join(parts), encoding="utf-8")
     return [out_html.name] + [f"{figures_dir.name}/{n}" for n in images]
 
 

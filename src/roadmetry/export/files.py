@@ -32,14 +32,18 @@ def check_output(path, *, overwrite: bool = False, inputs=()) -> Path:
 
 
 @contextlib.contextmanager
-def atomic_file(path, *, overwrite: bool = False):
-    """Yield a temporary path beside ``path``; rename it to ``path`` on success."""
+def atomic_file(path, *, overwrite: bool = False, fresh: bool = False):
+    """Yield a temporary path beside ``path`` (with its extension, for writers that go by
+    it); rename it to ``path`` on success. ``fresh``: the temporary path does not exist
+    yet (for writers that must create their file themselves, such as GDAL's)."""
     path = check_output(path, overwrite=overwrite)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp-" + path.suffix.lstrip("."),
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix,
                                dir=path.parent)
     os.close(fd)
     tmp = Path(tmp)
+    if fresh:
+        tmp.unlink()
     try:
         yield tmp
         os.replace(tmp, path)

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from roadmetry.errors import InputError
+from roadmetry.export.files import atomic_file
 from roadmetry.frame import RoadFrame
 
 #: The GeoPackage's layers: name, geometry, what it holds.
@@ -99,14 +99,19 @@ def open_run(folder) -> RunFolder:
     return RunFolder(folder, summary, frame, unit, crs)
 
 
+def csv_float(v) -> float:
+    """A value read from a run's CSV as a float; NaN for a blank or a non-number."""
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return np.nan
+
+
 def condition(mci_value) -> str:
     """A section's condition class (:data:`CONDITIONS`) from its MCI."""
     from roadmetry.mci import rating
 
-    try:
-        v = float(mci_value)
-    except (TypeError, ValueError):
-        return "not measured"
+    v = csv_float(mci_value)
     return rating(v) if np.isfinite(v) else "not measured"
 
 
@@ -160,18 +165,19 @@ def _qml() -> str:
 def write_geopackage(run: RunFolder, path) -> list[str]:
     """Write the GeoPackage of :data:`LAYERS` to ``path`` (a new file: written under a
     temporary name, then renamed). Returns the layers written."""
-    import pyogrio.raw
-    import shapely
-
-    path = Path(path)
-    tmp = path.with_name(f".{path.stem}.part.gpkg")
-    if tmp.exists():
-        tmp.unlink()
     if run.crs is None:
         warnings.warn(f"{run.summary.get('cloud', run.folder)}: the survey has no CRS; the "
                       "GeoPackage and map rasters are in a local engineering CRS (metres). "
                       "Give the cloud's CRS with --set read.crs=EPSG:... to place them on the "
                       "map", stacklevel=2)
+    with atomic_file(path, overwrite=True, fresh=True) as tmp:
+        return _fill_geopackage(run, tmp)
+
+
+def _fill_geopackage(run: RunFolder, tmp: Path) -> list[str]:
+    import pyogrio.raw
+    import shapely
+
     crs = run.crs_wkt()
     written = []
 
@@ -240,7 +246,6 @@ def write_geopackage(run: RunFolder, path) -> list[str]:
                  "sections coloured by condition (MCI rating)", "owner": "", "ui": "",
              "update_time": ""}
     table("layer_styles", [style], extra=[("useAsDefault", np.array([True]))], text=True)
-    os.replace(tmp, path)
     return written
 
 
@@ -297,12 +302,11 @@ def write_map_rasters(run: RunFolder, folder, *, cell_m: float = 0.25) -> list[s
         out = np.full((ny, nx), np.nan, dtype=np.float32)
         out[ok] = values[i[ok].astype(int), j[ok].astype(int)]
         dst = folder / f"{name}_map.tif"
-        tmp = dst.with_name(f".{dst.stem}.part.tif")
-        with rasterio.open(tmp, "w", driver="GTiff", width=nx, height=ny, count=1,
-                           dtype="float32", nodata=np.nan, crs=crs, transform=transform,
-                           compress="deflate", predictor=3) as ds:
+        with atomic_file(dst, overwrite=True, fresh=True) as tmp, \
+                rasterio.open(tmp, "w", driver="GTiff", width=nx, height=ny, count=1,
+                              dtype="float32", nodata=np.nan, crs=crs, transform=transform,
+                              compress="deflate", predictor=3) as ds:
             ds.write(out, 1)
             ds.set_band_description(1, band)
-        os.replace(tmp, dst)
         written.append(dst.name)
     return written
