@@ -28,7 +28,8 @@ mapped, until no correction changes by more than ``tolerance_m`` (at most ``roun
 
 A road with no transverse shape (no ruts, crown or curbs) leaves ``dt`` undetermined, and
 then harmless: a shift that changes nothing measurable. The search's curvature is kept per
-window (``sharpness_mm``) so that a report can tell a determined shift from a guess.
+window (``sharpness``, in ``pass_alignment.csv``) so that a report can tell a determined
+shift from a guess.
 """
 
 from __future__ import annotations
@@ -36,6 +37,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from roadmetry.deformation import running_median
+from roadmetry.profiles import quiet
 
 
 @dataclass
@@ -182,14 +186,9 @@ def consensus(zs, counts, *, outlier_m: float | None = None, masks: bool = False
     if outlier_m is not None and len(zs) >= 2:
         stack = np.stack([np.where(v, z, np.nan) for z, v in zip(zs, valid)])
         n = np.isfinite(stack).sum(axis=0)
-        with np.errstate(invalid="ignore"):
-            import warnings
-
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                med = np.nanmedian(stack, axis=0)
-                low = np.nanmin(stack, axis=0)
-                spread = np.nanmax(stack, axis=0) - low
+        med = quiet(np.nanmedian, stack, axis=0)
+        low = quiet(np.nanmin, stack, axis=0)
+        spread = quiet(np.nanmax, stack, axis=0) - low
         pair = (n == 2) & (spread > outlier_m)
         use = []
         for z, v in zip(zs, valid):
@@ -207,16 +206,6 @@ def consensus(zs, counts, *, outlier_m: float | None = None, masks: bool = False
     return (out, use) if masks else out
 
 
-def _running_median(v, k=5):
-    out = v.copy()
-    h = k // 2
-    for i in range(len(v)):
-        w = v[max(0, i - h):i + h + 1]
-        w = w[np.isfinite(w)]
-        out[i] = np.median(w) if w.size else np.nan
-    return out
-
-
 def _fill(v):
     ok = np.isfinite(v)
     if not ok.any():
@@ -226,12 +215,11 @@ def _fill(v):
 
 
 def align_passes(zs: dict, counts: dict, stations_m, t_m, *, window_m: float = 20.0,
-                 max_shift_m: float = 0.3, rounds: int = 10, tolerance_m: float = 5e-4,
-                 t_limits_m: tuple[float, float] | None = None) -> dict:
+                 max_shift_m: float = 0.3, rounds: int = 10,
+                 tolerance_m: float = 5e-4) -> dict:
     """Corrections per pass (``PassCorrection`` by pass id) aligning the height grids
     ``zs[p]`` (n_s, n_t; cell counts ``counts[p]``) to one another; see the module
-    docstring. ``t_limits_m`` restricts the matching to offsets within those limits
-    (the road; the outputs cover the whole grid)."""
+    docstring."""
     passes = sorted(zs)
     s = np.asarray(stations_m, float)
     t = np.asarray(t_m, float)
@@ -240,9 +228,6 @@ def align_passes(zs: dict, counts: dict, stations_m, t_m, *, window_m: float = 2
     starts = list(range(0, max(1, len(s) - half), half))
     centres = np.array([s[min(len(s) - 1, i0 + half)] - ds / 2 if i0 + 2 * half <= len(s)
                         else 0.5 * (s[i0] + s[-1]) for i0 in starts])
-    cols = np.ones(len(t), bool) if t_limits_m is None else \
-        (t >= t_limits_m[0]) & (t <= t_limits_m[1])
-    tc = t[cols]
     zero = np.zeros(len(s))
     current = {p: (zero, zero, zero) for p in passes}
     # the corrections per window; each round moves them (n - 1) / n of the way to what
@@ -262,8 +247,7 @@ def align_passes(zs: dict, counts: dict, stations_m, t_m, *, window_m: float = 2
                            [counts[q] for q in passes if q != p])
             for w, i0 in enumerate(starts):
                 rows = slice(i0, min(len(s), i0 + 2 * half))
-                est[p][w] = match_window(zs[p][rows][:, cols], zc[rows][:, cols], tc,
-                                         max_shift_m=max_shift_m)
+                est[p][w] = match_window(zs[p][rows], zc[rows], t, max_shift_m=max_shift_m)
         for p in passes:
             found = est[p][:, :3]
             win[p] = np.where(np.isfinite(found), win[p] + gain * (found - win[p]), win[p])
@@ -275,7 +259,9 @@ def align_passes(zs: dict, counts: dict, stations_m, t_m, *, window_m: float = 2
         change = 0.0
         for p in passes:
             e = est[p]
-            dt, dz, roll = (_fill(_running_median(win[p][:, j])) for j in range(3))
+            # a running median over five windows, any of them with a value
+            smooth = running_median(np.ascontiguousarray(win[p]), 2, 1)
+            dt, dz, roll = (_fill(smooth[:, j]) for j in range(3))
             result[p] = PassCorrection(p, centres, dt, dz, roll, e[:, 3], e[:, 4], e[:, 5])
             new = result[p].at(s)
             change = max(change, float(np.max(np.abs(new[0] - current[p][0]))),
@@ -293,3 +279,9 @@ def apply(correction: PassCorrection, z, stations_m, t_m, *, heights: bool = Tru
     if heights:
         return shift_rows(z, t_m, dt, dz, roll)
     return shift_rows(z, t_m, dt)
+
+
+def apply_counts(correction: PassCorrection, counts, stations_m, t_m):
+    """A pass's cell counts moved with its grids (rounded; 0 where nothing lands)."""
+    moved = apply(correction, np.asarray(counts, float), stations_m, t_m, heights=False)
+    return np.rint(np.nan_to_num(moved)).astype(np.asarray(counts).dtype)

@@ -54,6 +54,14 @@ def centres(spec):
             spec.t0_m + (np.arange(spec.n_t) + 0.5) * spec.cell_t_m)
 
 
+def spec_of(s, t):
+    """The GridSpec whose cell centres are ``s`` x ``t`` (the inverse of ``centres``)."""
+    from roadmetry.grid import GridSpec
+
+    return GridSpec(float(s[0] - (s[1] - s[0]) / 2), float(s[1] - s[0]), len(s),
+                    float(t[0] - (t[1] - t[0]) / 2), float(t[1] - t[0]), len(t))
+
+
 def read_grids(folder: Path, pass_ids=()) -> Grids:
     from roadmetry.export.grid import read_grid_tiff
 
@@ -94,8 +102,7 @@ def align_grids(grids: Grids, config: RoadmetryConfig) -> Grids:
     for p in ids:
         st = dict(grids.passes[p])
         st["z_median_m"] = align.apply(corr[p], zs[p], s, t)
-        moved = align.apply(corr[p], counts[p].astype(float), s, t, heights=False)
-        st["count"] = np.rint(np.nan_to_num(moved)).astype(counts[p].dtype)
+        st["count"] = align.apply_counts(corr[p], counts[p], s, t)
         if "intensity_mean" in st:
             st["intensity_mean"] = align.apply(corr[p], st["intensity_mean"], s, t,
                                                heights=False)
@@ -113,8 +120,7 @@ def align_grids(grids: Grids, config: RoadmetryConfig) -> Grids:
                                 [passes[p]["count"] for p in ids])
         stats["intensity_mean"] = np.where(np.isfinite(i_new), i_new,
                                            stats["intensity_mean"])
-    fine_z = grids.fine_z
-    fine_passes = {}
+    fine_z, fine_passes = grids.fine_z, {}
     if grids.fine_z is not None and set(grids.fine_passes) >= set(ids):
         fs = grids.fine_stations_m
         # which pass a fine cell may use is decided on its 1 m cell (a fine cell holds a
@@ -123,12 +129,10 @@ def align_grids(grids: Grids, config: RoadmetryConfig) -> Grids:
         parent = np.clip(np.floor((fs - (s[0] - ds / 2)) / ds).astype(int), 0, len(s) - 1)
         for p, k in zip(ids, kept):
             c_p, z_p = grids.fine_passes[p]
-            moved = align.apply(corr[p], c_p.astype(float), fs, t, heights=False)
-            fine_passes[p] = (np.rint(np.nan_to_num(moved)).astype(c_p.dtype),
+            fine_passes[p] = (align.apply_counts(corr[p], c_p, fs, t),
                               np.where(k[parent], align.apply(corr[p], z_p, fs, t), np.nan))
-        f_new = align.consensus([fine_passes[p][1] for p in ids],
-                                [fine_passes[p][0] for p in ids])
-        fine_z = f_new
+        fine_z = align.consensus([fine_passes[p][1] for p in ids],
+                                 [fine_passes[p][0] for p in ids])
     return Grids(stats, s, t, passes, fine_z, grids.fine_stations_m, fine_passes, corr)
 
 
@@ -575,11 +579,9 @@ def write_outputs(result: dict, grids: Grids, folder: Path, *, frame, xy_unit_m:
     written += ["deformation_regions.csv", "deformation_regions.geojson"]
 
     from roadmetry.export.grid import GridTiffWriter
-    from roadmetry.grid import GridSpec, SurfaceGrid
+    from roadmetry.grid import SurfaceGrid
 
-    ds_ = result["deviation_stations_m"]
-    spec = GridSpec(float(ds_[0] - (ds_[1] - ds_[0]) / 2), float(ds_[1] - ds_[0]), len(ds_),
-                    float(t[0] - (t[1] - t[0]) / 2), float(t[1] - t[0]), len(t))
+    spec = spec_of(result["deviation_stations_m"], t)
     with GridTiffWriter(folder / "deviation.tif", spec,
                         ("deviation_m", "reference_m")) as w:
         w.write(SurfaceGrid(spec, {"deviation_m": result["deviation"],
@@ -590,8 +592,7 @@ def write_outputs(result: dict, grids: Grids, folder: Path, *, frame, xy_unit_m:
     with GridTiffWriter(folder / "height.tif", spec, ("height_m",)) as w:
         z_f = grids.fine_z if grids.fine_z is not None else grids.stats["z_median_m"]
         w.write(SurfaceGrid(spec, {"height_m": z_f}))
-    g_spec = GridSpec(float(s[0] - (s[1] - s[0]) / 2), float(s[1] - s[0]), len(s),
-                      float(t[0] - (t[1] - t[0]) / 2), float(t[1] - t[0]), len(t))
+    g_spec = spec_of(s, t)
     with GridTiffWriter(folder / "density.tif", g_spec, ("points_per_m2",)) as w:
         area = g_spec.cell_s_m * g_spec.cell_t_m
         w.write(SurfaceGrid(g_spec, {"points_per_m2": grids.stats["count"] / area}))

@@ -81,12 +81,14 @@ def split_along(dev, stations, *, window_m: float = 20.0):
     ``window_m`` at each offset, NaN ignored; and ``dev`` less it."""
     ds = float(stations[1] - stations[0]) if len(stations) > 1 else 1.0
     half = max(1, int(round(window_m / ds / 2)))
-    along = _running_median(np.ascontiguousarray(dev, dtype=np.float64), half)
+    along = running_median(np.ascontiguousarray(dev, dtype=np.float64), half, half)
     return along, dev - along
 
 
 @numba.njit(parallel=True, cache=True)
-def _running_median(z, half):
+def running_median(z, half, min_count):
+    """The median along axis 0 of ``z`` (n, m) over ``half`` rows either side, NaN
+    ignored; NaN where fewer than ``min_count`` values are there."""
     n, m = z.shape
     out = np.full((n, m), np.nan)
     for j in numba.prange(m):
@@ -98,7 +100,7 @@ def _running_median(z, half):
                 if v == v:
                     buf[k] = v
                     k += 1
-            if k >= half:  # at least half a window of data
+            if k >= max(min_count, 1):
                 out[i, j] = np.median(buf[:k])
     return out
 
