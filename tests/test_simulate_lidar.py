@@ -89,10 +89,19 @@ def test_raw_scans_in_the_sensor_frame(tmp_path):
     model = LidarModel(noise_m=0.0, elevation_error_deg=0.0, range_error_m=0.0, **STILL)
     run = _static(model)
     assert run.write_scans(tmp_path) == 1
-    scan = np.fromfile(tmp_path / "000000.bin", dtype=np.float32).reshape(-1, 4)
-    assert len(scan) == len(run.points)
+    from roadmetry.scans import open_scans
+
+    scans = list(open_scans(tmp_path))
+    assert len(scans) == 1
+    s = scans[0]
+    assert len(s) == len(run.points)
     # on flat ground, 1.9 m below the sensor, whatever the direction
-    np.testing.assert_allclose(scan[:, 2], -1.9, atol=1e-5)
+    np.testing.assert_allclose(s.xyz[:, 2], -1.9, atol=1e-5)
+    # the point times as the sensor fired them, from the revolution's start
+    np.testing.assert_allclose(np.sort(s.time_s), np.sort(run.points.attrs["gps_time"]),
+                               atol=1e-6)
+    assert s.stamp_s == run.time_s[0] and set(s.ring) == set(run.points.attrs["ring"])
+    scan = s.xyz
     radius = np.hypot(scan[:, 0], scan[:, 1])
     assert radius.min() == pytest.approx(1.9 / np.tan(np.deg2rad(15)), abs=1e-4)
 

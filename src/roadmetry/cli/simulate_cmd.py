@@ -22,7 +22,8 @@ def simulate(preset: Annotated[str, typer.Argument(help="preset name (demo, "
                  "drone (photogrammetric cloud); default: the preset's own",
                  show_default=False)] = None,
              raw_scans: Annotated[bool, typer.Option("--raw-scans", help="vlp16: also write "
-                                                     "one scan a revolution (KITTI .bin)")]
+                                                     "one scan a revolution (PCD, sensor frame) "
+                                                     "and a GNSS track")]
              = False,
              overwrite: Overwrite = False):
     """Simulate a road survey with exact ground truth.

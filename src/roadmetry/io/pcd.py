@@ -221,3 +221,24 @@ def _to_chunk(block, xy, zf) -> PointChunk:
         attrs[_RENAME.get(name, name)] = values
     return PointChunk(block["x"].astype(np.float64) * xy, block["y"].astype(np.float64) * xy,
                       block["z"].astype(np.float64) * zf, attrs)
+
+
+def write_pcd(path, fields: dict[str, np.ndarray]) -> None:
+    """Write a binary PCD v0.7 file of one-value fields (``x``, ``y``, ``z`` first), each
+    kept in its array's type (float, signed or unsigned integer)."""
+    names = list(fields)
+    n = len(fields[names[0]])
+    dtype = np.dtype([(k, np.asarray(v).dtype.newbyteorder("<")) for k, v in fields.items()])
+    rec = np.empty(n, dtype=dtype)
+    for k, v in fields.items():
+        rec[k] = v
+    kinds = {"f": "F", "i": "I", "u": "U"}
+    head = ("# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\n"
+            f"FIELDS {' '.join(names)}\n"
+            f"SIZE {' '.join(str(dtype[k].itemsize) for k in names)}\n"
+            f"TYPE {' '.join(kinds[dtype[k].kind] for k in names)}\n"
+            f"COUNT {' '.join('1' for _ in names)}\n"
+            f"WIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA binary\n")
+    with open(path, "wb") as fh:
+        fh.write(head.encode("ascii"))
+        fh.write(rec.tobytes())

@@ -82,23 +82,32 @@ class LidarPass:
     revolution: np.ndarray = field(repr=False, default=None)  # (m,) revolution of each point
 
     def write_scans(self, folder) -> int:
-        """One KITTI-style scan per revolution: ``NNNNNN.bin`` of float32 x (forward),
-        y (left), z (up) and intensity, in the sensor frame, as the sensor measured them."""
+        """One scan per revolution, ``NNNNNN.pcd`` (binary) in the sensor frame as the
+        sensor measured it: x (forward), y (left), z (up), intensity, ring, time (s from
+        the revolution's start) and label (the LAS class of what the beam hit), with the
+        revolutions' start times in ``times.txt`` (KITTI's convention)."""
         from pathlib import Path
+
+        from roadmetry.io.pcd import write_pcd
 
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
-        inten = self.points.attrs["intensity"].astype(np.float32)
+        a = self.points.attrs
         order = np.argsort(self.revolution, kind="stable")
         revs, starts = np.unique(self.revolution[order], return_index=True)
         bounds = np.append(starts, len(order))
         for k in range(len(self.true_poses)):
-            rows = np.zeros((0, 4), dtype=np.float32)
             j = np.searchsorted(revs, k)
-            if j < len(revs) and revs[j] == k:
-                sel = order[bounds[j]:bounds[j + 1]]
-                rows = np.column_stack([self.sensor_xyz[sel], inten[sel]]).astype(np.float32)
-            rows.tofile(folder / f"{k:06d}.bin")
+            sel = order[bounds[j]:bounds[j + 1]] if j < len(revs) and revs[j] == k \
+                else order[:0]
+            xyz = self.sensor_xyz[sel]
+            write_pcd(folder / f"{k:06d}.pcd", {
+                "x": xyz[:, 0], "y": xyz[:, 1], "z": xyz[:, 2],
+                "intensity": a["intensity"][sel].astype(np.float32),
+                "ring": a["ring"][sel].astype(np.uint16),
+                "time": (a["gps_time"][sel] - self.time_s[k]).astype(np.float32),
+                "label": a["classification"][sel].astype(np.uint8)})
+        np.savetxt(folder / "times.txt", self.time_s, fmt="%.6f")
         return len(self.true_poses)
 
 

@@ -254,12 +254,13 @@ def footprint_mask(world, x, y, *, margin_m: float = 0.0, kinds=None, pass_id: i
 
 def random_clutter(surface, length_m: float, rng, *, passes: int = 1, parked_per_100m=4.0,
                    moving_per_pass=3, pedestrians_per_100m=3.0, pole_spacing_m=35.0,
-                   walls: bool = True, vegetation_per_100m=6.0, debris=2) -> list[Obstacle]:
+                   walls: bool | str = True, vegetation_per_100m=6.0, debris=2) -> list[Obstacle]:
     """A street's clutter, drawn from ``rng``: parked cars (on a shoulder 2 m or wider,
     its outer side up to 0.25 m from the edge; else on the verge beyond the roadside), moving
     vehicles in the lanes (different on each pass), pedestrians on the sidewalks,
     poles and vegetation on the verges, walls (building fronts in 6 m pieces) 3 m
-    beyond the roadside,
+    beyond the roadside (``walls="buildings"``: buildings 8-20 m long and 6 m deep, each
+    set back 0-1.2 m, with passages between some, as a street's fronts step and break),
     and debris on the carriageway."""
     lo, hi = surface.carriageway_m
     lanes = surface.lanes
@@ -300,7 +301,16 @@ def random_clutter(surface, length_m: float, rng, *, passes: int = 1, parked_per
         for s in np.arange(rng.uniform(0, pole_spacing_m), length_m, pole_spacing_m):
             out.append(Obstacle("pole", float(s), edge + side * (beyond + 0.6), 0.16, 0.16,
                                 rng.uniform(5, 9), shape="cylinder"))
-        if walls:
+        if walls == "buildings":
+            s = 0.0
+            while s < length_m:
+                size = rng.uniform(8.0, 20.0)
+                setback = rng.uniform(0.0, 1.2)
+                out.append(Obstacle("wall", s + size / 2, edge + side * (beyond + 3.0 + setback
+                                                                          + 3.0), size, 6.0,
+                                    rng.uniform(4, 12)))
+                s += size + (rng.uniform(1.5, 4.0) if rng.random() < 0.3 else 0.0)
+        elif walls:
             for s in np.arange(0.0, length_m, 6.0):
                 out.append(Obstacle("wall", float(s) + 3.0, edge + side * (beyond + 3.0), 6.0,
                                     0.4, rng.uniform(3, 12)))

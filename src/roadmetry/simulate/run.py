@@ -3,7 +3,8 @@
 
 Files: ``cloud.laz`` (the survey, LAS 1.4 with GPS time and the pass as point source id;
 for the car-roof LiDAR also ``trajectories/pass<k>_true.txt`` and ``_estimated.txt``, TUM,
-and with ``raw_scans`` ``scans/pass<k>/NNNNNN.bin``, one KITTI-style scan a revolution),
+and with ``raw_scans`` ``scans/pass<k>/NNNNNN.pcd``, one scan a revolution, with
+``times.txt``, and ``trajectories/pass<k>_gnss.txt``, a GNSS track of the pass),
 ``centreline.csv`` (the true path, x and y every 0.5 m), ``truth/rut.csv`` (per lane and
 metre), ``truth/iri.csv`` (per wheel path and 100 m / 20 m segment),
 ``truth/depressions.gpkg`` (outlines on the map, with area, depth and volume),
@@ -28,6 +29,8 @@ from roadmetry.simulate.sensors import drone_cloud, mobile_mapping, write_laz
 from roadmetry.simulate.truth import crack_truth, depression_truth, iri_truth, rut_truth
 
 SENSORS = ("mms", "vlp16", "drone")
+#: The simulated GNSS fixes' noise (m): horizontal, vertical.
+GNSS_SIGMA_M = (0.02, 0.03)
 
 
 def lidar_passes(scenario: Scenario, folder: Path, *, seed: int, round_trips: int = 2,
@@ -56,6 +59,12 @@ def lidar_passes(scenario: Scenario, folder: Path, *, seed: int, round_trips: in
                        header="t x y z qx qy qz qw")
         if raw_scans:
             run.write_scans(folder / "scans" / f"pass{k + 1}")
+            # an RTK GNSS fix a revolution at the sensor: 2 cm across, 3 cm in height
+            fix = run.true_poses[:, :3] + np.random.default_rng([seed, 11, k]).normal(
+                0, 1, (len(run.time_s), 3)) \
+                * np.array([GNSS_SIGMA_M[0], GNSS_SIGMA_M[0], GNSS_SIGMA_M[1]])
+            np.savetxt(folder / "trajectories" / f"pass{k + 1}_gnss.txt",
+                       np.column_stack([run.time_s, fix]), fmt="%.6f", header="t x y z")
         parts.append(run.points)
         t0 = float(run.time_s[-1]) + 5.0  # turning round at the end
     return PointChunk.concatenate(parts)
