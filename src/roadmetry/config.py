@@ -179,6 +179,68 @@ class ReportConfig(_Section):
                               "the survey's CRS")
 
 
+class MappingConfig(_Section):
+    """``roadmetry map``: raw scans to a map (car-roof study: NDT mapping; here KISS-ICP)."""
+
+    max_range_m: float = Field(100.0, gt=0, description="points farther from the sensor are "
+                               "dropped (VLP-16: 100 m)")
+    min_range_m: float = Field(1.5, ge=0, description="points nearer are dropped (the car "
+                               "itself)")
+    voxel_m: float | None = Field(None, gt=0, description="KISS-ICP voxel; default: "
+                                  "max_range_m / 100, as KISS-ICP does")
+    deskew: bool = Field(True, description="undo the motion within a revolution (constant "
+                         "velocity, per-point times)")
+    start_m: float = Field(10.0, ge=0, description="with GNSS: the first scans, over this "
+                           "distance, are placed by the GNSS track before the odometry takes "
+                           "over (a sparse scanner's first scans slide otherwise)")
+    georef_window_m: float = Field(20.0, gt=0, description="with GNSS: track length of each "
+                                   "similarity fit of the odometry to the GNSS track")
+    georef_step_m: float = Field(5.0, gt=0, description="with GNSS: spacing of those fits, "
+                                 "interpolated between (slow odometry drift removed)")
+    gnss_smooth_s: float = Field(0.3, ge=0, description="with GNSS: each scan's position "
+                                 "follows the track, its residual smoothed over this time "
+                                 "(Gaussian sigma; 0: windows only)")
+    gnss_time_offset_s: float = Field(0.0, description="added to the GNSS track's times to "
+                                      "bring them into the scans' time base")
+    refine_rounds: int = Field(3, ge=0, description="rounds of the per-scan height, roll "
+                               "and pitch refinement against the pass's own ground (0: off)")
+    refine_range_m: float = Field(20.0, gt=0, description="ground points this near their "
+                                  "sensor take part in that refinement")
+    refine_cell_m: float = Field(0.5, gt=0, description="cell of the consensus ground")
+    align_passes: bool = Field(True, description="align every pass to the first on the static "
+                               "scene (ICP) before they are combined")
+    min_speed_m_s: float = Field(0.5, ge=0, description="a recording slower than this over its "
+                                 "whole length has no motion to map")
+
+
+class GroundConfig(_Section):
+    """Ground filtering of the mapped scans (car-roof study: ground filter, then Fig. 7(d)'s
+    objects left on the road removed)."""
+
+    method: Literal["ray", "csf"] = Field("ray", description="ray: per scan along each laser "
+                                          "azimuth, as Autoware's ray ground filter; csf: the "
+                                          "cloth simulation filter on the mapped pass")
+    sensor_height_m: float | None = Field(None, gt=0, description="sensor above the road; "
+                                          "default: measured from the scans")
+    sector_deg: float = Field(0.4, gt=0, description="ray: azimuth width of one ray")
+    local_slope_deg: float = Field(8.0, gt=0, description="ray: steepest step between "
+                                   "neighbouring points still on the ground")
+    general_slope_deg: float = Field(5.0, gt=0, description="ray: steepest line from under "
+                                     "the sensor to a ground point")
+    step_m: float = Field(0.08, gt=0, description="ray: height step that starts an object "
+                          "(a curb is 0.1-0.15 m)")
+    foot_m: float = Field(0.2, ge=0, description="ray: ground points this close before such "
+                          "a step are the object's foot")
+    cloth_resolution_m: float = Field(0.5, gt=0, description="csf: cloth grid")
+    class_threshold_m: float = Field(0.2, gt=0, description="csf: distance to the cloth still "
+                                     "ground")
+    rigidness: int = Field(3, ge=1, le=3, description="csf: 1 steep terrain .. 3 flat")
+    object_height_m: float = Field(0.1, gt=0, description="after filtering, points standing "
+                                   "this far above the local road surface (in the road frame) "
+                                   "are removed")
+    surface_cell_m: float = Field(0.5, gt=0, description="cell of that local road surface")
+
+
 class RunConfig(_Section):
     """Processing by station windows."""
 
@@ -207,6 +269,8 @@ class RoadmetryConfig(_Section):
     deformation: DeformationConfig = DeformationConfig()
     sections: SectionsConfig = SectionsConfig()
     report: ReportConfig = ReportConfig()
+    mapping: MappingConfig = MappingConfig()
+    ground: GroundConfig = GroundConfig()
     run: RunConfig = RunConfig()
 
     @model_validator(mode="after")

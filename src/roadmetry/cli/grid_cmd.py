@@ -11,9 +11,10 @@ from typing import Annotated, Callable
 import typer
 
 from roadmetry.cli.options import (CellS, CellT, Cloud, Columns, ConfigFile, Crs, DropInvalid,
-                                   HalfWidth, Lanes, Overwrite, PathFormat, PathOpt, PerPass,
-                                   Set, Timestamps, Units, ZUnits, build_config, parse_columns,
-                                   parse_lanes, point_progress, reported_errors)
+                                   Gnss, HalfWidth, Lanes, Meta, Model, Overwrite, PathFormat,
+                                   PathOpt, PerPass, Set, Timestamps, Topic, Units, ZUnits,
+                                   build_config, parse_columns, parse_lanes, point_progress,
+                                   reported_errors)
 
 
 def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str,
@@ -27,8 +28,10 @@ def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str
                 z_units: ZUnits = None, columns: Columns = None, half_width: HalfWidth = None,
                 cell_s: CellS = None, cell_t: CellT = None, per_pass: PerPass = None,
                 config: ConfigFile = None, set_: Set = None, overwrite: Overwrite = False,
-                drop_invalid: DropInvalid = False, lanes: Lanes = None):
+                drop_invalid: DropInvalid = False, lanes: Lanes = None, gnss: Gnss = None,
+                topic: Topic = None, meta: Meta = None, model: Model = None):
         from roadmetry.pipeline import open_survey_cloud, run
+        from roadmetry.scans import is_scan_input
 
         with reported_errors():
             cfg = build_config(config, set_, **{
@@ -36,16 +39,45 @@ def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str
                 "read.drop_invalid": drop_invalid or None, "frame.half_width_m": half_width,
                 "grid.cell_s_m": cell_s, "grid.cell_t_m": cell_t, "grid.per_pass": per_pass,
                 "lanes.fixed_edges_m": parse_lanes(lanes)})
-            reader = open_survey_cloud(cloud, cfg, columns=parse_columns(columns))
-            with point_progress(reader.info().point_count, label) as advance:
-                result = run(reader, path, output, cfg, overwrite=overwrite,
-                             path_format=path_format, timestamps=timestamps,
-                             progress=advance, with_summary=with_summary,
-                             analysis=analysis)
+            mapped = None
+            if is_scan_input(cloud):
+                mapped = map_first(cloud, output, cfg, gnss=gnss, topic=topic, meta=meta,
+                                   model=model, overwrite=overwrite)
+                survey, path = mapped / "ground.laz", path or mapped / "trajectory.tum"
+            else:
+                survey = cloud
+            try:
+                reader = open_survey_cloud(survey, cfg, columns=parse_columns(columns))
+                with point_progress(reader.info().point_count, label) as advance:
+                    result = run(reader, path, output, cfg, overwrite=overwrite,
+                                 path_format=path_format, timestamps=timestamps,
+                                 progress=advance, with_summary=with_summary,
+                                 analysis=analysis)
+            finally:
+                if mapped is not None:
+                    import shutil
+
+                    if output.is_dir() and not (output / "map").exists():
+                        shutil.move(str(mapped), str(output / "map"))
+                    else:
+                        shutil.rmtree(mapped, ignore_errors=True)
         render(cloud, output, result)
 
     command.__doc__ = doc
     return command
+
+
+def map_first(scans, output: Path, cfg, **kwargs) -> Path:
+    """Map raw scans beside ``output`` (``.<name>.map``); the caller moves the folder into
+    the finished output as ``map/``."""
+    from roadmetry.export import check_output
+    from roadmetry.mapjob import run_map
+
+    check_output(output, overwrite=kwargs["overwrite"], inputs=(scans,))
+    where = output.parent / f".{output.name}.map"
+    run_map([scans], where, cfg, gnss=kwargs.get("gnss") or (), topic=kwargs.get("topic"),
+            meta=kwargs.get("meta"), model=kwargs.get("model"), overwrite=True)
+    return where
 
 
 def _render(cloud, output, result) -> None:

@@ -10,8 +10,17 @@ from typing import Annotated, Optional
 
 import typer
 
-Cloud = Annotated[Path, typer.Argument(help="point cloud: LAS/LAZ, PLY, PCD, E57, XYZ/CSV/TXT",
-                                       show_default=False)]
+Cloud = Annotated[Path, typer.Argument(help="point cloud (LAS/LAZ, PLY, PCD, E57, XYZ/CSV/TXT), "
+                                       "or raw scans (ROS bag, pcap, folder of scans: mapped "
+                                       "first)", show_default=False)]
+Gnss = Annotated[Optional[list[Path]], typer.Option(
+    "--gnss", help="raw scans: GNSS/INS track (t x y z, TUM, or CSV), repeatable")]
+Topic = Annotated[Optional[str], typer.Option("--topic", help="raw scans: the bag's point-cloud "
+                                              "topic when it has several")]
+Meta = Annotated[Optional[Path], typer.Option("--meta", help="raw scans: Ouster metadata JSON "
+                                              "(default: the .json beside the pcap)")]
+Model = Annotated[Optional[str], typer.Option("--model", help="raw scans: Velodyne model "
+                                              "(default: from the packets)")]
 PathOpt = Annotated[Optional[Path], typer.Option(
     "--path", "-p", help="trajectory (TUM, KITTI, CSV with t) or centreline (GeoJSON, GPKG, CSV); "
     "derived from the points when left out")]

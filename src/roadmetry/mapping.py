@@ -1,0 +1,591 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""Raw scans to a ground-only road map and the vehicle's trajectory (the car-roof study's
+mapping stage, KISS-ICP in the role of its NDT mapping).
+
+1. :func:`odometry`: each recording is registered scan to local map by KISS-ICP, every
+   revolution deskewed at constant velocity from its per-point times; a pose is the
+   sensor's at the scan's last point. With a GNSS track the first ``start_m`` of scans are
+   placed by the track (heading and grade from its direction) so that a sparse scanner's
+   first scans, which match themselves ring to ring, do not slide.
+2. :func:`georeference`: with GNSS, the odometry is fitted to the track by a similarity
+   (scale, rotation, shift), then by rigid fits in ``georef_window_m`` windows every
+   ``georef_step_m``, interpolated between, which remove the odometry's slow drift (a
+   0.1 degree pitch error is 3.5 cm at 20 m).
+3. :func:`split_passes` cuts a recording at its turns (round trips);
+   :func:`align_passes` aligns every pass to the first on the static scene (ICP against a
+   voxel map of the first pass) before they are combined.
+4. Ground filtering per scan (:func:`roadmetry.ground.ray_ground`) or per pass
+   (:func:`roadmetry.ground.csf_ground`), then what stands on the road is removed in the
+   road frame (:func:`roadmetry.ground.above_road`).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from roadmetry.config import GroundConfig, MappingConfig
+from roadmetry.errors import InputError, require
+from roadmetry.scans.base import Scan, Track
+
+
+@dataclass
+class PassMap:
+    """A mapped recording or pass: per scan its pose (sensor to map, 4 x 4, at
+    ``stamp_s``, the scan's last point) and its deskewed points in the sensor frame."""
+
+    source: str
+    stamp_s: np.ndarray
+    poses: np.ndarray
+    scans: list = field(repr=False)
+    ground: list = field(repr=False, default_factory=list)
+    seconds: float = 0.0
+    georef: dict = field(default_factory=dict)
+    pass_id: int = 1
+
+    def __len__(self) -> int:
+        return len(self.scans)
+
+    @property
+    def positions(self) -> np.ndarray:
+        return self.poses[:, :3, 3]
+
+    @property
+    def length_m(self) -> float:
+        p = self.positions
+        return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
+
+    def subset(self, index) -> "PassMap":
+        index = np.asarray(index)
+        return PassMap(self.source, self.stamp_s[index], self.poses[index],
+                       [self.scans[i] for i in index],
+                       [self.ground[i] for i in index] if self.ground else [],
+                       self.seconds, dict(self.georef), self.pass_id)
+
+
+def _kiss_config(cfg: MappingConfig):
+    parser = require("kiss_icp.config", "scans")
+    kc = parser.KISSConfig()
+    kc.data.max_range = cfg.max_range_m
+    kc.data.min_range = cfg.min_range_m
+    kc.data.deskew = cfg.deskew
+    kc.mapping.voxel_size = cfg.voxel_m or cfg.max_range_m / 100.0
+    kc.registration.max_num_threads = 0
+    return kc
+
+
+def _pose_matrix(xyz, yaw, pitch) -> np.ndarray:
+    cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
+    m = np.eye(4)
+    m[:3, :3] = np.array([[cy * cp, -sy, cy * sp], [sy * cp, cy, sy * sp], [-sp, 0.0, cp]])
+    m[:3, 3] = xyz
+    return m
+
+
+def _direction(xyz: np.ndarray) -> np.ndarray:
+    """Unit direction of travel through positions in time order (principal axis)."""
+    c = xyz - xyz.mean(axis=0)
+    u = np.linalg.svd(c, full_matrices=False)[2][0]
+    return u if np.dot(u, xyz[-1] - xyz[0]) >= 0 else -u
+
+
+def _track_pose(track: Track, t: float, half_s: float = 2.0):
+    """A level-in-roll pose on the track at ``t``: position interpolated, heading and
+    grade from the line through the fixes within ``half_s``; None where too few."""
+    near = np.abs(track.time_s - t) <= half_s
+    if near.sum() < 5:
+        return None
+    xyz = track.xyz[near][np.argsort(track.time_s[near])]
+    if np.linalg.norm(xyz[-1, :2] - xyz[0, :2]) < 0.5:
+        return None
+    u = _direction(xyz)
+    at = track_at(track, np.array([t]))[0]
+    if not np.isfinite(at).all():
+        return None
+    return _pose_matrix(at, np.arctan2(u[1], u[0]), -np.arctan2(u[2], np.hypot(u[0], u[1])))
+
+
+def _turn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotation taking unit vector ``a`` to ``b`` (Rodrigues)."""
+    v = np.cross(a, b)
+    c = float(np.dot(a, b))
+    k = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + k + k @ k / (1.0 + c)
+
+
+def track_at(track: Track, t: np.ndarray, *, max_gap_s: float = 1.0):
+    """The track's positions at times ``t`` (linear), NaN where no fix lies within
+    ``max_gap_s``."""
+    order = np.argsort(track.time_s)
+    tt, xyz = track.time_s[order], track.xyz[order]
+    out = np.column_stack([np.interp(t, tt, xyz[:, k]) for k in range(3)])
+    j = np.clip(np.searchsorted(tt, t), 1, len(tt) - 1)
+    near = np.minimum(np.abs(tt[j] - t), np.abs(tt[j - 1] - t))
+    out[(near > max_gap_s) | (t < tt[0] - max_gap_s) | (t > tt[-1] + max_gap_s)] = np.nan
+    return out
+
+
+def check_time_base(track: Track, t0: float, t1: float, source: str) -> None:
+    """Refuse a GNSS track that does not overlap the scans' time span."""
+    a, b = float(np.min(track.time_s)), float(np.max(track.time_s))
+    overlap = min(b, t1) - max(a, t0)
+    if overlap < 0.5 * (t1 - t0):
+        raise InputError(f"{track.source or 'the GNSS track'}: its times {a:.3f}-{b:.3f} s do "
+                         f"not cover the scans of {source} ({t0:.3f}-{t1:.3f} s): another time "
+                         "base (GPS week seconds, UTC, bag time?); give "
+                         f"--set mapping.gnss_time_offset_s={t0 - a:.3f} or a track in the "
+                         "scans' time base")
+
+
+def odometry(scans: Iterable[Scan], cfg: MappingConfig, *, track: Track | None = None,
+             origin=None, source: str = "", ground: GroundConfig | None = None,
+             progress=None) -> PassMap:
+    """Register ``scans`` with KISS-ICP; with ``track`` (in map coordinates minus
+    ``origin``) the first ``cfg.start_m`` are placed by the track. Each scan's ground
+    mask is found on the way when ``ground.method`` is ``ray``."""
+    from roadmetry.ground import ray_ground, sensor_height
+
+    kiss = require("kiss_icp.kiss_icp", "scans")
+    pre = require("kiss_icp.preprocess", "scans")
+    kc = _kiss_config(cfg)
+    odo = kiss.KissICP(kc)
+    # the ranges are cut here, so that every point keeps its attributes through the deskew
+    odo.preprocessor = pre.Preprocessor(max_range=np.inf, min_range=0.0, deskew=cfg.deskew,
+                                        max_num_threads=kc.registration.max_num_threads)
+    stamps, poses, kept, masks = [], [], [], []
+    t_start = time.perf_counter()
+    travelled, last, heights = 0.0, None, []
+    for scan in scans:
+        if len(scan) < 100:
+            continue
+        r = scan.range_m
+        keep = (r >= cfg.min_range_m) & (r <= cfg.max_range_m)
+        scan = scan.select(keep)
+        times = scan.time_s if (cfg.deskew and scan.time_s is not None) else np.zeros(0)
+        ref_t = float(scan.time_s.max()) if scan.time_s is not None else scan.stamp_s
+        seeded = track is not None and travelled < cfg.start_m
+        prior = None
+        if seeded:
+            prior = _track_pose(track, ref_t)
+        if prior is not None:
+            frame = odo.preprocessor.preprocess(scan.xyz, times, odo.last_delta)
+            _, down = odo.voxelize(frame)
+            if not poses:
+                odo.last_delta = np.eye(4)
+            else:
+                odo.last_delta = np.linalg.inv(odo.last_pose) @ prior
+            odo.local_map.update(down, prior)
+            odo.last_pose = prior
+        else:
+            frame, _ = odo.register_frame(scan.xyz, times)
+        pose = odo.last_pose.copy()
+        if last is not None:
+            travelled += float(np.linalg.norm(pose[:3, 3] - last))
+        last = pose[:3, 3]
+        stamps.append(ref_t)
+        poses.append(pose)
+        xyz = np.asarray(frame, dtype=np.float32)
+        kept.append(Scan(ref_t, xyz, scan.intensity, scan.time_s, scan.ring, scan.label))
+        if ground is not None:  # the ray filter's mask also serves the attitude refinement
+            h = ground.sensor_height_m
+            if h is None:
+                h = sensor_height(xyz.astype(np.float64))
+                heights.append(h)
+                h = float(np.nanmedian(heights[-50:])) if np.isfinite(heights).any() else 1.9
+            masks.append(ray_ground(xyz, height_m=h, sector_deg=ground.sector_deg,
+                                    local_slope_deg=ground.local_slope_deg,
+                                    general_slope_deg=ground.general_slope_deg,
+                                    step_m=ground.step_m, foot_m=ground.foot_m))
+        if progress is not None:
+            progress(len(poses))
+    seconds = time.perf_counter() - t_start
+    if not poses:
+        raise InputError(f"{source}: no scan with 100 points or more within "
+                         f"{cfg.min_range_m:g}-{cfg.max_range_m:g} m; check the input and "
+                         "mapping.min_range_m / max_range_m")
+    pm = PassMap(source, np.asarray(stamps), np.asarray(poses), kept, masks, seconds)
+    duration = pm.stamp_s[-1] - pm.stamp_s[0]
+    if len(pm) < 2 or pm.length_m < max(cfg.min_speed_m_s * duration, 1.0):
+        raise InputError(f"{source}: the scans show no motion ({pm.length_m:.2f} m in "
+                         f"{duration:.1f} s); a map needs a moving vehicle (check that the "
+                         "recording is not of a parked car)")
+    return pm
+
+
+def umeyama(src: np.ndarray, dst: np.ndarray, *, scale: bool = True):
+    """The similarity (s, R, t) minimising |dst - (s R src + t)|^2 (Umeyama 1991)."""
+    mu_s, mu_d = src.mean(axis=0), dst.mean(axis=0)
+    a, b = src - mu_s, dst - mu_d
+    cov = b.T @ a / len(src)
+    u, d, vt = np.linalg.svd(cov)
+    sign = np.eye(3)
+    if np.linalg.det(u) * np.linalg.det(vt) < 0:
+        sign[2, 2] = -1
+    rot = u @ sign @ vt
+    s = float(np.trace(np.diag(d) @ sign) / a.var(axis=0).sum()) if scale else 1.0
+    return s, rot, mu_d - s * rot @ mu_s
+
+
+def _rotvec(m):
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(m).as_rotvec()
+
+
+def georeference(pm: PassMap, track: Track, cfg: MappingConfig) -> PassMap:
+    """Fit the pass's odometry to ``track`` (same origin): a similarity in plan (scale,
+    heading, shift) with the mean height difference over the whole pass, then in windows
+    along it the turn of the odometry's direction of travel onto the track's (heading and
+    grade; roll is not seen in a track and stays the odometry's) and the shift of the
+    window's centre, interpolated between windows; last, each scan's position is moved by
+    the residual to the track smoothed over ``gnss_smooth_s``. Records the scale, the RMS
+    residual after each step and the largest window correction (the drift estimate)."""
+    g = track_at(track, pm.stamp_s)
+    ok = np.isfinite(g).all(axis=1)
+    if ok.sum() < 10:
+        raise InputError(f"{track.source}: fewer than 10 GNSS fixes fall within the scans of "
+                         f"{pm.source}; check the track's time base")
+    p = pm.positions
+    s2, r2, t2 = umeyama(np.c_[p[ok, :2], np.zeros(ok.sum())], np.c_[g[ok, :2],
+                                                                  np.zeros(ok.sum())])
+    rot = np.eye(3)
+    rot[:2, :2] = r2[:2, :2]
+    shift = np.r_[t2[:2], np.mean(g[ok, 2] - p[ok, 2])]
+    poses = pm.poses.copy()
+    poses[:, :3, :3] = rot @ poses[:, :3, :3]
+    poses[:, :3, 3] = (rot @ (p * [s2, s2, 1.0]).T).T + shift
+    rms_global = float(np.sqrt(np.mean(np.sum((poses[ok, :3, 3] - g[ok]) ** 2, axis=1))))
+    q = poses[:, :3, 3]
+    dist = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(q, axis=0), axis=1))]
+    at, turns, pivots, shifts = [], [], [], []
+    for c in np.arange(0.0, dist[-1] + 1e-9, cfg.georef_step_m):
+        w = ok & (np.abs(dist - c) <= cfg.georef_window_m / 2)
+        if w.sum() < 6 or np.linalg.norm(q[w][-1] - q[w][0]) < 0.5 * cfg.georef_window_m / 2:
+            continue
+        turns.append(_rotvec(_turn(_direction(q[w]), _direction(g[w]))))
+        pivots.append(q[w].mean(axis=0))
+        shifts.append(g[w].mean(axis=0) - q[w].mean(axis=0))
+        at.append(c)
+    corrected = poses.copy()
+    largest = (0.0, 0.0)
+    if len(at) >= 1:
+        from scipy.spatial.transform import Rotation
+
+        at = np.asarray(at)
+        d = np.clip(dist, at[0], at[-1])
+        rv = np.column_stack([np.interp(d, at, np.asarray(turns)[:, k]) for k in range(3)])
+        sh = np.column_stack([np.interp(d, at, np.asarray(shifts)[:, k]) for k in range(3)])
+        pv = np.column_stack([np.interp(d, at, np.asarray(pivots)[:, k]) for k in range(3)])
+        r_i = Rotation.from_rotvec(rv).as_matrix()
+        corrected[:, :3, :3] = r_i @ poses[:, :3, :3]
+        corrected[:, :3, 3] = np.einsum("nij,nj->ni", r_i, q - pv) + pv + sh
+        largest = (float(np.max(np.linalg.norm(shifts, axis=1))),
+                   float(np.degrees(np.max(np.linalg.norm(turns, axis=1)))))
+    # what is left, the odometry's sliding along the road and its height wander, follows
+    # the track smoothed over +-smooth_s (noise of the fixes averaged, the odometry's shape
+    # kept within that time)
+    before = corrected[ok, :3, 3] - g[ok]
+    rms_windows = float(np.sqrt(np.mean(np.sum(before ** 2, axis=1))))
+    if cfg.gnss_smooth_s > 0:
+        tk = pm.stamp_s[ok]
+        w = np.exp(-0.5 * ((pm.stamp_s[:, None] - tk[None, :]) / cfg.gnss_smooth_s) ** 2)
+        corrected[:, :3, 3] -= (w @ before) / np.maximum(w.sum(axis=1), 1e-12)[:, None]
+    res = corrected[ok, :3, 3] - g[ok]
+    out = PassMap(pm.source, pm.stamp_s, corrected, pm.scans, pm.ground, pm.seconds,
+                  dict(pm.georef), pm.pass_id)
+    out.georef = {"scale": s2, "rms_m_similarity": rms_global,
+                  "rms_m_windows": rms_windows,
+                  "rms_m": float(np.sqrt(np.mean(np.sum(res ** 2, axis=1)))),
+                  "largest_window_shift_m": largest[0], "largest_window_rotation_deg": largest[1],
+                  "fixes": int(ok.sum())}
+    return out
+
+
+def refine_attitude(pm: PassMap, cfg: MappingConfig) -> dict:
+    """Make every scan agree with the pass's ground: the ground points of all scans within
+    ``refine_range_m`` of their sensor give a consensus surface (mean height per
+    ``refine_cell_m`` cell); each scan's residuals to it, fitted by a plane about its
+    sensor, are its height, roll and pitch error, taken out; ``refine_rounds`` times. The
+    odometry's tilt jitter (tenths of a degree, centimetres at 10 m) goes; the pass's
+    overall shape stays (the corrections are made to average zero). Returns the RMS of the
+    corrections (m, deg)."""
+    if not pm.ground or cfg.refine_rounds == 0:
+        return {}
+    cell = cfg.refine_cell_m
+    total = np.zeros((len(pm), 3))
+    for _ in range(cfg.refine_rounds):
+        pts, owner, rel = [], [], []
+        for k in range(len(pm)):
+            g = pm.ground[k]
+            xyz = pm.scans[k].xyz[g].astype(np.float64)
+            near = np.hypot(xyz[:, 0], xyz[:, 1]) <= cfg.refine_range_m
+            w = (pm.poses[k][:3, :3] @ xyz[near].T).T + pm.poses[k][:3, 3]
+            pts.append(w)
+            rel.append(w[:, :2] - pm.poses[k][:2, 3])
+            owner.append(np.full(len(w), k))
+        w, rel, owner = np.concatenate(pts), np.concatenate(rel), np.concatenate(owner)
+        ij = np.floor(w[:, :2] / cell).astype(np.int64)
+        key = (ij[:, 0] - ij[:, 0].min()) * (ij[:, 1].max() - ij[:, 1].min() + 1) \
+            + ij[:, 1] - ij[:, 1].min()
+        _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+        mean = np.bincount(inv, w[:, 2]) / cnt
+        resid = mean[inv] - w[:, 2]
+        use = cnt[inv] >= 3 * 1
+        corr = np.zeros((len(pm), 3))
+        for k in range(len(pm)):
+            m = use & (owner == k)
+            if m.sum() < 30:
+                continue
+            a = np.column_stack([np.ones(m.sum()), rel[m]])
+            r = resid[m]
+            coef = np.linalg.lstsq(a, r, rcond=None)[0]
+            keep = np.abs(r - a @ coef) < 3 * max(np.std(r - a @ coef), 1e-3)
+            corr[k] = np.linalg.lstsq(a[keep], r[keep], rcond=None)[0]
+        corr -= corr.mean(axis=0)  # the pass as a whole stays where it was put
+        for k in range(len(pm)):
+            dz, bx, by = corr[k]
+            # z rises by bx per metre east and by per metre north: rotations about y and x
+            rot = _small_rotation(by, -bx)
+            pm.poses[k][:3, :3] = rot @ pm.poses[k][:3, :3]
+            pm.poses[k][2, 3] += dz
+        total += corr
+    return {"rms_height_m": float(np.sqrt(np.mean(total[:, 0] ** 2))),
+            "rms_tilt_deg": float(np.degrees(np.sqrt(np.mean(total[:, 1] ** 2
+                                                             + total[:, 2] ** 2))))}
+
+
+def level_passes(passes: list[PassMap], cfg: MappingConfig, rounds: int = 2) -> list[dict]:
+    """Bring the passes' ground to one height: each pass's ground points against the mean
+    of all passes per ``refine_cell_m`` cell, a plane through the residuals (height and
+    tilt about the pass's middle) taken out; the corrections average zero over the passes
+    (with GNSS each pass was already placed; their mean is the better height)."""
+    cell = cfg.refine_cell_m
+    total = np.zeros((len(passes), 3))
+    for _ in range(rounds):
+        ws, owner = [], []
+        for i, pm in enumerate(passes):
+            for k in range(len(pm)):
+                xyz = pm.scans[k].xyz[pm.ground[k]].astype(np.float64)
+                near = np.hypot(xyz[:, 0], xyz[:, 1]) <= cfg.refine_range_m
+                ws.append((pm.poses[k][:3, :3] @ xyz[near].T).T + pm.poses[k][:3, 3])
+                owner.append(np.full(len(ws[-1]), i))
+        w, owner = np.concatenate(ws), np.concatenate(owner)
+        ij = np.floor(w[:, :2] / cell).astype(np.int64)
+        ij -= ij.min(axis=0)
+        key = ij[:, 0] * (ij[:, 1].max() + 1) + ij[:, 1]
+        # per cell: the mean of the passes' means (each pass weighs the same)
+        pk = key * len(passes) + owner
+        up, pinv, pcnt = np.unique(pk, return_inverse=True, return_counts=True)
+        pmean = np.bincount(pinv, w[:, 2]) / pcnt
+        cells, cinv, ccnt = np.unique(up // len(passes), return_inverse=True,
+                                      return_counts=True)
+        cmean = np.bincount(cinv, pmean) / ccnt
+        resid = (cmean[cinv] - pmean)[pinv]
+        shared = (ccnt[cinv] >= 2)[pinv]
+        corr = np.zeros((len(passes), 3))
+        for i, pm in enumerate(passes):
+            m = shared & (owner == i)
+            if m.sum() < 100:
+                continue
+            mid = w[m, :2].mean(axis=0)
+            a = np.column_stack([np.ones(m.sum()), w[m, :2] - mid])
+            corr[i] = np.linalg.lstsq(a, resid[m], rcond=None)[0]
+            rot = _small_rotation(corr[i, 2], -corr[i, 1])
+            pivot = np.r_[mid, 0.0]
+            for k in range(len(pm)):
+                pm.poses[k][:3, :3] = rot @ pm.poses[k][:3, :3]
+                pm.poses[k][:3, 3] = rot @ (pm.poses[k][:3, 3] - pivot) + pivot
+                pm.poses[k][2, 3] += corr[i, 0]
+        total += corr
+    return [{"pass": pm.pass_id, "height_m": float(total[i, 0]),
+             "tilt_deg": float(np.degrees(np.hypot(total[i, 1], total[i, 2])))}
+            for i, pm in enumerate(passes)]
+
+
+def _small_rotation(about_x: float, about_y: float) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_rotvec([about_x, about_y, 0.0]).as_matrix()
+
+
+def split_passes(pm: PassMap, *, reversal_angle_deg: float = 150.0,
+                 turn_length_m: float = 30.0, min_pass_length_m: float = 10.0) -> list[PassMap]:
+    """A recording cut into passes where the vehicle turns back (round trips)."""
+    from roadmetry.path import reversal_splits
+
+    xy = pm.positions[:, :2]
+    cuts = reversal_splits(xy, angle_deg=reversal_angle_deg, turn_length_m=turn_length_m)
+    bounds = [0, *cuts, len(pm)]
+    parts = []
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        part = pm.subset(np.arange(a, b))
+        if len(part) >= 2 and part.length_m >= min_pass_length_m:
+            parts.append(part)
+    return parts or [pm]
+
+
+def _placed(pm: PassMap, step: int = 1, voxel: float = 0.2) -> np.ndarray:
+    from kiss_icp.voxelization import voxel_down_sample
+
+    pts = [(pm.poses[k][:3, :3] @ pm.scans[k].xyz.T.astype(np.float64)).T + pm.poses[k][:3, 3]
+           for k in range(0, len(pm), step)]
+    return voxel_down_sample(np.concatenate(pts), voxel)
+
+
+def align_passes(passes: list[PassMap], cfg: MappingConfig) -> list[dict]:
+    """Align every pass to the first on what both saw (ICP of the pass's points against a
+    voxel map of the first pass's); the correction is applied to the pass's poses. Returns
+    the correction of each pass (shift m, rotation deg)."""
+    kc = _kiss_config(cfg)
+    mapping = require("kiss_icp.mapping", "scans")
+    registration = require("kiss_icp.registration", "scans")
+    voxel = kc.mapping.voxel_size
+    ref = mapping.VoxelHashMap(voxel, 1e9, kc.mapping.max_points_per_voxel)
+    ref.add_points(_placed(passes[0], voxel=voxel * 0.5))
+    kc.registration.max_num_iterations = 50
+    reg = registration.get_registration(kc)
+    out = [{"pass": passes[0].pass_id, "shift_m": [0.0, 0.0, 0.0], "rotation_deg": 0.0}]
+    for pm in passes[1:]:
+        pts = _placed(pm, voxel=voxel * 1.5)
+        t = np.eye(4)
+        for threshold in (1.0, 0.3, 0.1):  # coarse to fine
+            t = reg.align_points_to_map(pts, ref, t, threshold, threshold / 3)
+        pm.poses = np.einsum("ij,njk->nik", t, pm.poses)
+        out.append({"pass": pm.pass_id, "shift_m": [float(v) for v in t[:3, 3]],
+                    "rotation_deg": float(np.degrees(np.linalg.norm(_rotvec(t[:3, :3]))))})
+    return out
+
+
+def read_track(path, *, time_offset_s: float = 0.0) -> Track:
+    """A GNSS/INS track file: ``t x y z`` per line (4 columns), TUM (8), or CSV with a
+    header naming ``t``/``time``, ``x``, ``y``, ``z``."""
+    from pathlib import Path
+
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: no such GNSS track file; check --gnss")
+    try:
+        if path.suffix.lower() == ".csv":
+            a = np.genfromtxt(path, delimiter=",", names=True)
+            names = {n.lower(): n for n in a.dtype.names}
+            tname = names.get("t", names.get("time", names.get("gps_time")))
+            if tname is None or not all(k in names for k in "xyz"):
+                raise ValueError("needs columns t (or time), x, y, z")
+            t = np.asarray(a[tname], float)
+            xyz = np.column_stack([a[names[k]] for k in "xyz"]).astype(float)
+        else:
+            a = np.loadtxt(path, comments="#", ndmin=2)
+            if a.shape[1] not in (4, 8):
+                raise ValueError(f"{a.shape[1]} values a line (t x y z or TUM expected)")
+            t, xyz = a[:, 0], a[:, 1:4]
+    except ValueError as exc:
+        raise InputError(f"{path}: not a GNSS track ({exc}); give t x y z per line, TUM, or "
+                         "a CSV with t, x, y, z") from None
+    if len(t) < 2:
+        raise InputError(f"{path}: a GNSS track needs two fixes or more")
+    return Track(t + time_offset_s, xyz, None, str(path))
+
+
+def merge_tracks(tracks: list[Track]) -> Track | None:
+    tracks = [t for t in tracks if t is not None]
+    if not tracks:
+        return None
+    t = np.concatenate([k.time_s for k in tracks])
+    order = np.argsort(t)
+    return Track(t[order], np.concatenate([k.xyz for k in tracks])[order], tracks[0].crs,
+                 ", ".join(k.source for k in tracks))
+
+
+@dataclass
+class MapResult:
+    passes: list
+    alignment: list
+    origin: np.ndarray
+    crs: object | None
+    inputs: list
+    ground_filter: str
+
+
+def map_scans(sources: list, cfg: MappingConfig, ground: GroundConfig, *,
+              track: Track | None = None, path_config=None, progress=None) -> MapResult:
+    """Map every source (a recording, or one pass each), georeference to ``track`` when
+    given, split recordings into passes, align the passes, and filter the ground."""
+    if track is None:
+        own = [s.track() for s in sources]
+        track = merge_tracks(own)
+        if track is not None and cfg.gnss_time_offset_s:
+            track = Track(track.time_s + cfg.gnss_time_offset_s, track.xyz, track.crs,
+                          track.source)
+    if len(sources) > 1 and track is None:
+        raise InputError("several recordings without GNSS cannot be placed in one map; give "
+                         "one continuous recording, or their GNSS track (--gnss)")
+    origin = np.zeros(3)
+    local = None
+    if track is not None:
+        origin = np.floor(track.xyz[0])
+        local = Track(track.time_s, track.xyz - origin, track.crs, track.source)
+    passes = []
+    for src in sources:
+        pm = odometry(src, cfg, track=local, source=str(src.path), ground=ground,
+                      progress=progress)
+        if local is not None:
+            check_time_base(local, float(pm.stamp_s[0]), float(pm.stamp_s[-1]), str(src.path))
+            pm = georeference(pm, local, cfg)
+        pm.georef["attitude"] = refine_attitude(pm, cfg)
+        p = path_config
+        parts = split_passes(pm, reversal_angle_deg=p.reversal_angle_deg if p else 150.0,
+                             turn_length_m=p.turn_length_m if p else 30.0,
+                             min_pass_length_m=p.min_pass_length_m if p else 10.0)
+        passes.extend(parts)
+    passes.sort(key=lambda q: q.stamp_s[0])
+    for k, pm in enumerate(passes):
+        pm.pass_id = k + 1
+    alignment = align_passes(passes, cfg) if cfg.align_passes and len(passes) > 1 else []
+    if cfg.align_passes and len(passes) > 1:
+        for a, lv in zip(alignment, level_passes(passes, cfg)):
+            a["level_height_m"], a["level_tilt_deg"] = lv["height_m"], lv["tilt_deg"]
+    return MapResult(passes, alignment, origin, track.crs if track is not None else None,
+                     [s.describe() for s in sources], ground.method)
+
+
+def world_points(pm: PassMap, k: int) -> np.ndarray:
+    """Scan ``k`` of a pass placed by its pose (map coordinates less the origin)."""
+    pose = pm.poses[k]
+    return (pose[:3, :3] @ pm.scans[k].xyz.T.astype(np.float64)).T + pose[:3, 3]
+
+
+def classify(result: MapResult, ground: GroundConfig, frame) -> list[list[np.ndarray]]:
+    """Ground masks of every scan of every pass: the ray filter's (from the odometry) or
+    the cloth filter's on each pass, then minus what stands above the road surface in
+    ``frame`` (world coordinates less the origin)."""
+    from roadmetry.ground import above_road, csf_ground
+
+    masks = []
+    for pm in result.passes:
+        pts = [world_points(pm, k) for k in range(len(pm))]
+        if ground.method == "csf":
+            allp = np.concatenate(pts)
+            g = csf_ground(allp, cloth_resolution_m=ground.cloth_resolution_m,
+                           class_threshold_m=ground.class_threshold_m,
+                           rigidness=ground.rigidness)
+            bounds = np.cumsum([0] + [len(p) for p in pts])
+            mk = [g[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
+        else:
+            mk = [m.copy() for m in pm.ground]
+        masks.append(mk)
+    # what the filter left standing on the road, over all passes together
+    gx = np.concatenate([world_points(pm, k)[masks[i][k]] for i, pm in enumerate(result.passes)
+                         for k in range(len(pm))])
+    s, t, _ = frame.to_road(gx[:, 0] + result.origin[0], gx[:, 1] + result.origin[1])
+    standing = above_road(s, t, gx[:, 2], cell_m=ground.surface_cell_m,
+                          object_height_m=ground.object_height_m)
+    at = 0
+    for i, pm in enumerate(result.passes):
+        for k in range(len(pm)):
+            idx = np.flatnonzero(masks[i][k])
+            masks[i][k][idx[standing[at:at + len(idx)]]] = False
+            at += len(idx)
+    return masks
