@@ -132,6 +132,14 @@ def test_a_recording_without_motion_is_refused(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+def test_the_static_vlp16_bag_is_refused(tmp_path):
+    """The real VLP-16 bag was recorded standing in a room: 3 cm in 0.3 s is no drive."""
+    result = CliRunner().invoke(app, ["map", str(DATA / "vlp16" / "rosbag2_vlp16"), "-o",
+                                      str(tmp_path / "m")])
+    assert result.exit_code == 2 and "show no motion (0.0" in result.stderr
+    assert not (tmp_path / "m").exists()
+
+
 # ---- the simulated street ---------------------------------------------------------
 
 
@@ -213,10 +221,11 @@ def test_street_ground_map_heights(street):
     sc, sim, out, _, _ = street
     dz, cells = _road_heights(sc, sim, out / "ground.laz")
     assert len(cells) > 1300
-    # measured: 1.8 cm RMS of the 0.5 m cell means (the simulator's own georeferenced
-    # cloud, with its 2 cm pose errors: 0.9 cm); the issue's target is 1.5 cm
-    assert np.sqrt(np.mean(cells ** 2)) < 0.022
-    assert abs(np.median(dz)) < 0.02
+    # measured: 1.1 cm RMS of the 0.5 m cell means, the points 1.6 cm (placed by the true
+    # poses the simulated sensor's points are 1.25 cm; the simulator's own georeferenced
+    # cloud, with its 2 cm pose errors, 1.8 cm)
+    assert np.sqrt(np.mean(cells ** 2)) < 0.015
+    assert np.sqrt(np.mean(dz ** 2)) < 0.02 and abs(np.median(dz)) < 0.012
 
 
 def test_street_ground_filter_removes_what_stands(street):
@@ -258,3 +267,28 @@ def test_street_rut_depth_within_3_mm(street):
     s = score(sc, sim, run)
     assert s["rut_sections"] >= 16
     assert s["rut_mae_mm"] < 3.0
+
+
+def test_ouster_capture_mapped_as_its_poses_say(tmp_path):
+    """The real OS-1-128 capture (3 frames, no GNSS) mapped; its KITTI poses (frame 0 the
+    identity, then +0.245 m and +0.498 m along x) against ours. Deskewing is off: the first
+    two frames cannot be deskewed (no velocity yet), and the third, deskewed against a map of
+    the two skewed ones, lands 11 cm ahead."""
+    pytest.importorskip("ouster.sdk")
+    from roadmetry.path import read_kitti
+
+    pcap = DATA / "ouster" / "OS-1-128_v2.3.0_1024x10_lb_n3.pcap"
+    result = CliRunner().invoke(app, ["map", str(pcap), "-o", str(tmp_path / "m"), "--set",
+                                      "mapping.deskew=false"])
+    assert result.exit_code == 0, result.output
+    ours = np.loadtxt(tmp_path / "m" / "trajectory.tum")[:, 1:4]
+    theirs = read_kitti(DATA / "ouster" / "OS-1-128_v2.3.0_1024x10_lb_n3_poses_kitti.txt")
+    np.testing.assert_allclose(ours[:, :2] - ours[0, :2], theirs.xy - theirs.xy[0], atol=0.015)
+    q = (tmp_path / "m" / "quality.csv").read_text().splitlines()
+    assert len(q) == 2 and q[1].split(",")[2] == "3"  # one pass of three scans
+    ground = np.asarray(laspy.read(tmp_path / "m" / "ground.laz").z)
+    other = np.asarray(laspy.read(tmp_path / "m" / "nonground.laz").z)
+    # the street 2 m under the sensor (its crossfall, curbs and sidewalks within 0.3 m);
+    # the building walls on either side above it
+    assert -2.3 < np.percentile(ground, 5) and np.percentile(ground, 95) < -1.7
+    assert np.median(other) > 0.5

@@ -24,19 +24,24 @@ import numpy as np
 from roadmetry.errors import require
 
 
-def sensor_height(xyz: np.ndarray) -> float:
-    """The sensor's height above the ground under it, from a scan: the ground points 3-15 m
-    away (the lowest band of heights there) fitted by a plane whose value at the sensor is
-    taken; NaN when the scan sees no ground."""
+def ground_plane(xyz: np.ndarray):
+    """The ground under a scan's sensor as ``(height, slope_x, slope_y)``: the lowest band of
+    heights 3-15 m away fitted by a plane z = -height + slope_x x + slope_y y (sensor frame);
+    NaNs when the scan sees no ground."""
     rho = np.hypot(xyz[:, 0], xyz[:, 1])
     near = (rho > 3.0) & (rho < 15.0)
     if near.sum() < 50:
-        return float("nan")
+        return float("nan"), float("nan"), float("nan")
     z = xyz[near, 2]
     low = z <= np.percentile(z, 10) + 0.15
     a = np.column_stack([np.ones(low.sum()), xyz[near][low, 0], xyz[near][low, 1]])
     coef = np.linalg.lstsq(a, z[low], rcond=None)[0]
-    return float(-coef[0])
+    return float(-coef[0]), float(coef[1]), float(coef[2])
+
+
+def sensor_height(xyz: np.ndarray) -> float:
+    """The sensor's height above the ground under it (:func:`ground_plane`)."""
+    return ground_plane(xyz)[0]
 
 
 @numba.njit(cache=True)

@@ -107,7 +107,7 @@ def quality_rows(result, counts) -> list[dict]:
         g, o = counts[pm.pass_id]
         duration = float(pm.stamp_s[-1] - pm.stamp_s[0])
         a = shift.get(pm.pass_id, {"shift_m": [0.0, 0.0, 0.0], "rotation_deg": 0.0})
-        geo = pm.georef
+        geo = pm.georef if "scale" in pm.georef else {}
         rows.append({
             "pass": pm.pass_id, "source": pm.source, "scans": len(pm),
             "points": g + o, "ground_points": g,
@@ -135,7 +135,8 @@ def _frame_of(result, config: RoadmetryConfig):
     raw = RoadPath(ref.positions[:, :2] + result.origin[:2], ref.positions[:, 2], ref.stamp_s,
                    source="odometry")
     p = config.path
-    cleaned = clean_path(raw, min_spacing_m=p.min_pose_spacing_m,
+    # a short recording keeps enough poses for its frame
+    cleaned = clean_path(raw, min_spacing_m=min(p.min_pose_spacing_m, ref.length_m / 10),
                          reversal_angle_deg=p.reversal_angle_deg, turn_length_m=p.turn_length_m,
                          gap_distance_m=p.gap_distance_m, gap_time_s=p.gap_time_s,
                          min_pass_length_m=0.0)

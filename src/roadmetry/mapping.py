@@ -5,8 +5,9 @@ mapping stage, KISS-ICP in the role of its NDT mapping).
 1. :func:`odometry`: each recording is registered scan to local map by KISS-ICP, every
    revolution deskewed at constant velocity from its per-point times; a pose is the
    sensor's at the scan's last point. With a GNSS track the first ``start_m`` of scans are
-   placed by the track (heading and grade from its direction) so that a sparse scanner's
-   first scans, which match themselves ring to ring, do not slide.
+   placed by the track (heading from its direction; pitch from its grade less the slope of
+   the ground ahead in the scan) so that a sparse scanner's first scans, which match
+   themselves ring to ring, do not slide.
 2. :func:`georeference`: with GNSS, the odometry is fitted to the track by a similarity
    (scale, rotation, shift), then by rigid fits in ``georef_window_m`` windows every
    ``georef_step_m``, interpolated between, which remove the odometry's slow drift (a
@@ -92,9 +93,11 @@ def _direction(xyz: np.ndarray) -> np.ndarray:
     return u if np.dot(u, xyz[-1] - xyz[0]) >= 0 else -u
 
 
-def _track_pose(track: Track, t: float, half_s: float = 2.0):
-    """A level-in-roll pose on the track at ``t``: position interpolated, heading and
-    grade from the line through the fixes within ``half_s``; None where too few."""
+def _track_pose(track: Track, t: float, half_s: float = 2.0, ground_slope: float = 0.0):
+    """A pose on the track at ``t``: position interpolated, heading from the line through
+    the fixes within ``half_s``, pitch such that the ground ahead of the sensor, rising by
+    ``ground_slope`` in its own frame, rises along the road as the track does (the sensor's
+    tilt on the car kept), roll zero; None where too few fixes."""
     near = np.abs(track.time_s - t) <= half_s
     if near.sum() < 5:
         return None
@@ -105,7 +108,8 @@ def _track_pose(track: Track, t: float, half_s: float = 2.0):
     at = track_at(track, np.array([t]))[0]
     if not np.isfinite(at).all():
         return None
-    return _pose_matrix(at, np.arctan2(u[1], u[0]), -np.arctan2(u[2], np.hypot(u[0], u[1])))
+    grade = np.arctan2(u[2], np.hypot(u[0], u[1]))
+    return _pose_matrix(at, np.arctan2(u[1], u[0]), -(grade - np.arctan(ground_slope)))
 
 
 def _turn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -169,7 +173,10 @@ def odometry(scans: Iterable[Scan], cfg: MappingConfig, *, track: Track | None =
         seeded = track is not None and travelled < cfg.start_m
         prior = None
         if seeded:
-            prior = _track_pose(track, ref_t)
+            from roadmetry.ground import ground_plane
+
+            slope = ground_plane(scan.xyz)[1]
+            prior = _track_pose(track, ref_t, ground_slope=slope if np.isfinite(slope) else 0.0)
         if prior is not None:
             frame = odo.preprocessor.preprocess(scan.xyz, times, odo.last_delta)
             _, down = odo.voxelize(frame)
@@ -208,7 +215,7 @@ def odometry(scans: Iterable[Scan], cfg: MappingConfig, *, track: Track | None =
                          "mapping.min_range_m / max_range_m")
     pm = PassMap(source, np.asarray(stamps), np.asarray(poses), kept, masks, seconds)
     duration = pm.stamp_s[-1] - pm.stamp_s[0]
-    if len(pm) < 2 or pm.length_m < max(cfg.min_speed_m_s * duration, 1.0):
+    if len(pm) < 2 or pm.length_m < max(cfg.min_speed_m_s * duration, 0.05):
         raise InputError(f"{source}: the scans show no motion ({pm.length_m:.2f} m in "
                          f"{duration:.1f} s); a map needs a moving vehicle (check that the "
                          "recording is not of a parked car)")
@@ -308,15 +315,17 @@ def refine_attitude(pm: PassMap, cfg: MappingConfig) -> dict:
     """Make every scan agree with the pass's ground: the ground points of all scans within
     ``refine_range_m`` of their sensor give a consensus surface (mean height per
     ``refine_cell_m`` cell); each scan's residuals to it, fitted by a plane about its
-    sensor, are its height, roll and pitch error, taken out; ``refine_rounds`` times. The
-    odometry's tilt jitter (tenths of a degree, centimetres at 10 m) goes; the pass's
-    overall shape stays (the corrections are made to average zero). Returns the RMS of the
-    corrections (m, deg)."""
+    sensor along and across its heading, are its height, pitch and roll error, taken out;
+    ``refine_rounds`` times. The odometry's tilt jitter (tenths of a degree, centimetres at
+    10 m) goes, and a pitch all scans share (the ground ahead then disagrees with the ground
+    behind); the pass keeps its mean height and roll. Returns the RMS of the corrections
+    (m, deg)."""
     if not pm.ground or cfg.refine_rounds == 0:
         return {}
     cell = cfg.refine_cell_m
     total = np.zeros((len(pm), 3))
     for _ in range(cfg.refine_rounds):
+        heading = np.arctan2(pm.poses[:, 1, 0], pm.poses[:, 0, 0])
         pts, owner, rel = [], [], []
         for k in range(len(pm)):
             g = pm.ground[k]
@@ -324,7 +333,10 @@ def refine_attitude(pm: PassMap, cfg: MappingConfig) -> dict:
             near = np.hypot(xyz[:, 0], xyz[:, 1]) <= cfg.refine_range_m
             w = (pm.poses[k][:3, :3] @ xyz[near].T).T + pm.poses[k][:3, 3]
             pts.append(w)
-            rel.append(w[:, :2] - pm.poses[k][:2, 3])
+            # offsets from the sensor along and across its heading
+            d = w[:, :2] - pm.poses[k][:2, 3]
+            c, s_ = np.cos(heading[k]), np.sin(heading[k])
+            rel.append(np.column_stack([c * d[:, 0] + s_ * d[:, 1], -s_ * d[:, 0] + c * d[:, 1]]))
             owner.append(np.full(len(w), k))
         w, rel, owner = np.concatenate(pts), np.concatenate(rel), np.concatenate(owner)
         ij = np.floor(w[:, :2] / cell).astype(np.int64)
@@ -333,7 +345,7 @@ def refine_attitude(pm: PassMap, cfg: MappingConfig) -> dict:
         _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
         mean = np.bincount(inv, w[:, 2]) / cnt
         resid = mean[inv] - w[:, 2]
-        use = cnt[inv] >= 3 * 1
+        use = cnt[inv] >= 3
         corr = np.zeros((len(pm), 3))
         for k in range(len(pm)):
             m = use & (owner == k)
@@ -344,11 +356,17 @@ def refine_attitude(pm: PassMap, cfg: MappingConfig) -> dict:
             coef = np.linalg.lstsq(a, r, rcond=None)[0]
             keep = np.abs(r - a @ coef) < 3 * max(np.std(r - a @ coef), 1e-3)
             corr[k] = np.linalg.lstsq(a[keep], r[keep], rcond=None)[0]
-        corr -= corr.mean(axis=0)  # the pass as a whole stays where it was put
+        # the pass keeps its height (GNSS) and its roll (a car keeping its lane sees each
+        # cell from one side only); a pitch shared by all scans shows as the ground ahead
+        # disagreeing with the ground behind, and is taken out
+        corr[:, 0] -= corr[:, 0].mean()
+        corr[:, 2] -= corr[:, 2].mean()
         for k in range(len(pm)):
-            dz, bx, by = corr[k]
-            # z rises by bx per metre east and by per metre north: rotations about y and x
-            rot = _small_rotation(by, -bx)
+            dz, b_fwd, b_left = corr[k]
+            # z rises by b_fwd per metre ahead and by b_left per metre to the left:
+            # rotations about the sensor's left and forward axes, turned into the map
+            c, s_ = np.cos(heading[k]), np.sin(heading[k])
+            rot = _small_rotation(c * b_left + s_ * b_fwd, s_ * b_left - c * b_fwd)
             pm.poses[k][:3, :3] = rot @ pm.poses[k][:3, :3]
             pm.poses[k][2, 3] += dz
         total += corr

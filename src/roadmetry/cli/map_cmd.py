@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Optional
 
 import typer
 
@@ -18,8 +18,9 @@ def map_scans(inputs: Annotated[list[Path], typer.Argument(
                   "pass each", show_default=False)],
               output: Annotated[Path, typer.Option("--output", "-o", help="output folder")],
               gnss: Gnss = None, topic: Topic = None, meta: Meta = None, model: Model = None,
-              ground: Annotated[str, typer.Option("--ground", help="ground filter: ray or "
-                                                  "csf")] = "ray",
+              ground: Annotated[Optional[str], typer.Option(
+                  "--ground", help="ground filter: ray (default) or csf",
+                  show_default=False)] = None,
               config: ConfigFile = None, set_: Set = None, overwrite: Overwrite = False):
     """Map raw car-roof LiDAR scans: KISS-ICP odometry (deskewed), georeferencing to GNSS,
     passes aligned to one another, ground filtering.
