@@ -243,9 +243,13 @@ def test_run_maps_raw_scans_first(street, tmp_path):
     out = tmp_path / "run"
     result = CliRunner().invoke(app, ["run", str(sim / "scans" / "pass1"), "--gnss",
                                       str(sim / "trajectories" / "pass1_gnss.txt"), "-o",
-                                      str(out), "--set", "report.html=false"])
+                                      str(out), "--set", "report.html=false", "--crs",
+                                      "EPSG:28992"])
     assert result.exit_code == 0, result.output
     assert (out / "map" / "ground.laz").exists() and (out / "sections.csv").exists()
+    # the GNSS file's coordinates are in the CRS given: the map carries it
+    crs = laspy.read(out / "map" / "ground.laz").header.parse_crs()
+    assert crs is not None and crs.to_epsg() == 28992
     assert not list(tmp_path.glob(".*.map"))
 
 

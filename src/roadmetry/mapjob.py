@@ -164,6 +164,11 @@ def map_inputs(inputs, config: RoadmetryConfig, *, gnss=(), topic=None, meta=Non
     cfg = config.mapping
     track = merge_tracks([read_track(g, time_offset_s=cfg.gnss_time_offset_s) for g in gnss]) \
         if gnss else None
+    if track is not None and track.crs is None and config.read.crs:
+        from roadmetry.io.crs import parse_crs
+        from roadmetry.scans import Track
+
+        track = Track(track.time_s, track.xyz, parse_crs(config.read.crs), track.source)
     result = map_scans(sources, cfg, config.ground, track=track, path_config=config.path,
                        progress=progress)
     return result, classify(result, config.ground, _frame_of(result, config)), track

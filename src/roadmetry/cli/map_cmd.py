@@ -8,8 +8,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from roadmetry.cli.options import (ConfigFile, Gnss, Meta, Model, Overwrite, Set, Topic,
-                                   build_config, reported_errors)
+from roadmetry.cli.options import (ConfigFile, Crs, Gnss, Meta, Model, Overwrite, Set,
+                                   Topic, build_config, reported_errors)
 
 
 def map_scans(inputs: Annotated[list[Path], typer.Argument(
@@ -21,7 +21,7 @@ def map_scans(inputs: Annotated[list[Path], typer.Argument(
               ground: Annotated[Optional[str], typer.Option(
                   "--ground", help="ground filter: ray (default) or csf",
                   show_default=False)] = None,
-              config: ConfigFile = None, set_: Set = None, overwrite: Overwrite = False):
+              crs: Crs = None, config: ConfigFile = None, set_: Set = None, overwrite: Overwrite = False):
     """Map raw car-roof LiDAR scans: KISS-ICP odometry (deskewed), georeferencing to GNSS,
     passes aligned to one another, ground filtering.
 
@@ -37,7 +37,7 @@ def map_scans(inputs: Annotated[list[Path], typer.Argument(
     from roadmetry.mapjob import run_map
 
     with reported_errors():
-        cfg = build_config(config, set_, **{"ground.method": ground})
+        cfg = build_config(config, set_, **{"ground.method": ground, "read.crs": crs})
         summary = run_map(inputs, output, cfg, gnss=gnss or (), topic=topic, meta=meta,
                           model=model, overwrite=overwrite)
     table = Table(title=f"roadmetry map -> {output}")
