@@ -21,7 +21,8 @@ def map_scans(inputs: Annotated[list[Path], typer.Argument(
               ground: Annotated[Optional[str], typer.Option(
                   "--ground", help="ground filter: ray (default) or csf",
                   show_default=False)] = None,
-              crs: Crs = None, config: ConfigFile = None, set_: Set = None, overwrite: Overwrite = False):
+              crs: Crs = None, config: ConfigFile = None, set_: Set = None,
+              overwrite: Overwrite = False):
     """Map raw car-roof LiDAR scans: KISS-ICP odometry (deskewed), georeferencing to GNSS,
     passes aligned to one another, ground filtering.
 
