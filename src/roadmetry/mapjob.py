@@ -57,6 +57,8 @@ def write_map(result, masks, out: Path) -> dict:
     """Write the two clouds, the trajectories and the quality table; returns the counts."""
     import laspy
 
+    from roadmetry.mapping import world_points
+
     counts = {}
     gw, gh = _writer(out / "ground.laz", result.crs, result.origin)
     nw, nh = _writer(out / "nonground.laz", result.crs, result.origin)
@@ -64,8 +66,6 @@ def write_map(result, masks, out: Path) -> dict:
         for i, pm in enumerate(result.passes):
             n_ground = n_other = 0
             for k, scan in enumerate(pm.scans):
-                from roadmetry.mapping import world_points
-
                 xyz = world_points(pm, k) + result.origin
                 g = masks[i][k]
                 t = scan.time_s if scan.time_s is not None else np.full(len(scan), pm.stamp_s[k])

@@ -145,11 +145,12 @@ def check_time_base(track: Track, t0: float, t1: float, source: str) -> None:
 
 
 def odometry(scans: Iterable[Scan], cfg: MappingConfig, *, track: Track | None = None,
-             origin=None, source: str = "", ground: GroundConfig | None = None,
+             source: str = "", ground: GroundConfig | None = None,
              progress=None) -> PassMap:
-    """Register ``scans`` with KISS-ICP; with ``track`` (in map coordinates minus
-    ``origin``) the first ``cfg.start_m`` are placed by the track. Each scan's ground
-    mask is found on the way when ``ground.method`` is ``ray``."""
+    """Register ``scans`` with KISS-ICP; with ``track`` (in the map's local coordinates) the
+    first ``cfg.start_m`` are placed by the track. With ``ground``, each scan's ray-filter
+    ground mask is found on the way (it also serves the attitude refinement); ``progress``
+    is called with the number of scans done."""
     from roadmetry.ground import ray_ground, sensor_height
 
     kiss = require("kiss_icp.kiss_icp", "scans")
@@ -188,6 +189,9 @@ def odometry(scans: Iterable[Scan], cfg: MappingConfig, *, track: Track | None =
             odo.last_pose = prior
         else:
             frame, _ = odo.register_frame(scan.xyz, times)
+        if len(frame) != len(scan):
+            raise RuntimeError("KISS-ICP's preprocessing dropped points; the attributes "
+                               "would no longer match (ranges are cut before it)")
         pose = odo.last_pose.copy()
         if last is not None:
             travelled += float(np.linalg.norm(pose[:3, 3] - last))
