@@ -74,6 +74,8 @@ def cloud2_scan(msg, path) -> Scan:
     """A PointCloud2 as a :class:`Scan`: NaN points dropped; a time field relative to the
     header stamp (velodyne_pointcloud ``time`` in s, ouster ``t`` in ns) or absolute."""
     a = cloud2_array(msg, path)
+    if len(a) == 0:
+        return Scan(_stamp(msg.header), np.zeros((0, 3)), np.zeros(0, np.float32))
     xyz = np.column_stack([a["x"], a["y"], a["z"]]).astype(np.float64)
     ok = np.isfinite(xyz).all(axis=1) & (np.abs(xyz).sum(axis=1) > 0)
     stamp = _stamp(msg.header)
