@@ -46,6 +46,7 @@ def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str
                 survey, path = mapped / "ground.laz", path or mapped / "trajectory.tum"
             else:
                 survey = cloud
+            result = None
             try:
                 reader = open_survey_cloud(survey, cfg, columns=parse_columns(columns))
                 with point_progress(reader.info().point_count, label) as advance:
@@ -54,10 +55,10 @@ def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str
                                  progress=advance, with_summary=with_summary,
                                  analysis=analysis)
             finally:
-                if mapped is not None:
+                if mapped is not None:  # into the finished output; a failed run keeps none
                     import shutil
 
-                    if output.is_dir() and not (output / "map").exists():
+                    if result is not None and not (output / "map").exists():
                         shutil.move(str(mapped), str(output / "map"))
                     else:
                         shutil.rmtree(mapped, ignore_errors=True)
