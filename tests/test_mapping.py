@@ -15,6 +15,7 @@ from typer.testing import CliRunner
 
 from roadmetry.cli import app
 from roadmetry.config import load_config
+from roadmetry.errors import InputError
 from roadmetry.ground import above_road, csf_ground, ray_ground, sensor_height
 from roadmetry.mapping import georeference, umeyama, PassMap
 from roadmetry.scans import Track
@@ -58,6 +59,29 @@ def test_georeference_removes_scale_heading_and_drift(rng):
     assert np.abs(err[5:-5]).max() < 0.03  # within the fixes' noise
     # what is left to the fixes is their own noise (4.1 cm in 3D)
     assert out.georef["rms_m"] < 0.045 and out.georef["largest_window_rotation_deg"] > 0.2
+
+
+def test_track_files(tmp_path):
+    from roadmetry.mapping import read_track
+
+    t = np.arange(5) * 0.1
+    xyz = np.column_stack([t * 5, t, np.full(5, 2.0)])
+    np.savetxt(tmp_path / "fixes.txt", np.column_stack([t, xyz]))
+    (tmp_path / "kitti").mkdir()
+    kitti = np.zeros((5, 12))
+    kitti[:, [0, 5, 10]] = 1.0
+    kitti[:, [3, 7, 11]] = xyz
+    np.savetxt(tmp_path / "kitti" / "poses.txt", kitti)
+    with pytest.raises(InputError, match=r"poses.txt: KITTI poses carry no times; put"):
+        read_track(tmp_path / "kitti" / "poses.txt")
+    np.savetxt(tmp_path / "kitti" / "times.txt", t + 100.0)
+    a = read_track(tmp_path / "fixes.txt", time_offset_s=100.0)
+    b = read_track(tmp_path / "kitti" / "poses.txt")
+    np.testing.assert_allclose(a.time_s, b.time_s)
+    np.testing.assert_allclose(a.xyz, b.xyz)
+    (tmp_path / "bad.txt").write_text("1 2 3\n4 5 6\n")
+    with pytest.raises(InputError, match="3 values a line"):
+        read_track(tmp_path / "bad.txt")
 
 
 def _flat_scan(height=1.9, *, wall_at=None, box=None):

@@ -482,8 +482,9 @@ def align_passes(passes: list[PassMap], cfg: MappingConfig) -> list[dict]:
 
 
 def read_track(path, *, time_offset_s: float = 0.0) -> Track:
-    """A GNSS/INS track file: ``t x y z`` per line (4 columns), TUM (8), or CSV with a
-    header naming ``t``/``time``, ``x``, ``y``, ``z``."""
+    """A GNSS/INS track file: ``t x y z`` per line (4 columns), TUM (8), KITTI poses (12,
+    with their times in ``times.txt`` beside), or CSV with a header naming ``t``/``time``,
+    ``x``, ``y``, ``z``."""
     from pathlib import Path
 
     path = Path(path)
@@ -500,12 +501,25 @@ def read_track(path, *, time_offset_s: float = 0.0) -> Track:
             xyz = np.column_stack([a[names[k]] for k in "xyz"]).astype(float)
         else:
             a = np.loadtxt(path, comments="#", ndmin=2)
-            if a.shape[1] not in (4, 8):
-                raise ValueError(f"{a.shape[1]} values a line (t x y z or TUM expected)")
-            t, xyz = a[:, 0], a[:, 1:4]
+            if a.shape[1] == 12:  # KITTI 3 x 4 poses: their times in times.txt beside
+                times = path.parent / "times.txt"
+                if not times.exists():
+                    raise InputError(f"{path}: KITTI poses carry no times; put their times "
+                                     f"(one a line) in {times}")
+                t = np.loadtxt(times, ndmin=1)
+                if len(t) != len(a):
+                    raise InputError(f"{times}: {len(t)} times for {len(a)} KITTI poses; give "
+                                     "one a line")
+                xyz = a[:, [3, 7, 11]]
+            elif a.shape[1] in (4, 8):
+                t, xyz = a[:, 0], a[:, 1:4]
+            else:
+                raise ValueError(f"{a.shape[1]} values a line (t x y z, TUM or KITTI expected)")
+    except InputError:
+        raise
     except ValueError as exc:
-        raise InputError(f"{path}: not a GNSS track ({exc}); give t x y z per line, TUM, or "
-                         "a CSV with t, x, y, z") from None
+        raise InputError(f"{path}: not a GNSS track ({exc}); give t x y z per line, TUM, "
+                         "KITTI poses with times.txt, or a CSV with t, x, y, z") from None
     if len(t) < 2:
         raise InputError(f"{path}: a GNSS track needs two fixes or more")
     return Track(t + time_offset_s, xyz, None, str(path))
