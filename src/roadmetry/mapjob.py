@@ -22,9 +22,6 @@ from roadmetry.config import RoadmetryConfig, dump_config
 from roadmetry.errors import InputError
 from roadmetry.export import atomic_dir, check_output
 
-LAS_FIELDS = ("intensity", "gps_time", "point_source_id", "classification")
-
-
 def _tum_rows(pm, origin) -> np.ndarray:
     from scipy.spatial.transform import Rotation
 
@@ -70,7 +67,7 @@ def write_map(result, masks, out: Path) -> dict:
                 g = masks[i][k]
                 t = scan.time_s if scan.time_s is not None else np.full(len(scan), pm.stamp_s[k])
                 ring = scan.ring if scan.ring is not None else np.zeros(len(scan), np.uint16)
-                rng = np.sqrt((scan.xyz.astype(np.float64) ** 2).sum(axis=1))
+                rng = scan.range_m
                 for sel, (w, h, cls) in ((g, (gw, gh, 2)), (~g, (nw, nh, 1))):
                     if not sel.any():
                         continue

@@ -9,9 +9,11 @@ mapping stage, KISS-ICP in the role of its NDT mapping).
    the ground ahead in the scan) so that a sparse scanner's first scans, which match
    themselves ring to ring, do not slide.
 2. :func:`georeference`: with GNSS, the odometry is fitted to the track by a similarity
-   (scale, rotation, shift), then by rigid fits in ``georef_window_m`` windows every
-   ``georef_step_m``, interpolated between, which remove the odometry's slow drift (a
-   0.1 degree pitch error is 3.5 cm at 20 m).
+   in plan, then turned onto the track's direction in ``georef_window_m`` windows every
+   ``georef_step_m`` (interpolated between), then made to follow the track's residual
+   smoothed over ``gnss_smooth_s``: the odometry's slow drift goes (a 0.1 degree pitch
+   error is 3.5 cm at 20 m). :func:`refine_attitude` then makes each scan agree with the
+   pass's own ground.
 3. :func:`split_passes` cuts a recording at its turns (round trips);
    :func:`align_passes` aligns every pass to the first on the static scene (ICP against a
    voxel map of the first pass) before they are combined.
@@ -151,7 +153,7 @@ def odometry(scans: Iterable[Scan], cfg: MappingConfig, *, track: Track | None =
     first ``cfg.start_m`` are placed by the track. With ``ground``, each scan's ray-filter
     ground mask is found on the way (it also serves the attitude refinement); ``progress``
     is called with the number of scans done."""
-    from roadmetry.ground import ray_ground, sensor_height
+    from roadmetry.ground import ground_plane, ray_ground, sensor_height
 
     kiss = require("kiss_icp.kiss_icp", "scans")
     pre = require("kiss_icp.preprocess", "scans")
@@ -174,8 +176,6 @@ def odometry(scans: Iterable[Scan], cfg: MappingConfig, *, track: Track | None =
         seeded = track is not None and travelled < cfg.start_m
         prior = None
         if seeded:
-            from roadmetry.ground import ground_plane
-
             slope = ground_plane(scan.xyz)[1]
             prior = _track_pose(track, ref_t, ground_slope=slope if np.isfinite(slope) else 0.0)
         if prior is not None:
@@ -203,9 +203,9 @@ def odometry(scans: Iterable[Scan], cfg: MappingConfig, *, track: Track | None =
         if ground is not None:  # the ray filter's mask also serves the attitude refinement
             h = ground.sensor_height_m
             if h is None:
-                h = sensor_height(xyz.astype(np.float64))
-                heights.append(h)
-                h = float(np.nanmedian(heights[-50:])) if np.isfinite(heights).any() else 1.9
+                heights.append(sensor_height(xyz.astype(np.float64)))
+                recent = np.asarray(heights[-50:])
+                h = float(np.nanmedian(recent)) if np.isfinite(recent).any() else 1.9
             masks.append(ray_ground(xyz, height_m=h, sector_deg=ground.sector_deg,
                                     local_slope_deg=ground.local_slope_deg,
                                     general_slope_deg=ground.general_slope_deg,
@@ -315,6 +315,20 @@ def georeference(pm: PassMap, track: Track, cfg: MappingConfig) -> PassMap:
     return out
 
 
+def _near_ground(pm: PassMap, k: int, range_m: float) -> np.ndarray:
+    """Scan ``k``'s ground points within ``range_m`` of its sensor, placed in the map."""
+    xyz = pm.scans[k].xyz[pm.ground[k]].astype(np.float64)
+    near = np.hypot(xyz[:, 0], xyz[:, 1]) <= range_m
+    return (pm.poses[k][:3, :3] @ xyz[near].T).T + pm.poses[k][:3, 3]
+
+
+def _cell_keys(xy: np.ndarray, cell: float) -> np.ndarray:
+    """One integer per ``cell``-square cell of the points (x, y)."""
+    ij = np.floor(xy / cell).astype(np.int64)
+    ij -= ij.min(axis=0)
+    return ij[:, 0] * (ij[:, 1].max() + 1) + ij[:, 1]
+
+
 def refine_attitude(pm: PassMap, cfg: MappingConfig) -> dict:
     """Make every scan agree with the pass's ground: the ground points of all scans within
     ``refine_range_m`` of their sensor give a consensus surface (mean height per
@@ -332,10 +346,7 @@ def refine_attitude(pm: PassMap, cfg: MappingConfig) -> dict:
         heading = np.arctan2(pm.poses[:, 1, 0], pm.poses[:, 0, 0])
         pts, owner, rel = [], [], []
         for k in range(len(pm)):
-            g = pm.ground[k]
-            xyz = pm.scans[k].xyz[g].astype(np.float64)
-            near = np.hypot(xyz[:, 0], xyz[:, 1]) <= cfg.refine_range_m
-            w = (pm.poses[k][:3, :3] @ xyz[near].T).T + pm.poses[k][:3, 3]
+            w = _near_ground(pm, k, cfg.refine_range_m)
             pts.append(w)
             # offsets from the sensor along and across its heading
             d = w[:, :2] - pm.poses[k][:2, 3]
@@ -343,9 +354,7 @@ def refine_attitude(pm: PassMap, cfg: MappingConfig) -> dict:
             rel.append(np.column_stack([c * d[:, 0] + s_ * d[:, 1], -s_ * d[:, 0] + c * d[:, 1]]))
             owner.append(np.full(len(w), k))
         w, rel, owner = np.concatenate(pts), np.concatenate(rel), np.concatenate(owner)
-        ij = np.floor(w[:, :2] / cell).astype(np.int64)
-        key = (ij[:, 0] - ij[:, 0].min()) * (ij[:, 1].max() - ij[:, 1].min() + 1) \
-            + ij[:, 1] - ij[:, 1].min()
+        key = _cell_keys(w[:, :2], cell)
         _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
         mean = np.bincount(inv, w[:, 2]) / cnt
         resid = mean[inv] - w[:, 2]
@@ -390,14 +399,10 @@ def level_passes(passes: list[PassMap], cfg: MappingConfig, rounds: int = 2) -> 
         ws, owner = [], []
         for i, pm in enumerate(passes):
             for k in range(len(pm)):
-                xyz = pm.scans[k].xyz[pm.ground[k]].astype(np.float64)
-                near = np.hypot(xyz[:, 0], xyz[:, 1]) <= cfg.refine_range_m
-                ws.append((pm.poses[k][:3, :3] @ xyz[near].T).T + pm.poses[k][:3, 3])
+                ws.append(_near_ground(pm, k, cfg.refine_range_m))
                 owner.append(np.full(len(ws[-1]), i))
         w, owner = np.concatenate(ws), np.concatenate(owner)
-        ij = np.floor(w[:, :2] / cell).astype(np.int64)
-        ij -= ij.min(axis=0)
-        key = ij[:, 0] * (ij[:, 1].max() + 1) + ij[:, 1]
+        key = _cell_keys(w[:, :2], cell)
         # per cell: the mean of the passes' means (each pass weighs the same)
         pk = key * len(passes) + owner
         up, pinv, pcnt = np.unique(pk, return_inverse=True, return_counts=True)
@@ -449,12 +454,12 @@ def split_passes(pm: PassMap, *, reversal_angle_deg: float = 150.0,
     return parts or [pm]
 
 
-def _placed(pm: PassMap, step: int = 1, voxel: float = 0.2) -> np.ndarray:
+def _placed(pm: PassMap, voxel: float) -> np.ndarray:
+    """Every point of the pass in the map, one per ``voxel``."""
     from kiss_icp.voxelization import voxel_down_sample
 
-    pts = [(pm.poses[k][:3, :3] @ pm.scans[k].xyz.T.astype(np.float64)).T + pm.poses[k][:3, 3]
-           for k in range(0, len(pm), step)]
-    return voxel_down_sample(np.concatenate(pts), voxel)
+    return voxel_down_sample(np.concatenate([world_points(pm, k) for k in range(len(pm))]),
+                             voxel)
 
 
 def align_passes(passes: list[PassMap], cfg: MappingConfig) -> list[dict]:
@@ -484,42 +489,36 @@ def align_passes(passes: list[PassMap], cfg: MappingConfig) -> list[dict]:
 def read_track(path, *, time_offset_s: float = 0.0) -> Track:
     """A GNSS/INS track file: ``t x y z`` per line (4 columns), TUM (8), KITTI poses (12,
     with their times in ``times.txt`` beside), or CSV with a header naming ``t``/``time``,
-    ``x``, ``y``, ``z``."""
+    ``x``, ``y``, ``z`` (TUM, KITTI and CSV read as :mod:`roadmetry.path` reads them)."""
     from pathlib import Path
+
+    from roadmetry.path import _loadtxt, read_csv_path, read_kitti
 
     path = Path(path)
     if not path.exists():
         raise InputError(f"{path}: no such GNSS track file; check --gnss")
-    try:
-        if path.suffix.lower() == ".csv":
-            a = np.genfromtxt(path, delimiter=",", names=True)
-            names = {n.lower(): n for n in a.dtype.names}
-            tname = names.get("t", names.get("time", names.get("gps_time")))
-            if tname is None or not all(k in names for k in "xyz"):
-                raise ValueError("needs columns t (or time), x, y, z")
-            t = np.asarray(a[tname], float)
-            xyz = np.column_stack([a[names[k]] for k in "xyz"]).astype(float)
+    if path.suffix.lower() == ".csv":
+        rp = read_csv_path(path)
+        if rp.time_s is None or rp.z is None:
+            raise InputError(f"{path}: not a GNSS track (needs columns t (or time), x, y, z); "
+                             "give t x y z per line, TUM, KITTI poses with times.txt, or a "
+                             "CSV with t, x, y, z")
+        t, xyz = rp.time_s, np.column_stack([rp.xy, rp.z])
+    else:
+        a = _loadtxt(path, "a GNSS track (t x y z, TUM or KITTI)")
+        if a.shape[1] == 12:  # KITTI 3 x 4 poses: their times in times.txt beside
+            times = path.parent / "times.txt"
+            if not times.exists():
+                raise InputError(f"{path}: KITTI poses carry no times; put their times "
+                                 f"(one a line) in {times}")
+            rp = read_kitti(path, times)
+            t, xyz = rp.time_s, np.column_stack([rp.xy, rp.z])
+        elif a.shape[1] in (4, 8):
+            t, xyz = a[:, 0], a[:, 1:4]
         else:
-            a = np.loadtxt(path, comments="#", ndmin=2)
-            if a.shape[1] == 12:  # KITTI 3 x 4 poses: their times in times.txt beside
-                times = path.parent / "times.txt"
-                if not times.exists():
-                    raise InputError(f"{path}: KITTI poses carry no times; put their times "
-                                     f"(one a line) in {times}")
-                t = np.loadtxt(times, ndmin=1)
-                if len(t) != len(a):
-                    raise InputError(f"{times}: {len(t)} times for {len(a)} KITTI poses; give "
-                                     "one a line")
-                xyz = a[:, [3, 7, 11]]
-            elif a.shape[1] in (4, 8):
-                t, xyz = a[:, 0], a[:, 1:4]
-            else:
-                raise ValueError(f"{a.shape[1]} values a line (t x y z, TUM or KITTI expected)")
-    except InputError:
-        raise
-    except ValueError as exc:
-        raise InputError(f"{path}: not a GNSS track ({exc}); give t x y z per line, TUM, "
-                         "KITTI poses with times.txt, or a CSV with t, x, y, z") from None
+            raise InputError(f"{path}: not a GNSS track ({a.shape[1]} values a line); give t x "
+                             "y z per line, TUM, KITTI poses with times.txt, or a CSV with t, "
+                             "x, y, z")
     if len(t) < 2:
         raise InputError(f"{path}: a GNSS track needs two fixes or more")
     return Track(t + time_offset_s, xyz, None, str(path))
@@ -601,8 +600,8 @@ def classify(result: MapResult, ground: GroundConfig, frame) -> list[list[np.nda
 
     masks = []
     for pm in result.passes:
-        pts = [world_points(pm, k) for k in range(len(pm))]
         if ground.method == "csf":
+            pts = [world_points(pm, k) for k in range(len(pm))]
             allp = np.concatenate(pts)
             g = csf_ground(allp, cloth_resolution_m=ground.cloth_resolution_m,
                            class_threshold_m=ground.class_threshold_m,

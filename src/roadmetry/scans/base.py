@@ -33,7 +33,7 @@ class Scan:
 
     @property
     def range_m(self) -> np.ndarray:
-        return np.sqrt((self.xyz ** 2).sum(axis=1))
+        return np.sqrt((self.xyz.astype(np.float64) ** 2).sum(axis=1))
 
     def select(self, index) -> "Scan":
         def take(a):
