@@ -8,13 +8,23 @@ in this process, stage by stage: the odometry with the per-scan ray ground filte
 that must keep up with the sensor), the GNSS georeferencing and attitude refinement, the
 pass alignment, the classification (cloth filter or what stands on the road) and the
 writing; scans per second are reported for the odometry and for the whole job.
+
+Then the accuracy against the simulator's truth: each pass's trajectory (largest error
+over the distance travelled), the ground map's heights on the carriageway (RMS of the
+0.5 m cell means and of the points), the ground filter by what each beam hit (road kept;
+vehicles, pedestrians, walls removed), and rut depth per 10 m after `roadmetry run` on the
+map (mean absolute error, ``roadmetry.simulate.score``).
 """
 
 from __future__ import annotations
 
 import argparse
+import subprocess
+import sys
 import time
 from pathlib import Path
+
+import numpy as np
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -55,6 +65,71 @@ def main():
     print(f"mapping through classification: {t1 - t0:.1f} s = {scans / (t1 - t0):.1f} scans/s")
     print(f"with the writing (LAZ, TUM, quality): {t2 - t0:.1f} s = {scans / (t2 - t0):.1f} "
           "scans/s")
+    accuracy(sc, sim, out, result, masks)
+    without_gnss(sim, cfg)
+
+
+def without_gnss(sim: Path, cfg) -> None:
+    """The odometry alone (no GNSS): each pass rigidly fitted to its true trajectory."""
+    from roadmetry.mapping import odometry, umeyama
+    from roadmetry.scans import open_scans
+
+    for folder in sorted((sim / "scans").iterdir()):
+        pm = odometry(open_scans(folder), cfg.mapping, source=str(folder))
+        true = np.loadtxt(sim / "trajectories" / f"{folder.name}_true.txt")
+        inside = pm.stamp_s <= true[-1, 0]
+        ti = np.column_stack([np.interp(pm.stamp_s[inside], true[:, 0], true[:, j])
+                              for j in (1, 2, 3)])
+        _, rot, shift = umeyama(pm.positions[inside], ti, scale=False)
+        err = np.linalg.norm(pm.positions[inside] @ rot.T + shift - ti, axis=1)
+        dist = np.linalg.norm(np.diff(ti, axis=0), axis=1).sum()
+        print(f"{folder.name} without GNSS: error at most {err.max():.2f} m = "
+              f"{100 * err.max() / dist:.1f} % of {dist:.1f} m; odometry length "
+              f"{pm.length_m:.1f} m")
+
+
+def accuracy(sc, sim: Path, out: Path, result, masks) -> None:
+    import laspy
+
+    from roadmetry.frame import RoadFrame
+    from roadmetry.simulate.score import score
+
+    for pm in result.passes:
+        est = np.loadtxt(out / "passes" / f"pass{pm.pass_id}.tum")
+        true = np.loadtxt(sim / "trajectories" / f"pass{pm.pass_id}_true.txt")
+        inside = est[:, 0] <= true[-1, 0]  # the truth's last pose starts the last revolution
+        ti = np.column_stack([np.interp(est[inside, 0], true[:, 0], true[:, j])
+                              for j in (1, 2, 3)])
+        err = np.linalg.norm(est[inside, 1:4] - ti, axis=1)
+        dist = np.linalg.norm(np.diff(ti, axis=0), axis=1).sum()
+        print(f"pass {pm.pass_id}: trajectory error at most {err.max():.3f} m = "
+              f"{100 * err.max() / dist:.2f} % of {dist:.1f} m")
+    frame = RoadFrame.from_path(np.loadtxt(sim / "centreline.csv", delimiter=",", skiprows=1),
+                                half_width_m=15)
+    las = laspy.read(out / "ground.laz")
+    s, t, ok = frame.to_road(np.asarray(las.x), np.asarray(las.y))
+    lo, hi = sc.surface.carriageway_m
+    road = ok & (t > lo + 0.3) & (t < hi - 0.3) & (s > 2) & (s < sc.length_m - 2)
+    dz = np.asarray(las.z)[road] - sc.surface.height(s[road], t[road])
+    key = np.floor(s[road] / 0.5).astype(int) * 1000 + np.floor((t[road] - lo) / 0.5).astype(int)
+    _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+    cells = (np.bincount(inv, dz) / cnt)[cnt >= 5]
+    print(f"ground map on the carriageway: {100 * np.sqrt(np.mean(cells ** 2)):.2f} cm RMS over "
+          f"{len(cells)} cells of 0.5 m, points {100 * np.sqrt(np.mean(dz ** 2)):.2f} cm RMS, "
+          f"median {100 * np.median(dz):+.2f} cm")
+    labels = np.concatenate([s_.label for pm in result.passes for s_ in pm.scans])
+    ground = np.concatenate([m for mk in masks for m in mk])
+    kept = {c: 100 * ground[labels == c].mean() for c in (11, 64, 65, 6)}
+    print(f"ground filter: road {kept[11]:.2f} % kept; removed: vehicles "
+          f"{100 - kept[64]:.2f} %, pedestrians {100 - kept[65]:.2f} %, walls "
+          f"{100 - kept[6]:.2f} %")
+    run = out.parent / f"run_{out.name}"
+    subprocess.run([sys.executable, "-m", "roadmetry.cli", "run", str(out / "ground.laz"),
+                    "--path", str(out / "trajectory.tum"), "-o", str(run), "--overwrite",
+                    "--set", "report.html=false"], check=True, stdout=subprocess.DEVNULL)
+    r = score(sc, sim, run)
+    print(f"rut depth per 10 m after roadmetry run: {r['rut_mae_mm']:.2f} mm MAE "
+          f"({r['rut_sections']} lane sections, bias {r['rut_bias_mm']:+.2f} mm)")
 
 
 if __name__ == "__main__":
