@@ -89,31 +89,13 @@ def without_gnss(sim: Path, cfg) -> None:
 
 
 def accuracy(sc, sim: Path, out: Path, result, masks) -> None:
-    import laspy
-
-    from roadmetry.frame import RoadFrame
-    from roadmetry.simulate.score import score
+    from roadmetry.simulate.score import ground_heights, score, trajectory_error
 
     for pm in result.passes:
-        est = np.loadtxt(out / "passes" / f"pass{pm.pass_id}.tum")
-        true = np.loadtxt(sim / "trajectories" / f"pass{pm.pass_id}_true.txt")
-        inside = est[:, 0] <= true[-1, 0]  # the truth's last pose starts the last revolution
-        ti = np.column_stack([np.interp(est[inside, 0], true[:, 0], true[:, j])
-                              for j in (1, 2, 3)])
-        err = np.linalg.norm(est[inside, 1:4] - ti, axis=1)
-        dist = np.linalg.norm(np.diff(ti, axis=0), axis=1).sum()
-        print(f"pass {pm.pass_id}: trajectory error at most {err.max():.3f} m = "
-              f"{100 * err.max() / dist:.2f} % of {dist:.1f} m")
-    frame = RoadFrame.from_path(np.loadtxt(sim / "centreline.csv", delimiter=",", skiprows=1),
-                                half_width_m=15)
-    las = laspy.read(out / "ground.laz")
-    s, t, ok = frame.to_road(np.asarray(las.x), np.asarray(las.y))
-    lo, hi = sc.surface.carriageway_m
-    road = ok & (t > lo + 0.3) & (t < hi - 0.3) & (s > 2) & (s < sc.length_m - 2)
-    dz = np.asarray(las.z)[road] - sc.surface.height(s[road], t[road])
-    key = np.floor(s[road] / 0.5).astype(int) * 1000 + np.floor((t[road] - lo) / 0.5).astype(int)
-    _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
-    cells = (np.bincount(inv, dz) / cnt)[cnt >= 5]
+        err, dist = trajectory_error(sim, out / "passes" / f"pass{pm.pass_id}.tum", pm.pass_id)
+        print(f"pass {pm.pass_id}: trajectory error at most {err:.3f} m = "
+              f"{100 * err / dist:.2f} % of {dist:.1f} m")
+    dz, cells = ground_heights(sc, sim, out / "ground.laz")
     print(f"ground map on the carriageway: {100 * np.sqrt(np.mean(cells ** 2)):.2f} cm RMS over "
           f"{len(cells)} cells of 0.5 m, points {100 * np.sqrt(np.mean(dz ** 2)):.2f} cm RMS, "
           f"median {100 * np.median(dz):+.2f} cm")

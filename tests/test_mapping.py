@@ -212,38 +212,20 @@ def test_street_outputs(street):
 
 
 def test_street_trajectory_within_half_a_percent(street):
+    from roadmetry.simulate.score import trajectory_error
+
     _, sim, out, _, _ = street
     for k in range(1, 5):
-        est = np.loadtxt(out / "passes" / f"pass{k}.tum")
-        true = np.loadtxt(sim / "trajectories" / f"pass{k}_true.txt")
-        inside = est[:, 0] <= true[-1, 0]  # the truth's last pose starts the last revolution
-        ti = np.column_stack([np.interp(est[inside, 0], true[:, 0], true[:, j])
-                              for j in (1, 2, 3)])
-        err = np.linalg.norm(est[inside, 1:4] - ti, axis=1)
-        travelled = np.linalg.norm(np.diff(ti, axis=0), axis=1).sum()
+        err, travelled = trajectory_error(sim, out / "passes" / f"pass{k}.tum", k)
         assert travelled == pytest.approx(59.6, abs=1.0)
-        assert err.max() / travelled < 0.005, k
-
-
-def _road_heights(sc, sim, cloud):
-    from roadmetry.frame import RoadFrame
-
-    xy = np.loadtxt(sim / "centreline.csv", delimiter=",", skiprows=1)
-    frame = RoadFrame.from_path(xy, half_width_m=15)
-    las = laspy.read(cloud)
-    s, t, ok = frame.to_road(np.asarray(las.x), np.asarray(las.y))
-    lo, hi = sc.surface.carriageway_m
-    road = ok & (t > lo + 0.3) & (t < hi - 0.3) & (s > 2) & (s < sc.length_m - 2)
-    dz = np.asarray(las.z)[road] - sc.surface.height(s[road], t[road])
-    key = np.floor(s[road] / 0.5).astype(int) * 1000 + np.floor((t[road] - lo) / 0.5).astype(int)
-    _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
-    cell = np.bincount(inv, dz) / cnt
-    return dz, cell[cnt >= 5]
+        assert err / travelled < 0.005, k
 
 
 def test_street_ground_map_heights(street):
     sc, sim, out, _, _ = street
-    dz, cells = _road_heights(sc, sim, out / "ground.laz")
+    from roadmetry.simulate.score import ground_heights
+
+    dz, cells = ground_heights(sc, sim, out / "ground.laz")
     assert len(cells) > 1300
     # measured: 1.1 cm RMS of the 0.5 m cell means, the points 1.6 cm (placed by the true
     # poses the simulated sensor's points are 1.25 cm; the simulator's own georeferenced

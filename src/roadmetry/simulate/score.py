@@ -193,3 +193,37 @@ def _deformation(scenario, run, threshold_m):
     return {"settlements": len(hits), "settlements_found_pct":
             float(100 * np.mean(hits)) if hits else np.nan,
             "false_regions_per_100m_lane": float(false / lane_km), "regions": len(found)}
+
+
+def trajectory_error(sim: Path, tum, pass_id: int) -> tuple[float, float]:
+    """A mapped pass's trajectory (TUM) against the pass's truth: the largest position error
+    and the distance travelled (m), over the truth's time span (its last pose starts the
+    last revolution)."""
+    est = np.loadtxt(tum)
+    true = np.loadtxt(Path(sim) / "trajectories" / f"pass{pass_id}_true.txt")
+    inside = est[:, 0] <= true[-1, 0]
+    ti = np.column_stack([np.interp(est[inside, 0], true[:, 0], true[:, j]) for j in (1, 2, 3)])
+    err = np.linalg.norm(est[inside, 1:4] - ti, axis=1)
+    return float(err.max()), float(np.linalg.norm(np.diff(ti, axis=0), axis=1).sum())
+
+
+def ground_heights(scenario, sim: Path, cloud, *, cell_m: float = 0.5, min_points: int = 5):
+    """A mapped ground cloud's heights on the carriageway (0.3 m inside its edges, 2 m
+    from the road's ends) less the true surface: every point's, and the means of
+    ``cell_m`` cells holding ``min_points`` or more."""
+    import laspy
+
+    from roadmetry.frame import RoadFrame
+
+    xy = np.loadtxt(Path(sim) / "centreline.csv", delimiter=",", skiprows=1)
+    frame = RoadFrame.from_path(xy, half_width_m=15)
+    las = laspy.read(cloud)
+    s, t, ok = frame.to_road(np.asarray(las.x), np.asarray(las.y))
+    lo, hi = scenario.surface.carriageway_m
+    road = ok & (t > lo + 0.3) & (t < hi - 0.3) & (s > 2) & (s < scenario.length_m - 2)
+    dz = np.asarray(las.z)[road] - scenario.surface.height(s[road], t[road])
+    key = np.floor(s[road] / cell_m).astype(int) * 1000 \
+        + np.floor((t[road] - lo) / cell_m).astype(int)
+    _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+    cells = np.bincount(inv, dz) / cnt
+    return dz, cells[cnt >= min_points]
