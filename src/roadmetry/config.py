@@ -254,6 +254,42 @@ class RunConfig(_Section):
                                   "cloud)")
 
 
+class PhotoConfig(_Section):
+    """``roadmetry photo``: drone images to a dense cloud (plane-sweep stereo and fusion)."""
+
+    resolution_m: float = Field(0.015, gt=0, description="fused cloud: one point per cell of "
+                                "this size in plan (the drone study's cloud is about 1.5 cm)")
+    height_m: float = Field(15.0, gt=0, description="flight height above the pavement, for "
+                            "the first guess of the pavement's level when no ground control "
+                            "lies under an image (drone study: 15 m)")
+    band_m: float = Field(0.06, gt=0, description="the sweep spans +-band_m around the "
+                          "pavement's level from the coarse sweep (what the pavement does "
+                          "within half a metre: ruts, a settlement's wall, the crown)")
+    planes: int = Field(64, ge=3, description="surfaces swept across the band")
+    window: int = Field(7, ge=3, description="NCC window, pixels (odd)")
+    aggregate: int = Field(9, ge=1, description="cost aggregation window, pixels (odd; "
+                           "measured on rendered surveys: 9 brings 2.2 mm per pixel to 1.7)")
+    neighbours: int = Field(4, ge=1, description="neighbour images per depth map")
+    best_of: int = Field(2, ge=1, description="the best this many neighbours' costs are "
+                         "averaged (a vehicle in one view does not spoil the others)")
+    min_overlap: float = Field(0.3, gt=0, lt=1, description="a neighbour's footprint must "
+                               "overlap the image's by this share")
+    min_confidence: float = Field(0.5, ge=-1, le=1, description="NCC below which a pixel's "
+                                  "height is rejected")
+    min_texture: float = Field(3.0, ge=0, description="grey-level standard deviation over "
+                               "the NCC window below which a pixel is not matched (uniform "
+                               "paint matches anywhere)")
+    tolerance_m: float = Field(0.01, gt=0, description="fusion: heights of other views "
+                               "within this agree")
+    min_views: int = Field(2, ge=1, description="fusion: a pixel's point needs this many "
+                           "agreeing other views (all of them where fewer see it)")
+    focal_px: float | None = Field(None, gt=0, description="SfM: a calibrated focal length "
+                                   "(pixels), held fixed (reduces the bowl of parallel nadir "
+                                   "strips); default: refined from the EXIF or image size")
+    max_exhaustive: int = Field(50, ge=2, description="SfM: up to this many images are "
+                                "matched exhaustively; more: sequential + GPS-spatial pairs")
+
+
 class RoadmetryConfig(_Section):
     """The root of the configuration."""
 
@@ -271,6 +307,7 @@ class RoadmetryConfig(_Section):
     report: ReportConfig = ReportConfig()
     mapping: MappingConfig = MappingConfig()
     ground: GroundConfig = GroundConfig()
+    photo: PhotoConfig = PhotoConfig()
     run: RunConfig = RunConfig()
 
     @model_validator(mode="after")

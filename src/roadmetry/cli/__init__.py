@@ -9,8 +9,8 @@ import logging
 import typer
 
 from roadmetry.cli import (compare_cmd, config_cmd, db_cmd, frame_cmd, grid_cmd, info_cmd,
-                           iri_cmd, map_cmd, report_cmd, run_cmd, rut_cmd,
-                           simulate_cmd)
+                           iri_cmd, map_cmd, photo_cmd, report_cmd, run_cmd,
+                           rut_cmd, simulate_cmd)
 
 app = typer.Typer(name="roadmetry", no_args_is_help=True, add_completion=False,
                   help="Pavement condition from 3D road scans.\n\n"
@@ -34,6 +34,7 @@ info_cmd.register(app)
 frame_cmd.register(app)
 grid_cmd.register(app)
 map_cmd.register(app)
+photo_cmd.register(app)
 run_cmd.register(app)
 report_cmd.register(app)
 compare_cmd.register(app)

@@ -11,8 +11,9 @@ from typing import Annotated, Callable
 import typer
 
 from roadmetry.cli.options import (CellS, CellT, Cloud, Columns, ConfigFile, Crs, DropInvalid,
-                                   Gnss, HalfWidth, Lanes, Meta, Model, Overwrite, PathFormat,
-                                   PathOpt, PerPass, Set, Timestamps, Topic, Units, ZUnits,
+                                   Gcp, Gnss, HalfWidth, Lanes, Meta, Model, Overwrite,
+                                   PathFormat, PathOpt, PerPass, Poses, Set, Timestamps, Topic,
+                                   Units, ZUnits,
                                    build_config, parse_columns, parse_lanes, point_progress,
                                    reported_errors)
 
@@ -29,7 +30,8 @@ def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str
                 cell_s: CellS = None, cell_t: CellT = None, per_pass: PerPass = None,
                 config: ConfigFile = None, set_: Set = None, overwrite: Overwrite = False,
                 drop_invalid: DropInvalid = False, lanes: Lanes = None, gnss: Gnss = None,
-                topic: Topic = None, meta: Meta = None, model: Model = None):
+                topic: Topic = None, meta: Meta = None, model: Model = None,
+                poses: Poses = None, gcp: Gcp = None):
         from roadmetry.pipeline import open_survey_cloud, run
         from roadmetry.scans import is_scan_input
 
@@ -39,8 +41,12 @@ def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str
                 "read.drop_invalid": drop_invalid or None, "frame.half_width_m": half_width,
                 "grid.cell_s_m": cell_s, "grid.cell_t_m": cell_t, "grid.per_pass": per_pass,
                 "lanes.fixed_edges_m": parse_lanes(lanes)})
-            mapped = None
-            if is_scan_input(cloud):
+            mapped, kept_as = None, "map"
+            if is_image_folder(cloud):
+                mapped, kept_as = photo_first(cloud, output, cfg, poses=poses, gcp=gcp,
+                                              crs=crs, overwrite=overwrite), "photo"
+                survey, path = mapped / "cloud.laz", path or mapped / "path.csv"
+            elif is_scan_input(cloud):
                 mapped = map_first(cloud, output, cfg, gnss=gnss, topic=topic, meta=meta,
                                    model=model, overwrite=overwrite)
                 survey, path = mapped / "ground.laz", path or mapped / "trajectory.tum"
@@ -58,8 +64,8 @@ def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str
                 if mapped is not None:  # into the finished output; a failed run keeps none
                     import shutil
 
-                    if result is not None and not (output / "map").exists():
-                        shutil.move(str(mapped), str(output / "map"))
+                    if result is not None and not (output / kept_as).exists():
+                        shutil.move(str(mapped), str(output / kept_as))
                     else:
                         shutil.rmtree(mapped, ignore_errors=True)
         render(cloud, output, result)
@@ -78,6 +84,28 @@ def map_first(scans, output: Path, cfg, **kwargs) -> Path:
     where = output.parent / f".{output.name}.map"
     run_map([scans], where, cfg, gnss=kwargs.get("gnss") or (), topic=kwargs.get("topic"),
             meta=kwargs.get("meta"), model=kwargs.get("model"), overwrite=True)
+    return where
+
+
+def is_image_folder(path) -> bool:
+    """A folder holding images (and no point clouds or scans): a drone survey."""
+    from roadmetry.photo.job import IMAGE_SUFFIXES
+
+    p = Path(path)
+    if not p.is_dir():
+        return False
+    return sum(1 for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES) >= 2
+
+
+def photo_first(images, output: Path, cfg, *, poses, gcp, crs, overwrite) -> Path:
+    """Reconstruct drone images beside ``output`` (``.<name>.photo``); the caller moves the
+    folder into the finished output as ``photo/``."""
+    from roadmetry.export import check_output
+    from roadmetry.photo.job import run_photo
+
+    check_output(output, overwrite=overwrite, inputs=(images,))
+    where = output.parent / f".{output.name}.photo"
+    run_photo(images, where, cfg, poses=poses, gcps=gcp, crs=crs, overwrite=True)
     return where
 
 

@@ -11,7 +11,8 @@ from typing import Annotated, Optional
 import typer
 
 Cloud = Annotated[Path, typer.Argument(help="point cloud (LAS/LAZ, PLY, PCD, E57, XYZ/CSV/TXT), "
-                                       "or raw scans (ROS bag, pcap, folder of scans: mapped "
+                                       "raw scans (ROS bag, pcap, folder of scans: mapped "
+                                       "first) or a folder of drone images (reconstructed "
                                        "first)", show_default=False)]
 Gnss = Annotated[Optional[list[Path]], typer.Option(
     "--gnss", help="raw scans: GNSS/INS track (t x y z, TUM, or CSV), repeatable")]
@@ -21,6 +22,10 @@ Meta = Annotated[Optional[Path], typer.Option("--meta", help="raw scans: Ouster 
                                               "(default: the .json beside the pcap)")]
 Model = Annotated[Optional[str], typer.Option("--model", help="raw scans: Velodyne model "
                                               "(default: from the packets)")]
+Poses = Annotated[Optional[Path], typer.Option(
+    "--poses", help="images: camera poses (cameras.csv); default: SfM with pycolmap")]
+Gcp = Annotated[Optional[Path], typer.Option("--gcp", help="images: ground control (CSV name, "
+                                             "x, y, z)")]
 PathOpt = Annotated[Optional[Path], typer.Option(
     "--path", "-p", help="trajectory (TUM, KITTI, CSV with t) or centreline (GeoJSON, GPKG, CSV); "
     "derived from the points when left out")]

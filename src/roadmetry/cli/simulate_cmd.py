@@ -13,13 +13,15 @@ from roadmetry.cli.options import Overwrite, reported_errors
 
 def simulate(preset: Annotated[str, typer.Argument(help="preset name (demo, "
                                                    "two-lane-shallow-ruts, two-lane-deep-ruts, "
-                                                   "six-lane-uav-settlement, rural-1km-uav) "
-                                                   "or a scenario .yaml")],
+                                                   "six-lane-uav-settlement, rural-1km-uav, "
+                                                   "photo-street, drone-study-178) or a "
+                                                   "scenario .yaml")],
              output: Annotated[Path, typer.Option("--output", "-o", help="output folder")],
              seed: Annotated[int, typer.Option("--seed", help="random seed")] = 0,
              sensor: Annotated[Optional[str], typer.Option(
-                 "--sensor", help="mms (mobile mapping), vlp16 (car-roof LiDAR, 4 passes) or "
-                 "drone (photogrammetric cloud); default: the preset's own",
+                 "--sensor", help="mms (mobile mapping), vlp16 (car-roof LiDAR, 4 passes), "
+                 "drone (photogrammetric cloud) or images (rendered drone photos: presets "
+                 "with a flight); default: the preset's own",
                  show_default=False)] = None,
              raw_scans: Annotated[bool, typer.Option("--raw-scans", help="vlp16: also write "
                                                      "one scan a revolution (PCD, sensor frame) "
@@ -29,7 +31,9 @@ def simulate(preset: Annotated[str, typer.Argument(help="preset name (demo, "
     """Simulate a road survey with exact ground truth.
 
     Writes OUTPUT/cloud.laz, OUTPUT/centreline.csv and OUTPUT/truth/ (rut.csv, iri.csv,
-    depressions.gpkg, objects.csv, cracks.csv, truth.json).
+    depressions.gpkg, objects.csv, cracks.csv, truth.json); rendered images instead of the
+    cloud: OUTPUT/images/, cameras_true.csv, gps.csv, gcps.csv, gcp_observations.csv and
+    truth/depth, truth/masks, truth/boxes.csv.
 
     Example: roadmetry simulate demo -o out/sim --seed 1
     """
@@ -46,7 +50,11 @@ def simulate(preset: Annotated[str, typer.Argument(help="preset name (demo, "
                 import shutil
 
                 shutil.copyfile(preset, tmp / "scenario.yaml")
-    typer.echo(f"{summary['points']:,} points over {summary['length_m']:g} m -> {output}")
+    if "images" in summary:
+        typer.echo(f"{summary['images']['images']} images over {summary['length_m']:g} m "
+                   f"-> {output}")
+    else:
+        typer.echo(f"{summary['points']:,} points over {summary['length_m']:g} m -> {output}")
 
 
 def register(app: typer.Typer) -> None:

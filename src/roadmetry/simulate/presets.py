@@ -37,6 +37,7 @@ class Scenario:
     round_trips: int = 2
     yellow_centre: bool = False
     pose_error_m: float = 0.02  # car-roof LiDAR: standard deviation of a pass's pose offset
+    flight: object = None  # rendered images (sensor "images"): a simulate.imagery.Flight
 
 
 def demo(seed: int = 0) -> Scenario:
@@ -239,9 +240,63 @@ def rural_1km_uav(seed: int = 0) -> Scenario:
                     crs="EPSG:32633", obstacles=tuple(obstacles), sensor="drone")
 
 
+def _photo_road(length, seed, *, settlement_at):
+    return RoadSurface(
+        lane_edges_m=(-3.5, 0.0, 3.5),
+        vertical=(VerticalCurve(0.0, 12.0), VerticalCurve(length, 12.0 + 0.01 * length)),
+        cross_slope_pct=2.5,
+        ruts=(Rut(-2.625, (0.0, length), (12.0, 18.0), width_m=0.8),
+              Rut(-0.875, (0.0, length), (8.0, 12.0), width_m=0.7)),
+        depressions=(Depression(settlement_at, 1.75, 1.2, 30.0, seed=seed + 5),),
+        roughness_gd0=ISO8608_GD0["A"], length_m=length, seed=seed)
+
+
+def photo_street(seed: int = 0) -> Scenario:
+    """A drone survey to render (sensor ``images``): 30 m of straight two-lane road at 1 %
+    grade, ruts of 12-18 and 8-12 mm in the right lane, a 30 mm settlement in the left,
+    a car parked on the right edge and two driving; 1400 x 933 px nadir images from 15 m
+    at 5 mm GSD (7 m across), 75 % forward overlap, three strips 2.8 m apart (60 % side
+    overlap) so that two strips see every point of the lanes, over stations 8-22 m (39
+    images)."""
+    from roadmetry.simulate.imagery import Flight
+
+    length = 30.0
+    road = Alignment([straight(length)], start=(155000.0, 463000.0), heading_rad=0.5)
+    obstacles = (Obstacle("vehicle", 11.0, -4.3, 4.4, 1.8, 1.5, heading_deg=1.0),
+                 Obstacle("vehicle", 16.0, 1.75, 4.5, 1.8, 1.45, pass_id=1),
+                 Obstacle("vehicle", 6.0, -1.75, 4.3, 1.75, 1.5, pass_id=1))
+    flight = Flight(height_m=15.0, image_px=(1400, 933), gsd_mm=5.0, start_m=8.0, end_m=22.0,
+                    strip_offsets_m=(-2.8, 0.0, 2.8), seed=seed)
+    return Scenario("photo-street", road, _photo_road(length, seed, settlement_at=15.0),
+                    length, crs="EPSG:28992", obstacles=obstacles, sensor="images",
+                    flight=flight)
+
+
+def drone_study_178(seed: int = 0) -> Scenario:
+    """The drone study's survey, shaped for rendering (sensor ``images``): 178 nadir
+    images of 1280 x 860 px (1.1 MP) from 15 m, 75 % forward and 75 % side overlap (its
+    Table 1), over 95 m of two-lane road with ruts and a settlement and traffic: two
+    strips of 89."""
+    from roadmetry.simulate.imagery import Flight
+
+    length = 110.0
+    road = Alignment([straight(length)], start=(155000.0, 463000.0), heading_rad=0.5)
+    rng = np.random.default_rng([seed, 178])
+    surface = _photo_road(length, seed, settlement_at=55.0)
+    obstacles = random_clutter(surface, length, rng, passes=1, parked_per_100m=2.0,
+                               moving_per_pass=4, pedestrians_per_100m=0.0,
+                               pole_spacing_m=40.0, walls=False, vegetation_per_100m=0.0,
+                               debris=0)
+    flight = Flight(height_m=15.0, image_px=(1280, 860), gsd_mm=5.0, overlap=0.75,
+                    sidelap=0.75, start_m=7.5, end_m=7.5 + 88 * 0.25 * 4.3, seed=seed)
+    return Scenario("drone-study-178", road, surface, length, crs="EPSG:28992",
+                    obstacles=tuple(obstacles), sensor="images", flight=flight)
+
+
 PRESETS = {"demo": demo, "two-lane-shallow-ruts": two_lane_shallow_ruts,
            "two-lane-deep-ruts": two_lane_deep_ruts,
-           "six-lane-uav-settlement": six_lane_uav_settlement, "rural-1km-uav": rural_1km_uav}
+           "six-lane-uav-settlement": six_lane_uav_settlement, "rural-1km-uav": rural_1km_uav,
+           "photo-street": photo_street, "drone-study-178": drone_study_178}
 
 
 def preset(name: str, seed: int = 0) -> Scenario:

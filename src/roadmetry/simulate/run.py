@@ -13,7 +13,10 @@ frame, the same layout as a run's grids: columns along s from 0, rows across fro
 left), ``truth/objects.csv`` (every obstacle: kind, station, offset, size, pass, map position),
 ``truth/cracks.csv`` (crack length and cracked 0.5 m cells per lane and 100 m),
 ``truth/truth.json`` (lanes, markings, carriageway, curbs, patches, cross slope) and
-``scenario.json``.
+``scenario.json``. With the sensor ``images`` (presets with a flight) rendered drone
+photos replace the cloud: ``images/``, ``cameras_true.csv``, ``gps.csv``, ``gcps.csv``,
+``gcp_observations.csv``, ``truth/depth``, ``truth/masks`` and ``truth/boxes.csv``
+(:mod:`roadmetry.simulate.imagery`).
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from roadmetry.simulate.presets import Scenario
 from roadmetry.simulate.sensors import drone_cloud, mobile_mapping, write_laz
 from roadmetry.simulate.truth import crack_truth, depression_truth, iri_truth, rut_truth
 
-SENSORS = ("mms", "vlp16", "drone")
+SENSORS = ("mms", "vlp16", "drone", "images")
 #: The simulated GNSS fixes' noise (m): horizontal, vertical.
 GNSS_SIGMA_M = (0.02, 0.03)
 
@@ -83,7 +86,10 @@ def write_survey(scenario: Scenario, folder: Path, *, seed: int, sensor: str | N
     sc = scenario
     sensor = sensor or sc.sensor
     if sensor not in SENSORS:
-        raise ConfigError(f"sensor {sensor!r}: use mms, vlp16 or drone")
+        raise ConfigError(f"sensor {sensor!r}: use mms, vlp16, drone or images")
+    if sensor == "images" and sc.flight is None:
+        raise ConfigError(f"sensor images: preset {sc.name} has no flight; use photo-street, "
+                          "drone-study-178 or a scenario with a flight")
     truth_dir = folder / "truth"
     truth_dir.mkdir()
     world = place(sc.obstacles, sc.surface, sc.alignment)
@@ -94,13 +100,22 @@ def write_survey(scenario: Scenario, folder: Path, *, seed: int, sensor: str | N
     elif sensor == "vlp16":
         points = lidar_passes(sc, folder, seed=seed, raw_scans=raw_scans,
                               round_trips=sc.round_trips, world=world)
-    else:
+    elif sensor == "drone":
         points = drone_cloud(sc.surface, sc.alignment, length_m=sc.length_m,
                              spacing_m=sc.spacing_m, noise_mm=sc.noise_mm, world=world,
                              yellow_centre=sc.yellow_centre, seed=seed)
     crs = CRS.from_user_input(sc.crs) if sc.crs else None
-    write_laz(points, folder / "cloud.laz", crs=crs,
-              offsets=(np.floor(points.x.min()), np.floor(points.y.min()), 0.0))
+    if sensor == "images":
+        from dataclasses import replace
+
+        from roadmetry.simulate.imagery import write_images
+
+        images = write_images(sc, folder, replace(sc.flight, seed=seed))
+        points = ()
+    else:
+        images = None
+        write_laz(points, folder / "cloud.laz", crs=crs,
+                  offsets=(np.floor(points.x.min()), np.floor(points.y.min()), 0.0))
     s = np.arange(0.0, sc.length_m + 1e-9, 0.5)
     x, y = sc.alignment.to_world(s, np.zeros_like(s))
     np.savetxt(folder / "centreline.csv", np.column_stack([x, y]), delimiter=",",
@@ -162,6 +177,8 @@ def write_survey(scenario: Scenario, folder: Path, *, seed: int, sensor: str | N
                "cross_slope_pct": sc.surface.cross_slope_pct,
                "spacing_m": sc.spacing_m, "noise_mm": sc.noise_mm, "crs": sc.crs,
                "depressions": [{k: v for k, v in d.items() if k != "polygon"} for d in deps]}
+    if images is not None:
+        summary["images"] = images
     (truth_dir / "truth.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
     (folder / "scenario.json").write_text(json.dumps({"preset": sc.name, "seed": seed,
                                                       "sensor": sensor}, indent=2),

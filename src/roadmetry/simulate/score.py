@@ -14,6 +14,9 @@
   truth's area deeper than the threshold; and, per 100 m of lane, the false regions:
   those that touch no place where the surface truly deforms (ruts, settlements,
   potholes, patches; not its roughness) by half the threshold or more.
+
+:func:`photo_cloud` scores a cloud reconstructed from rendered drone images against the
+noise-free surface (height error, completeness, points left on vehicles).
 """
 
 from __future__ import annotations
@@ -227,3 +230,44 @@ def ground_heights(scenario, sim: Path, cloud, *, cell_m: float = 0.5, min_point
     _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
     cells = np.bincount(inv, dz) / cnt
     return dz, cells[cnt >= min_points]
+
+
+def photo_cloud(scenario, cloud, *, cell_m: float = 0.05) -> dict:
+    """A reconstructed drone cloud against the noise-free surface: height error (mean,
+    RMSE, 99th percentile of |error|, mm) of its points on the lanes within the flown
+    stations and 0.3 m or more from a parked vehicle's outline; completeness (share of
+    ``cell_m`` road cells there holding a point); points standing 5 cm or more above the
+    surface there (what a vehicle would leave)."""
+    import laspy
+
+    from roadmetry.simulate.imagery import world_to_frame
+    from roadmetry.simulate.objects import footprint_mask, place
+
+    las = laspy.read(cloud)
+    x, y, z = np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)
+    s, t = world_to_frame(scenario.alignment, scenario.length_m, x, y)
+    fl = scenario.flight
+    s0, s1 = fl.start_m, fl.end_m if fl.end_m is not None else scenario.length_m
+    lo, hi = scenario.surface.lane_edges_m[0], scenario.surface.lane_edges_m[-1]
+    parked = [ob for ob in scenario.obstacles if ob.pass_id == 0]
+    world = place(parked, scenario.surface, scenario.alignment)
+    free = ~footprint_mask(world, x, y, margin_m=0.3)
+    on = (s >= s0) & (s <= s1) & (t >= lo) & (t <= hi) & free
+    err = z[on] - scenario.surface.height(s[on], t[on])
+    # completeness over the road cells that are not under a parked vehicle
+    ss = np.arange(s0 + cell_m / 2, s1, cell_m)
+    tt = np.arange(lo + cell_m / 2, hi, cell_m)
+    S, T = np.meshgrid(ss, tt, indexing="ij")
+    cx, cy = scenario.alignment.to_world(S.ravel(), T.ravel())
+    open_cells = ~footprint_mask(world, cx, cy, margin_m=0.3)
+    idx = (np.floor((s[on] - s0) / cell_m).astype(int) * len(tt)
+           + np.floor((t[on] - lo) / cell_m).astype(int))
+    hit = np.zeros(S.size, bool)
+    hit[idx[(idx >= 0) & (idx < S.size)]] = True
+    return {"road_points": int(on.sum()),
+            "height_mean_mm": round(1000 * float(err.mean()), 3),
+            "height_rmse_mm": round(1000 * float(np.sqrt(np.mean(err ** 2))), 3),
+            "height_p99_mm": round(1000 * float(np.percentile(np.abs(err), 99)), 3),
+            "completeness_pct": round(100 * float(hit[open_cells].mean()), 2),
+            "raised_points": int((err > 0.05).sum()),
+            "raised_pct": round(100 * float(np.mean(err > 0.05)), 4)}

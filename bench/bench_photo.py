@@ -1,0 +1,117 @@
+"""Speed and accuracy of ``roadmetry photo`` on rendered drone surveys.
+
+    python bench/bench_photo.py speed            # one 1.1 MP depth map, 64 planes
+    python bench/bench_photo.py accuracy photo-street [--sfm]
+
+speed: renders five 1280 x 860 images of the drone-study-178 preset (one reference and
+its four best neighbours) and times one plane-sweep depth map at 64 planes, twice (the
+first call compiles). accuracy: simulates the preset once into bench/data/photo/<preset>
+(kept), runs ``roadmetry photo`` with the true poses (and with SfM poses georeferenced by
+the ground control with --sfm), and scores the cloud against the noise-free surface:
+height error on 1.5 cm road cells away from vehicles, completeness of 5 cm road cells
+within the flown stations, points standing on vehicles. One line of JSON per result.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+
+
+def speed():
+    from roadmetry.photo import mvs
+    from roadmetry.simulate.imagery import (_moving_world, gcp_targets, plan_cameras,
+                                            render)
+    from roadmetry.simulate.objects import place
+    from roadmetry.simulate.presets import preset
+
+    sc = preset("drone-study-178")
+    cams, strips, times = plan_cameras(sc, sc.flight)
+    ref = int(np.flatnonzero(strips == 0)[40])
+    nb = mvs.neighbours(cams, ref, count=4)
+    rng = np.random.default_rng(0)
+    colours = np.random.default_rng(3).integers(20, 235, (len(sc.obstacles), 3))
+    static = place(sc.obstacles, sc.surface, sc.alignment)
+    del static
+    imgs = {}
+    t0 = time.perf_counter()
+    for k in [ref] + nb:
+        world = _moving_world(sc, sc.obstacles, times[k], sc.flight.traffic_m_s)
+        imgs[k] = render(sc, cams[k], sc.flight, world, colours, gcp_targets(sc, sc.flight),
+                         rng)[0]
+    t_render = (time.perf_counter() - t0) / (1 + len(nb))
+    base = None
+    for label in ("first (compiles)", "second"):
+        t0 = time.perf_counter()
+        dm = mvs.sweep(cams[ref], imgs[ref], [cams[k] for k in nb], [imgs[k] for k in nb],
+                       base=base, z_guess=cams[ref].C[2] - sc.flight.height_m)
+        dt = time.perf_counter() - t0
+        base = dm.base
+        print(json.dumps({"what": "depth map", "call": label, "pixels": int(dm.z.size),
+                          "planes": 64, "neighbours": len(nb), "seconds": round(dt, 2),
+                          "render_seconds_per_image": round(t_render, 2),
+                          "machine": platform.machine(), "cpus": _cpus()}), flush=True)
+
+
+def _cpus():
+    import os
+
+    return len(os.sched_getaffinity(0))
+
+
+def accuracy(name, sfm: bool):
+    from roadmetry.simulate.presets import preset
+    from roadmetry.simulate.run import write_survey
+
+    sc = preset(name)
+    base = HERE / "data" / "photo" / name
+    sim = base / "sim"
+    if not (sim / "truth" / "truth.json").exists():
+        sim.mkdir(parents=True, exist_ok=True)
+        t0 = time.perf_counter()
+        write_survey(sc, sim, seed=0)
+        print(json.dumps({"what": "simulate", "preset": name,
+                          "seconds": round(time.perf_counter() - t0, 1)}), flush=True)
+    runs = [("true poses", ["--poses", str(sim / "cameras_true.csv")])]
+    if sfm:
+        runs.append(("SfM + GCP", []))
+    for label, extra in runs:
+        out = base / ("photo_true" if extra else "photo_sfm")
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "roadmetry.cli", "photo", str(sim / "images"),
+                        "--gcp", str(sim / "gcps.csv"), "-o", str(out), "--overwrite",
+                        *extra], check=True, stdout=subprocess.DEVNULL)
+        seconds = time.perf_counter() - t0
+        from roadmetry.simulate.score import photo_cloud
+
+        result = {"what": "accuracy", "preset": name, "poses": label,
+                  "seconds": round(seconds, 1)}
+        result |= photo_cloud(sc, out / "cloud.laz")
+        summary = json.loads((out / "photo_summary.json").read_text())
+        result["seconds_by_stage"] = summary["seconds"]
+        print(json.dumps(result), flush=True)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("what", choices=["speed", "accuracy"])
+    ap.add_argument("preset", nargs="?", default="photo-street")
+    ap.add_argument("--sfm", action="store_true")
+    a = ap.parse_args(argv)
+    if a.what == "speed":
+        speed()
+    else:
+        accuracy(a.preset, a.sfm)
+
+
+if __name__ == "__main__":
+    main()

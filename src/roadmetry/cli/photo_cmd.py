@@ -1,0 +1,136 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""``roadmetry photo`` (drone images to a dense cloud) and ``roadmetry plan-flight``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from roadmetry.cli.options import ConfigFile, Crs, Overwrite, Set, build_config, reported_errors
+
+
+def photo(images: Annotated[Path, typer.Argument(help="folder of the survey's images (.jpg, "
+                                                 ".png, .tif)", show_default=False)],
+          output: Annotated[Path, typer.Option("--output", "-o", help="output folder")],
+          poses: Annotated[Optional[Path], typer.Option(
+              "--poses", help="camera poses and intrinsics (cameras.csv, COLMAP convention); "
+              "without it the poses come from SfM (pycolmap)", show_default=False)] = None,
+          gcp: Annotated[Optional[Path], typer.Option(
+              "--gcp", help="ground control: CSV name, x, y, z", show_default=False)] = None,
+          masks: Annotated[Optional[Path], typer.Option(
+              "--masks", help="folder of masks, one PNG per image (non-zero: vehicle)",
+              show_default=False)] = None,
+          resolution_cm: Annotated[Optional[float], typer.Option(
+              "--resolution-cm", help="cloud resolution, cm (default 1.5)",
+              show_default=False)] = None,
+          crs: Crs = None, config: ConfigFile = None, set_: Set = None,
+          overwrite: Overwrite = False):
+    """Drone images to a dense, metric, vehicle-free road cloud: plane-sweep stereo over
+    road-parallel surfaces per image, fused across views.
+
+    Writes OUTPUT/cloud.laz, cameras.csv, path.csv, quality.csv, photo_summary.json and
+    config.yaml; then `roadmetry run OUTPUT/cloud.laz --path OUTPUT/path.csv -o RUN`.
+
+    Example: roadmetry photo flight/images --poses flight/cameras.csv --gcp gcps.csv -o out/photo
+    """
+    from rich.console import Console
+    from rich.progress import Progress
+
+    from roadmetry.photo.job import run_photo
+
+    with reported_errors():
+        cfg = build_config(config, set_, **{
+            "photo.resolution_m": None if resolution_cm is None else resolution_cm / 100.0})
+        with Progress(transient=True) as bar:
+            task = bar.add_task("depth maps", total=None)
+            summary = run_photo(images, output, cfg, poses=poses, gcps=gcp, masks=masks,
+                                crs=crs, overwrite=overwrite,
+                                progress=lambda i, n: bar.update(task, completed=i, total=n))
+    Console().print(f"{summary['images']} images -> {summary['points']:,} points "
+                    f"({summary['points_per_cm2']:.2f} per cm2, GSD "
+                    f"{summary['gsd_mm_median']:.1f} mm, forward overlap "
+                    f"{summary['forward_overlap']:.0%}) -> {output}")
+
+
+def plan_flight(sensor_mm: Annotated[tuple[float, float], typer.Option(
+                    "--sensor-mm", help="sensor width and height, mm")],
+                image_px: Annotated[tuple[int, int], typer.Option(
+                    "--image-px", help="image width and height, pixels")],
+                focal_mm: Annotated[float, typer.Option("--focal-mm", help="focal length, mm "
+                                                        "(the real one, not 35 mm equivalent)")],
+                gsd_mm: Annotated[Optional[float], typer.Option(
+                    "--gsd-mm", help="ground sampling distance wanted, mm per pixel",
+                    show_default=False)] = None,
+                height_m: Annotated[Optional[float], typer.Option(
+                    "--height-m", help="or the height above the pavement, m",
+                    show_default=False)] = None,
+                overlap: Annotated[float, typer.Option("--overlap", help="forward overlap, "
+                                                       "%")] = 75.0,
+                sidelap: Annotated[float, typer.Option("--sidelap", help="side overlap, "
+                                                       "%")] = 60.0,
+                road_width_m: Annotated[float, typer.Option("--road-width-m",
+                                                            help="width to cover, m")] = 7.0,
+                speed_m_s: Annotated[float, typer.Option("--speed-m-s",
+                                                         help="flight speed, m/s")] = 2.0,
+                long_side: Annotated[str, typer.Option(
+                    "--long-side", help="image's long side across or along the road")]
+                = "across",
+                check: Annotated[Optional[Path], typer.Option(
+                    "--check", help="also check a flown survey: its cameras.csv",
+                    show_default=False)] = None,
+                ground_z_m: Annotated[Optional[float], typer.Option(
+                    "--ground-z-m", help="with --check: the pavement's height (default: "
+                    "camera height less --height-m or the planned height)",
+                    show_default=False)] = None):
+    """Plan a drone flight over a road (the SfM study's eqs. 1-2): height for a GSD,
+    footprint, trigger spacing and interval, strips, images and minutes per km.
+
+    Example: roadmetry plan-flight --sensor-mm 13.2 8.8 --image-px 5472 3648 --focal-mm 8.8
+    --gsd-mm 4 --overlap 75 --sidelap 75 --road-width-m 12
+    """
+    from rich.console import Console
+    from rich.table import Table
+
+    from roadmetry.photo.flight import check_survey, plan_flight as plan
+
+    with reported_errors():
+        p = plan(sensor_mm=sensor_mm, image_px=image_px, focal_mm=focal_mm, gsd=gsd_mm,
+                 height_m=height_m, overlap=overlap / 100.0, sidelap=sidelap / 100.0,
+                 road_width_m=road_width_m, speed_m_s=speed_m_s, long_side=long_side)
+        checked = None
+        if check is not None:
+            from roadmetry.photo.camera import read_cameras
+            from roadmetry.photo.job import strips_of
+
+            cams = read_cameras(check)
+            z = ground_z_m if ground_z_m is not None else \
+                float(__import__("numpy").median([c.C[2] for c in cams])) - p.height_m
+            checked = check_survey(cams, z, strips=strips_of(cams))
+    table = Table(title="flight plan")
+    table.add_column("quantity")
+    table.add_column("value", justify="right")
+    for label, v in (("height above the pavement, m", f"{p.height_m:.2f}"),
+                     ("GSD, mm/px", f"{p.gsd_mm:.2f}"),
+                     ("footprint across x along, m",
+                      f"{p.footprint_across_m:.2f} x {p.footprint_along_m:.2f}"),
+                     ("exposure spacing, m", f"{p.spacing_m:.2f}"),
+                     ("trigger interval, s", f"{p.interval_s:.2f}"),
+                     ("strips", str(p.strips)), ("strip spacing, m", f"{p.strip_spacing_m:.2f}"),
+                     ("images per km", f"{p.images_per_km:,}"),
+                     ("minutes per km", f"{p.minutes_per_km:.1f}")):
+        table.add_row(label, v)
+    Console().print(table)
+    if checked:
+        t = Table(title=f"survey check: {check}")
+        t.add_column("quantity")
+        t.add_column("value", justify="right")
+        for k, v in checked.items():
+            t.add_row(k, f"{v:.3f}" if isinstance(v, float) else str(v))
+        Console().print(t)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("photo")(photo)
+    app.command("plan-flight")(plan_flight)

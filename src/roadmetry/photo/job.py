@@ -1,0 +1,299 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""The ``roadmetry photo`` job: drone images in, a dense metric road cloud out.
+
+Stages (each timed in ``photo_summary.json``): poses (a camera file, or SfM with
+:mod:`roadmetry.photo.sfm`), masks (user-supplied masks; vehicles are dropped in fusion
+anyway: they stand outside the sweep's band and do not agree across views), depth maps
+(:func:`roadmetry.photo.mvs.sweep` per image against its best neighbours; the pavement's
+base plane from the ground control points under the image where three or more are,
+else from a coarse sweep), fusion (:mod:`roadmetry.photo.fusion`).
+
+Writes into the output folder: ``cloud.laz`` (LAS 1.4 point format 7: RGB, grey as
+intensity, 0.1 mm scale, classification 11 road surface; the number of pixels behind
+each point as point source id, capped at 65535), ``cameras.csv`` (the poses used),
+``path.csv`` (the road's path from the flight line: the middle strip's camera centres,
+or the mean of the two middle strips, every metre, smoothed over 5 m; x, y),
+``quality.csv`` (per image: pixels matched, median confidence, neighbours, base plane
+source), ``photo_summary.json`` (images, GSD and overlaps achieved, points, density,
+seconds per stage) and ``config.yaml``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from roadmetry.config import RoadmetryConfig, dump_config
+from roadmetry.errors import ConfigError, InputError
+from roadmetry.export import atomic_dir, check_output
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
+
+
+def list_images(folder: Path) -> list[Path]:
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError(f"{folder}: not a folder; give the folder of the survey's images")
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    if len(files) < 2:
+        raise InputError(f"{folder}: {len(files)} image(s) (.png, .jpg, .tif); a survey needs "
+                         "at least two overlapping images")
+    return files
+
+
+def read_image(path: Path) -> np.ndarray:
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(path) as im:
+            return np.asarray(im.convert("RGB"))
+    except (OSError, UnidentifiedImageError) as e:
+        raise InputError(f"{path}: cannot read the image ({e}); replace or remove it") \
+            from None
+
+
+def read_mask(folder: Path, name: str, shape) -> np.ndarray | None:
+    """True where the user's mask (``folder/<image stem>.png``, non-zero = masked) is."""
+    from PIL import Image
+
+    for p in (Path(folder) / f"{name}.png", Path(folder) / f"{Path(name).stem}.png"):
+        if p.exists():
+            with Image.open(p) as im:
+                m = np.asarray(im.convert("L")) > 0
+            if m.shape != shape:
+                raise InputError(f"{p}: mask is {m.shape[1]} x {m.shape[0]} px, its image "
+                                 f"{shape[1]} x {shape[0]}; masks must match their images")
+            return m
+    return None
+
+
+def read_gcps(path: Path) -> dict[str, np.ndarray]:
+    """Ground control points: CSV with name, x, y, z (m, the survey's CRS)."""
+    path = Path(path)
+    try:
+        rows = list(csv.DictReader(open(path, newline="", encoding="utf-8")))
+    except OSError as e:
+        raise InputError(f"{path}: cannot read the ground control ({e.strerror})") from None
+    need = ("name", "x", "y", "z")
+    if not rows or any(k not in rows[0] for k in need):
+        raise InputError(f"{path}: a GCP file needs the columns name, x, y, z")
+    out = {}
+    for i, r in enumerate(rows, start=2):
+        try:
+            out[r["name"]] = np.array([float(r["x"]), float(r["y"]), float(r["z"])])
+        except ValueError:
+            raise InputError(f"{path} line {i}: x, y, z must be numbers") from None
+    return out
+
+
+def road_path(cameras, strips) -> np.ndarray:
+    """The road's path (x, y every metre) from the flight line (see the module doc)."""
+    from scipy.ndimage import uniform_filter1d
+
+    strips = np.asarray(strips)
+    ks = np.unique(strips)
+    mids = [ks[len(ks) // 2]] if len(ks) % 2 else [ks[len(ks) // 2 - 1], ks[len(ks) // 2]]
+    lines = []
+    for k in mids:
+        c = np.array([cam.C[:2] for cam, s in zip(cameras, strips) if s == k])
+        d = np.r_[0.0, np.cumsum(np.hypot(*np.diff(c, axis=0).T))]
+        keep = np.r_[True, np.diff(d) > 1e-6]
+        c, d = c[keep], d[keep]
+        u = np.arange(0.0, d[-1] + 1e-9, 1.0) if d[-1] >= 1.0 else np.array([0.0, d[-1]])
+        lines.append(np.column_stack([np.interp(u, d, c[:, 0]), np.interp(u, d, c[:, 1])]))
+    if len(lines) == 2:  # the two middle strips, matched point by point to the first
+        a, b = lines
+        from scipy.spatial import cKDTree
+
+        _, j = cKDTree(b).query(a)
+        line = 0.5 * (a + b[j])
+    else:
+        line = lines[0]
+    if len(line) >= 5:
+        line = np.column_stack([uniform_filter1d(line[:, 0], 5, mode="nearest"),
+                                uniform_filter1d(line[:, 1], 5, mode="nearest")])
+    return line
+
+
+def strips_of(cameras) -> np.ndarray:
+    """Strip of each camera: a new strip where the flight turns (the direction between
+    consecutive exposures reverses) or jumps more than five spacings sideways."""
+    C = np.array([c.C[:2] for c in cameras])
+    if len(C) < 3:
+        return np.zeros(len(C), int)
+    step = np.diff(C, axis=0)
+    length = np.hypot(*step.T)
+    typical = np.median(length) + 1e-9
+    out = [0]
+    for i in range(1, len(C)):
+        turn = False
+        if i >= 2:
+            a, b = step[i - 2], step[i - 1]
+            turn = np.dot(a, b) < 0
+        if turn or length[i - 1] > 5 * typical:
+            out.append(out[-1] + 1)
+        else:
+            out.append(out[-1])
+    return np.array(out)
+
+
+def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=None, gcps=None,
+              masks=None, crs=None, overwrite: bool = False, progress=None) -> dict:
+    """Reconstruct ``images`` into ``out_dir`` (see the module docstring)."""
+    from roadmetry.photo import fusion, mvs
+    from roadmetry.photo.camera import read_cameras, write_cameras
+    from roadmetry.photo.flight import check_survey
+
+    timers = {}
+    t0 = time.perf_counter()
+    out_dir = check_output(out_dir, overwrite=overwrite, inputs=[images])
+    files = list_images(images)
+    pc = config.photo
+    if crs is not None:
+        _crs(crs)
+    gcp = read_gcps(gcps) if gcps else {}
+    if masks is not None and not Path(masks).is_dir():
+        raise InputError(f"{masks}: not a folder; give the folder of mask PNGs (one per image, "
+                         "named as the image)")
+    tick = time.perf_counter()
+    if poses is not None:
+        cams = read_cameras(poses)
+        by_name = {c.name: c for c in cams}
+        known = {Path(n).stem: c for n, c in by_name.items()}
+        missing = [f.name for f in files if f.name not in by_name and f.stem not in known]
+        if missing:
+            raise InputError(f"{poses}: no pose for {len(missing)} image(s), e.g. {missing[0]}; "
+                             "the camera file must name every image")
+        cams = [by_name.get(f.name) or known[f.stem] for f in files]
+        source = "camera file"
+    else:
+        from roadmetry.photo.sfm import reconstruct
+
+        cams, sfm_info = reconstruct(files, config, gcps=gcp, work=None)
+        source = sfm_info["georeferenced_by"]
+    timers["poses"] = time.perf_counter() - tick
+    imgs = [read_image(f) for f in files]
+    for f, im, c in zip(files, imgs, cams):
+        if im.shape[:2] != (c.height, c.width):
+            raise InputError(f"{f}: {im.shape[1]} x {im.shape[0]} px but its camera says "
+                             f"{c.width} x {c.height}; images of mixed cameras or sizes cannot "
+                             "share one reconstruction")
+    strips = strips_of(cams)
+    gcp_pts = np.array(list(gcp.values())) if gcp else np.zeros((0, 3))
+    z_ground = float(np.median(gcp_pts[:, 2])) if len(gcp_pts) else None
+
+    tick = time.perf_counter()
+    maps, rows = [], []
+    for i, (cam, im) in enumerate(zip(cams, imgs)):
+        guess = z_ground if z_ground is not None else cam.C[2] - pc.height_m
+        nb = mvs.neighbours(cams, i, count=pc.neighbours, ground_z=guess,
+                            min_overlap=pc.min_overlap)
+        if not nb:
+            raise InputError(f"{files[i]}: no other image overlaps it by "
+                             f"{pc.min_overlap:.0%}; fly with 75 % forward and 60 % side "
+                             "overlap, or remove it")
+        base, base_src = None, "coarse sweep"
+        if len(gcp_pts) >= 3:
+            import shapely
+
+            from roadmetry.photo.flight import footprint
+
+            foot = footprint(cam, guess).buffer(2.0)
+            under = [p for p in gcp_pts if foot.contains(shapely.Point(p[0], p[1]))]
+            if len(under) >= 3:
+                base, base_src = mvs.base_plane(np.array(under)), "ground control"
+        dm = mvs.sweep(cam, im, [cams[k] for k in nb], [imgs[k] for k in nb], base=base,
+                       z_guess=guess, band_m=pc.band_m, planes=pc.planes, window=pc.window,
+                       aggregate=pc.aggregate, best_of=pc.best_of,
+                       min_confidence=pc.min_confidence, min_texture=pc.min_texture)
+        if masks is not None:
+            m = read_mask(Path(masks), files[i].name, dm.z.shape)
+            if m is not None:
+                dm.z[m] = np.nan
+        maps.append((dm, nb))
+        good = np.isfinite(dm.z)
+        rows.append({"image": files[i].name, "strip": int(strips[i]),
+                     "matched_pct": round(100 * float(good.mean()), 2),
+                     "median_confidence": round(float(np.median(dm.confidence[good])), 3)
+                     if good.any() else "", "neighbours": " ".join(files[k].name for k in nb),
+                     "base": base_src})
+        if progress:
+            progress(i + 1, len(cams))
+    timers["depth_maps"] = time.perf_counter() - tick
+
+    tick = time.perf_counter()
+    pool = fusion.CellPool(pc.resolution_m)
+    kept = total = 0
+    for i, (dm, nb) in enumerate(maps):
+        X, _, rgb, weight = fusion.map_points(dm, imgs[i])
+        cnt, seen = fusion.consistent(X, [maps[k][0] for k in nb],
+                                      tolerance_m=pc.tolerance_m)
+        ok = (cnt >= np.minimum(pc.min_views, seen)) & (cnt >= 1)
+        kept += int(ok.sum())
+        total += len(ok)
+        rows[i]["consistent_pct"] = round(100 * float(ok.mean()), 2) if len(ok) else 0.0
+        pool.add(X[ok], rgb[ok], weight[ok])
+    xyz, rgb, count = pool.points()
+    timers["fusion"] = time.perf_counter() - tick
+    if len(xyz) == 0:
+        raise InputError(f"{images}: no pavement point agreed across views; check the poses "
+                         "and the overlap")
+
+    ground_z = z_ground if z_ground is not None else float(np.median(xyz[:, 2]))
+    check = check_survey(cams, ground_z, strips=strips)
+    area = len(xyz) * pc.resolution_m ** 2
+    summary = {"images": len(files), "poses": source, "points": int(len(xyz)),
+               "pixels_kept_pct": round(100 * kept / max(total, 1), 2),
+               "resolution_m": pc.resolution_m, "covered_m2": round(area, 2),
+               "points_per_cm2": round(len(xyz) / (area * 1e4), 4), **check,
+               "seconds": {k: round(v, 2) for k, v in timers.items()}}
+    with atomic_dir(out_dir, overwrite=overwrite) as tmp:
+        write_cloud(tmp / "cloud.laz", xyz, rgb, count, crs=crs)
+        write_cameras(cams, tmp / "cameras.csv")
+        line = road_path(cams, strips)
+        np.savetxt(tmp / "path.csv", line, delimiter=",", header="x,y", comments="",
+                   fmt="%.4f")
+        with open(tmp / "quality.csv", "w", newline="") as fh:
+            keys = list(rows[0])
+            w = csv.DictWriter(fh, fieldnames=keys)
+            w.writeheader()
+            w.writerows(rows)
+        summary["seconds"]["total"] = round(time.perf_counter() - t0, 2)
+        (tmp / "photo_summary.json").write_text(json.dumps(summary, indent=2),
+                                                encoding="utf-8")
+        (tmp / "config.yaml").write_text(dump_config(config), encoding="utf-8")
+    return summary
+
+
+def write_cloud(path: Path, xyz, rgb, count, *, crs=None) -> None:
+    """The fused cloud as LAS 1.4 point format 7 at 0.1 mm."""
+    import laspy
+
+    header = laspy.LasHeader(point_format=7, version="1.4")
+    header.scales = np.array([1e-4, 1e-4, 1e-4])
+    header.offsets = np.floor(xyz.min(axis=0))
+    if crs is not None:
+        header.add_crs(_crs(crs))
+    las = laspy.LasData(header)
+    las.x, las.y, las.z = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+    rgb16 = rgb.astype(np.uint16) * 257
+    las.red, las.green, las.blue = rgb16[:, 0], rgb16[:, 1], rgb16[:, 2]
+    las.intensity = (rgb.astype(float) @ [0.299, 0.587, 0.114] * 257).astype(np.uint16)
+    las.classification = np.full(len(xyz), 11, np.uint8)
+    las.point_source_id = np.minimum(count, 65535).astype(np.uint16)
+    las.write(str(path))
+
+
+def _crs(crs):
+    from pyproj import CRS
+    from pyproj.exceptions import CRSError
+
+    try:
+        return CRS.from_user_input(crs)
+    except CRSError:
+        raise ConfigError(f"--crs {crs!r}: not a CRS pyproj knows; give e.g. EPSG:28992") \
+            from None

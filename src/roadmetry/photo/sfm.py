@@ -1,0 +1,232 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""Structure from motion with pycolmap (COLMAP's CPU pipeline), georeferenced.
+
+1. SIFT features of every image, one camera shared by all (``SIMPLE_RADIAL``; with
+   ``photo.focal_px`` a ``PINHOLE`` camera whose calibrated focal length is held fixed in
+   the bundle adjustment, which takes out most of the smooth height bowl that parallel
+   nadir strips leave in a self-calibrated model).
+2. Pairs: every pair up to ``photo.max_exhaustive`` images; beyond, sequential pairs
+   (the ten exposures either side in the order of the files) plus spatial pairs from the
+   images' GPS positions (``gps.csv`` beside the image folder: image, x, y, z), never
+   exhaustive.
+3. Incremental mapping; the largest model is kept.
+4. Georeferencing, a similarity (scale, rotation, shift: Umeyama) from the model's frame
+   to the world: onto the ground control points when three or more are observed
+   (``gcp_observations.csv`` beside ``gcps.csv``: image, name, u, v; each point
+   triangulated in the model from its observations), else onto the images' GPS positions.
+
+The poses are returned as :class:`roadmetry.photo.camera.Camera` (COLMAP's convention,
+world = the GCPs' or GPS's CRS).
+"""
+
+from __future__ import annotations
+
+import csv
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from roadmetry.errors import InputError, require
+
+
+def read_gps(path: Path) -> dict[str, np.ndarray]:
+    rows = list(csv.DictReader(open(path, newline="", encoding="utf-8")))
+    if not rows or any(k not in rows[0] for k in ("image", "x", "y", "z")):
+        raise InputError(f"{path}: an image position file needs the columns image, x, y, z")
+    try:
+        return {r["image"]: np.array([float(r["x"]), float(r["y"]), float(r["z"])])
+                for r in rows}
+    except ValueError:
+        raise InputError(f"{path}: x, y, z must be numbers") from None
+
+
+def read_observations(path: Path, images, gcps) -> list[tuple[str, str, float, float]]:
+    """GCP observations (image, name, u, v), checked against the images and GCPs."""
+    rows = list(csv.DictReader(open(path, newline="", encoding="utf-8")))
+    if not rows or any(k not in rows[0] for k in ("image", "name", "u", "v")):
+        raise InputError(f"{path}: GCP observations need the columns image, name, u, v")
+    stems = {Path(n).stem: n for n in images}
+    out = []
+    for i, r in enumerate(rows, start=2):
+        img = r["image"] if r["image"] in images else stems.get(Path(r["image"]).stem)
+        if img is None:
+            raise InputError(f"{path} line {i}: image {r['image']!r} is not in the image "
+                             "folder; the observations must name the survey's images")
+        if r["name"] not in gcps:
+            raise InputError(f"{path} line {i}: GCP {r['name']!r} is not in the GCP file; "
+                             "the observations must name its points")
+        out.append((img, r["name"], float(r["u"]), float(r["v"])))
+    return out
+
+
+def triangulate(cams, uv) -> np.ndarray:
+    """A point from two or more (camera, pixel) observations by linear least squares (the
+    midpoint of the rays in the least-squares sense)."""
+    A = np.zeros((3, 3))
+    b = np.zeros(3)
+    for cam, p in zip(cams, uv):
+        d = cam.rays(np.asarray(p, float)[None])[0]
+        M = np.eye(3) - np.outer(d, d)
+        A += M
+        b += M @ cam.C
+    return np.linalg.solve(A, b)
+
+
+def similarity(src, dst):
+    """(s, R, t) with dst ~ s R src + t (Umeyama, least squares)."""
+    from roadmetry.mapping import umeyama
+
+    return umeyama(np.asarray(src, float), np.asarray(dst, float), scale=True)
+
+
+def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=None):
+    """(cameras in the world, info) of the images ``files``. ``gcps``: name -> xyz;
+    ``observations``: path of gcp_observations.csv (default: beside the images' folder);
+    ``gps``: path of gps.csv (default: beside the images' folder)."""
+    pycolmap = require("pycolmap", "photo")
+    from roadmetry.photo.camera import Camera
+
+    files = [Path(f) for f in files]
+    folder = files[0].parent
+    names = [f.name for f in files]
+    pc = config.photo
+    gps_path = Path(gps) if gps else folder.parent / "gps.csv"
+    positions = read_gps(gps_path) if gps_path.exists() else {}
+    obs_path = Path(observations) if observations else folder.parent / "gcp_observations.csv"
+    obs = read_observations(obs_path, names, gcps) if gcps and obs_path.exists() else []
+    with tempfile.TemporaryDirectory(dir=work) as tmp:
+        tmp = Path(tmp)
+        db = tmp / "database.db"
+        reader = pycolmap.ImageReaderOptions()
+        first = _size(files[0])
+        if pc.focal_px:
+            reader.camera_model = "PINHOLE"
+            reader.camera_params = f"{pc.focal_px},{pc.focal_px},{first[0] / 2},{first[1] / 2}"
+        else:
+            reader.camera_model = "SIMPLE_RADIAL"
+        ext = pycolmap.FeatureExtractionOptions()
+        ext.num_threads = 2
+        ext.use_gpu = False
+        ext.sift.max_num_features = 8192
+        for f in files[1:]:
+            if _size(f) != first:
+                raise InputError(f"{f}: {_size(f)[0]} x {_size(f)[1]} px, {files[0].name} is "
+                                 f"{first[0]} x {first[1]}; one survey, one camera: put "
+                                 "images of other cameras in their own folder")
+        pycolmap.extract_features(db, folder, image_names=names,
+                                  camera_mode=pycolmap.CameraMode.SINGLE,
+                                  reader_options=reader, extraction_options=ext,
+                                  device=pycolmap.Device.cpu)
+        if positions:
+            _write_priors(pycolmap, db, positions)
+        match = pycolmap.FeatureMatchingOptions()
+        match.num_threads = 2
+        match.use_gpu = False
+        if len(files) <= pc.max_exhaustive:
+            pycolmap.match_exhaustive(db, matching_options=match, device=pycolmap.Device.cpu)
+            pairing = "exhaustive"
+        else:
+            seq = pycolmap.SequentialPairingOptions()
+            seq.overlap = 10
+            pycolmap.match_sequential(db, matching_options=match, pairing_options=seq,
+                                      device=pycolmap.Device.cpu)
+            pairing = "sequential"
+            if positions:
+                sp = pycolmap.SpatialPairingOptions()
+                sp.max_num_neighbors = 20
+                pycolmap.match_spatial(db, matching_options=match, pairing_options=sp,
+                                       device=pycolmap.Device.cpu)
+                pairing = "sequential + spatial (GPS)"
+        opts = pycolmap.IncrementalPipelineOptions()
+        opts.num_threads = 2
+        opts.random_seed = 0
+        opts.multiple_models = False
+        if pc.focal_px:
+            opts.ba_refine_focal_length = False
+            opts.ba_refine_principal_point = False
+            opts.ba_refine_extra_params = False
+        (tmp / "sparse").mkdir()
+        recs = pycolmap.incremental_mapping(db, folder, tmp / "sparse", opts)
+    if not recs:
+        raise InputError(f"{folder}: no two images could be matched; the images need "
+                         "overlap (75 % forward, 60 % side) and texture")
+    rec = max(recs.values(), key=lambda r: r.num_reg_images())
+    cams = {}
+    for im in rec.images.values():
+        if not im.has_pose:
+            continue
+        cfw = im.cam_from_world() if callable(im.cam_from_world) else im.cam_from_world
+        R = cfw.rotation.matrix()
+        C = -R.T @ np.asarray(cfw.translation)
+        cam = rec.cameras[im.camera_id]
+        p = np.asarray(cam.params)
+        if cam.model_name == "PINHOLE":
+            fx, fy, cx, cy, k1 = p[0], p[1], p[2], p[3], 0.0
+        else:  # SIMPLE_RADIAL: f, cx, cy, k
+            fx = fy = p[0]
+            cx, cy, k1 = p[1], p[2], p[3]
+        cams[im.name] = Camera(cam.width, cam.height, fx, fy, cx, cy, R, C, k1, 0.0, im.name)
+    registered = len(cams)
+    if registered < max(2, 0.5 * len(files)):
+        raise InputError(f"{folder}: only {registered} of {len(files)} images registered; "
+                         "the survey needs more overlap or texture (or split it where it "
+                         "breaks)")
+    # georeferencing
+    info = {"registered": registered, "images": len(files), "pairing": pairing,
+            "points3D": int(rec.num_points3D())}
+    by_gcp = {}
+    for img, name, u, v in obs:
+        if img in cams:
+            by_gcp.setdefault(name, []).append((cams[img], (u, v)))
+    tri = {n: triangulate([c for c, _ in o], [p for _, p in o]) for n, o in by_gcp.items()
+           if len(o) >= 2}
+    if len(tri) >= 3:
+        src = np.array(list(tri.values()))
+        dst = np.array([gcps[n] for n in tri])
+        info["georeferenced_by"] = f"{len(tri)} ground control points"
+    else:
+        common = [n for n in cams if n in positions]
+        if len(common) < 3:
+            raise InputError(f"{folder}: the model cannot be placed in the world: give three "
+                             "or more ground control points seen in two images each "
+                             "(--gcp with gcp_observations.csv) or image GPS (gps.csv)")
+        src = np.array([cams[n].C for n in common])
+        dst = np.array([positions[n] for n in common])
+        info["georeferenced_by"] = f"GPS of {len(common)} images"
+    s, R, t = similarity(src, dst)
+    res = dst - (s * src @ R.T + t)
+    info["georef_rmse_m"] = float(np.sqrt(np.mean(np.sum(res ** 2, axis=1))))
+    info["scale"] = float(s)
+    out = []
+    for f in files:
+        c = cams.get(f.name)
+        if c is None:
+            continue
+        out.append(c.with_pose(c.R @ R.T, s * R @ c.C + t))
+    info["unregistered"] = [f.name for f in files if f.name not in cams]
+    return out, info
+
+
+def _size(path):
+    from PIL import Image
+
+    with Image.open(path) as im:
+        return im.size
+
+
+def _write_priors(pycolmap, db_path, positions):
+    db = pycolmap.Database()
+    db.open(str(db_path))
+    try:
+        for image in db.read_all_images():
+            xyz = positions.get(image.name)
+            if xyz is None:
+                continue
+            prior = pycolmap.PosePrior()
+            prior.position = np.asarray(xyz, float)
+            prior.coordinate_system = pycolmap.PosePriorCoordinateSystem.CARTESIAN
+            prior.corr_data_id = image.data_id
+            db.write_pose_prior(prior)
+    finally:
+        db.close()

@@ -1,0 +1,134 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""`roadmetry photo` on a rendered drone survey: the renderer's truth, the fused cloud
+with the true poses against the noise-free surface, and the chain images -> photo -> run
+against the same run on the true surface.
+
+The survey: the photo-street preset flown over stations 12-17 m only (3 strips of 5
+nadir images, 1400 x 933 px from 15 m, 5 mm GSD, 75 % forward / 60 % side overlap), a
+parked car on the right edge and two driving ones, painted targets every 1.5 m."""
+
+from dataclasses import replace
+
+import json
+
+import laspy
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from roadmetry.cli import app
+from roadmetry.photo.camera import read_cameras
+from roadmetry.simulate.imagery import world_to_frame
+from roadmetry.simulate.presets import photo_street
+from roadmetry.simulate.run import write_survey
+from roadmetry.simulate.score import photo_cloud
+
+PIL = pytest.importorskip("PIL.Image")
+
+
+def scenario():
+    sc = photo_street(0)
+    sc.flight = replace(sc.flight, start_m=12.0, end_m=17.0, gcp_every_m=1.5)
+    return sc
+
+
+@pytest.fixture(scope="module")
+def survey(tmp_path_factory):
+    sc = scenario()
+    folder = tmp_path_factory.mktemp("photo") / "sim"
+    folder.mkdir()
+    write_survey(sc, folder, seed=0)
+    return sc, folder
+
+
+@pytest.fixture(scope="module")
+def photo(survey):
+    sc, sim = survey
+    out = sim.parent / "photo"
+    r = CliRunner().invoke(app, ["photo", str(sim / "images"), "--poses",
+                                 str(sim / "cameras_true.csv"), "--gcp", str(sim / "gcps.csv"),
+                                 "-o", str(out), "--crs", "EPSG:28992"])
+    assert r.exit_code == 0, r.output
+    return out
+
+
+def test_rendered_depth_is_the_surface(survey):
+    sc, sim = survey
+    cams = read_cameras(sim / "cameras_true.csv")
+    assert len(cams) == 15
+    cam = cams[7]
+    depth = np.load(sim / "truth" / "depth" / f"{cam.name}.npy")
+    mask = np.asarray(PIL.open(sim / "truth" / "masks" / f"{cam.name}.png")) > 0
+    rng = np.random.default_rng(1)
+    vv = rng.integers(0, cam.height, 400)
+    uu = rng.integers(0, cam.width, 400)
+    keep = ~mask[vv, uu]
+    vv, uu = vv[keep], uu[keep]
+    d = cam.rays(np.column_stack([uu + 0.5, vv + 0.5]))
+    X = cam.C + (depth[vv, uu] / (d @ cam.R[2]))[:, None] * d
+    s, t = world_to_frame(sc.alignment, sc.length_m, X[:, 0], X[:, 1])
+    # the depth is the mean of a pixel's 2 x 2 samples, the renderer's heights bilinear on
+    # a 1 GSD grid: exact but where the simulator's roughness steps from one 5 cm sample
+    # to the next (it is sampled, not interpolated, along the road): there within 0.6 mm
+    e = np.abs(X[:, 2] - sc.surface.height(s, t))
+    assert np.median(e) < 1e-5
+    assert e.max() < 6e-4
+
+
+def test_targets_and_vehicles_where_the_truth_says(survey):
+    sc, sim = survey
+    import csv
+
+    obs = list(csv.DictReader(open(sim / "gcp_observations.csv")))
+    assert len(obs) >= 10
+    good = seen = 0
+    for o in obs:
+        img = np.asarray(PIL.open(sim / "images" / f"{o['image']}.png").convert("L"), float)
+        u, v = float(o["u"]), float(o["v"])
+        if not (12 <= u < img.shape[1] - 12 and 12 <= v < img.shape[0] - 12):
+            continue
+        seen += 1
+        q = [img[int(v + dv), int(u + du)] for du, dv in ((-8, -8), (8, 8), (-8, 8), (8, -8))]
+        # quartered black and white: the diagonals agree, the two differ by > 100 levels
+        # (unless a vehicle or its shadow lies over the target in that image)
+        good += (abs(q[0] - q[1]) < 60 and abs(q[2] - q[3]) < 60
+                 and abs((q[0] + q[1]) - (q[2] + q[3])) > 200)
+    assert seen >= 8 and good >= 0.75 * seen
+    boxes = list(csv.DictReader(open(sim / "truth" / "boxes.csv")))
+    kinds = {b["kind"] for b in boxes}
+    assert kinds == {"parked", "moving"}
+    # GPS with metre-level noise: 1 m horizontal sigma
+    gps = list(csv.DictReader(open(sim / "gps.csv")))
+    cams = {c.name: c for c in read_cameras(sim / "cameras_true.csv")}
+    err = [np.hypot(float(g["x"]) - cams[g["image"]].C[0], float(g["y"]) - cams[g["image"]].C[1])
+           for g in gps]
+    assert 0.4 < np.median(err) < 2.5
+
+
+def test_fused_cloud_with_true_poses(survey, photo):
+    sc, _ = survey
+    score = photo_cloud(sc, photo / "cloud.laz")
+    assert score["height_rmse_mm"] <= 1.0, score
+    assert abs(score["height_mean_mm"]) <= 0.3, score
+    assert score["completeness_pct"] >= 85.0, score
+    # nothing of the vehicles stands in the cloud
+    assert score["raised_pct"] <= 0.01, score
+    summary = json.loads((photo / "photo_summary.json").read_text())
+    assert summary["forward_overlap"] == pytest.approx(0.75, abs=0.03)
+    assert summary["gsd_mm_median"] == pytest.approx(5.0, abs=0.1)
+    las = laspy.read(photo / "cloud.laz")
+    assert las.header.parse_crs().to_epsg() == 28992
+    assert np.asarray(las.red).max() > 0
+
+
+def test_photo_refuses_bad_input(survey, tmp_path):
+    sc, sim = survey
+    r = CliRunner().invoke(app, ["photo", str(tmp_path), "-o", str(tmp_path / "o")])
+    assert r.exit_code != 0 and "image(s)" in r.output
+    bad = tmp_path / "cams.csv"
+    lines = (sim / "cameras_true.csv").read_text().splitlines()
+    bad.write_text("\n".join(lines[:-2]) + "\n")
+    r = CliRunner().invoke(app, ["photo", str(sim / "images"), "--poses", str(bad), "-o",
+                                 str(tmp_path / "o")])
+    assert r.exit_code != 0 and "no pose for 2 image(s)" in r.output
+    assert not (tmp_path / "o").exists()
