@@ -132,3 +132,93 @@ def test_photo_refuses_bad_input(survey, tmp_path):
                                  str(tmp_path / "o")])
     assert r.exit_code != 0 and "no pose for 2 image(s)" in r.output
     assert not (tmp_path / "o").exists()
+
+
+@pytest.fixture(scope="module")
+def photo_sfm(survey):
+    sc, sim = survey
+    out = sim.parent / "photo_sfm"
+    focal = read_cameras(sim / "cameras_true.csv")[0].fx  # the camera's calibration
+    r = CliRunner().invoke(app, ["photo", str(sim / "images"), "--gcp", str(sim / "gcps.csv"),
+                                 "--focal-px", str(focal), "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    return out
+
+
+def test_sfm_poses_georeferenced_by_ground_control(survey, photo_sfm):
+    sc, sim = survey
+    true = {c.name: c for c in read_cameras(sim / "cameras_true.csv")}
+    got = read_cameras(photo_sfm / "cameras.csv")
+    assert len(got) == len(true)  # every image registered
+    err = np.array([c.C - true[c.name.rsplit(".", 1)[0]].C for c in got])
+    assert np.sqrt(np.mean(err ** 2)) < 0.005  # camera centres within 5 mm
+    summary = json.loads((photo_sfm / "photo_summary.json").read_text())
+    assert "3 ground control points" in summary["poses"]
+    assert summary["sfm"]["pairing"] == "exhaustive"  # 15 images: under 50
+    score = photo_cloud(sc, photo_sfm / "cloud.laz")
+    assert score["height_rmse_mm"] <= 3.0, score
+    assert score["completeness_pct"] >= 85.0, score
+
+
+def _truth_cloud(sc, path, s_range, half_m=4.5, step=0.015):
+    """The noise-free surface sampled every 1.5 cm (what a perfect reconstruction gives),
+    less what lies under the parked car, coloured by material."""
+    from roadmetry.io.base import PointChunk
+    from roadmetry.simulate.objects import footprint_mask, place
+    from roadmetry.simulate.sensors import RGB, write_laz
+
+    ss, tt = np.meshgrid(np.arange(*s_range, step), np.arange(-half_m, half_m, step),
+                         indexing="ij")
+    s, t = ss.ravel(), tt.ravel()
+    x, y = sc.alignment.to_world(s, t)
+    world = place([ob for ob in sc.obstacles if ob.pass_id == 0], sc.surface, sc.alignment)
+    keep = ~footprint_mask(world, x, y)
+    s, t, x, y = s[keep], t[keep], x[keep], y[keep]
+    rgb = np.array([RGB[int(m)] for m in sc.surface.material(s, t)], float)
+    attrs = {"red": (rgb[:, 0] * 257).astype(np.uint16),
+             "green": (rgb[:, 1] * 257).astype(np.uint16),
+             "blue": (rgb[:, 2] * 257).astype(np.uint16),
+             "intensity": (rgb.mean(axis=1) * 257).astype(np.uint16),
+             "point_source_id": np.ones(len(s), np.uint16),
+             "classification": np.full(len(s), 11, np.uint8)}
+    write_laz(PointChunk(x, y, sc.surface.height(s, t), attrs), path, crs=None,
+              offsets=(np.floor(x.min()), np.floor(y.min()), 0.0))
+
+
+def _run(cloud, path, out):
+    r = CliRunner().invoke(app, ["run", str(cloud), "--path", str(path), "-o", str(out),
+                                 "--lanes=-3.5,0,3.5", "--crs", "EPSG:28992"])
+    assert r.exit_code == 0, r.output
+    import csv
+
+    return (list(csv.DictReader(open(out / "sections.csv"))),
+            list(csv.DictReader(open(out / "deformation_regions.csv"))))
+
+
+def test_chain_images_to_rut_and_settlement_depth(survey, photo):
+    # images -> photo -> run against run on the true surface, measured the same way
+    sc, sim = survey
+    truth = sim.parent / "truth_cloud.laz"
+    _truth_cloud(sc, truth, (9.0, 20.0))
+    ours, our_regions = _run(photo / "cloud.laz", photo / "path.csv", sim.parent / "run")
+    ref, ref_regions = _run(truth, photo / "path.csv", sim.parent / "run_truth")
+    pairs = 0
+    for a, b in zip(ours, ref):
+        for k in ("rut_left_mm", "rut_right_mm"):
+            if a[k] and b[k]:
+                assert float(a[k]) == pytest.approx(float(b[k]), abs=1.0), (k, a, b)
+                pairs += 1
+    assert pairs >= 4
+    # the deepest rut the truth measures is the 12-18 mm one: ours finds it too
+    assert max(float(b["rut_max_mm"] or 0) for b in ref) > 8.0
+
+    def settlement(regions):
+        deep = [r for r in regions if r["kind"] in ("depression", "settlement")]
+        return max(deep, key=lambda r: float(r["max_depth_mm"]))
+
+    a, b = settlement(our_regions), settlement(ref_regions)
+    assert float(b["max_depth_mm"]) > 20.0  # the 30 mm settlement, against its reference
+    assert float(a["max_depth_mm"]) == pytest.approx(float(b["max_depth_mm"]), abs=1.0)
+    assert float(a["area_m2"]) == pytest.approx(float(b["area_m2"]), rel=0.2)
+    # no vehicle stands in our cloud as a deformation: no heave region
+    assert not [r for r in our_regions if r["kind"] == "heave"]

@@ -81,7 +81,10 @@ def split_along(dev, stations, *, window_m: float = 20.0):
     ``window_m`` at each offset, NaN ignored; and ``dev`` less it."""
     ds = float(stations[1] - stations[0]) if len(stations) > 1 else 1.0
     half = max(1, int(round(window_m / ds / 2)))
-    along = running_median(np.ascontiguousarray(dev, dtype=np.float64), half, half)
+    # a median of at least half a window's cells; on a road shorter than the window, of
+    # half its cells
+    need = max(1, min(half, len(stations) // 2))
+    along = running_median(np.ascontiguousarray(dev, dtype=np.float64), half, need)
     return along, dev - along
 
 

@@ -22,6 +22,10 @@ def photo(images: Annotated[Path, typer.Argument(help="folder of the survey's im
           masks: Annotated[Optional[Path], typer.Option(
               "--masks", help="folder of masks, one PNG per image (non-zero: vehicle)",
               show_default=False)] = None,
+          focal_px: Annotated[Optional[float], typer.Option(
+              "--focal-px", help="SfM: the camera's calibrated focal length in pixels, held "
+              "fixed (nadir strips leave the focal length and the heights ambiguous)",
+              show_default=False)] = None,
           resolution_cm: Annotated[Optional[float], typer.Option(
               "--resolution-cm", help="cloud resolution, cm (default 1.5)",
               show_default=False)] = None,
@@ -42,7 +46,8 @@ def photo(images: Annotated[Path, typer.Argument(help="folder of the survey's im
 
     with reported_errors():
         cfg = build_config(config, set_, **{
-            "photo.resolution_m": None if resolution_cm is None else resolution_cm / 100.0})
+            "photo.resolution_m": None if resolution_cm is None else resolution_cm / 100.0,
+            "photo.focal_px": focal_px})
         with Progress(transient=True) as bar:
             task = bar.add_task("depth maps", total=None)
             summary = run_photo(images, output, cfg, poses=poses, gcps=gcp, masks=masks,

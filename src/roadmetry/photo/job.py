@@ -9,10 +9,12 @@ base plane from the ground control points under the image where three or more ar
 else from a coarse sweep), fusion (:mod:`roadmetry.photo.fusion`).
 
 Writes into the output folder: ``cloud.laz`` (LAS 1.4 point format 7: RGB, grey as
-intensity, 0.1 mm scale, classification 11 road surface; the number of pixels behind
-each point as point source id, capped at 65535), ``cameras.csv`` (the poses used),
+intensity, 0.1 mm scale, classification 11 road surface, point source id 1; the number
+of pixels behind each point in the extra dimension ``views``), ``cameras.csv`` (the poses
+used),
 ``path.csv`` (the road's path from the flight line: the middle strip's camera centres,
-or the mean of the two middle strips, every metre, smoothed over 5 m; x, y),
+or the mean of the two middle strips, every metre, carried on half a footprint past the
+first and last exposures; x, y),
 ``quality.csv`` (per image: pixels matched, median confidence, neighbours, base plane
 source), ``photo_summary.json`` (images, GSD and overlaps achieved, points, density,
 seconds per stage) and ``config.yaml``.
@@ -90,9 +92,12 @@ def read_gcps(path: Path) -> dict[str, np.ndarray]:
     return out
 
 
-def road_path(cameras, strips) -> np.ndarray:
-    """The road's path (x, y every metre) from the flight line (see the module doc)."""
-    from scipy.ndimage import uniform_filter1d
+def road_path(cameras, strips, extend_m: float = 0.0) -> np.ndarray:
+    """The road's path (x, y every metre) from the flight line: the middle strip's
+    camera centres (the mean of the two middle strips' for an even count), carried on
+    straight by ``extend_m`` past the first and last exposures (half a footprint: the
+    road the images see beyond them)."""
+    from scipy.spatial import cKDTree
 
     strips = np.asarray(strips)
     ks = np.unique(strips)
@@ -100,45 +105,52 @@ def road_path(cameras, strips) -> np.ndarray:
     lines = []
     for k in mids:
         c = np.array([cam.C[:2] for cam, s in zip(cameras, strips) if s == k])
-        d = np.r_[0.0, np.cumsum(np.hypot(*np.diff(c, axis=0).T))]
-        keep = np.r_[True, np.diff(d) > 1e-6]
-        c, d = c[keep], d[keep]
-        u = np.arange(0.0, d[-1] + 1e-9, 1.0) if d[-1] >= 1.0 else np.array([0.0, d[-1]])
-        lines.append(np.column_stack([np.interp(u, d, c[:, 0]), np.interp(u, d, c[:, 1])]))
-    if len(lines) == 2:  # the two middle strips, matched point by point to the first
+        if len(lines) and np.dot(c[-1] - c[0], lines[0][-1] - lines[0][0]) < 0:
+            c = c[::-1]  # flown the other way
+        lines.append(c)
+    if len(lines) == 2:  # matched point by point to the first
         a, b = lines
-        from scipy.spatial import cKDTree
-
         _, j = cKDTree(b).query(a)
         line = 0.5 * (a + b[j])
     else:
         line = lines[0]
-    if len(line) >= 5:
-        line = np.column_stack([uniform_filter1d(line[:, 0], 5, mode="nearest"),
-                                uniform_filter1d(line[:, 1], 5, mode="nearest")])
-    return line
+    if len(line) >= 2 and extend_m > 0:
+        u0 = (line[0] - line[1]) / (np.linalg.norm(line[0] - line[1]) + 1e-12)
+        u1 = (line[-1] - line[-2]) / (np.linalg.norm(line[-1] - line[-2]) + 1e-12)
+        line = np.vstack([line[0] + extend_m * u0, line, line[-1] + extend_m * u1])
+    d = np.r_[0.0, np.cumsum(np.hypot(*np.diff(line, axis=0).T))]
+    keep = np.r_[True, np.diff(d) > 1e-6]
+    line, d = line[keep], d[keep]
+    u = np.r_[np.arange(0.0, d[-1], 1.0), d[-1]]
+    return np.column_stack([np.interp(u, d, line[:, 0]), np.interp(u, d, line[:, 1])])
 
 
 def strips_of(cameras) -> np.ndarray:
-    """Strip of each camera: a new strip where the flight turns (the direction between
-    consecutive exposures reverses) or jumps more than five spacings sideways."""
+    """Strip of each camera, in the order flown: a new strip begins where the step from
+    one exposure to the next turns by more than 45 degrees from the strip's direction
+    (the sideways move to the next strip, or a reversal), or is more than five typical
+    steps long."""
     C = np.array([c.C[:2] for c in cameras])
+    out = np.zeros(len(C), int)
     if len(C) < 3:
-        return np.zeros(len(C), int)
+        return out
     step = np.diff(C, axis=0)
     length = np.hypot(*step.T)
     typical = np.median(length) + 1e-9
-    out = [0]
+    strip, heading = 0, None
     for i in range(1, len(C)):
-        turn = False
-        if i >= 2:
-            a, b = step[i - 2], step[i - 1]
-            turn = np.dot(a, b) < 0
-        if turn or length[i - 1] > 5 * typical:
-            out.append(out[-1] + 1)
+        u = step[i - 1] / (length[i - 1] + 1e-12)
+        if length[i - 1] > 5 * typical or (heading is not None and
+                                           float(np.dot(u, heading)) < np.cos(np.pi / 4)):
+            strip += 1
+            heading = None  # the step into a strip says nothing of its direction
+        elif heading is None:
+            heading = u
         else:
-            out.append(out[-1])
-    return np.array(out)
+            heading = heading + u
+            heading = heading / np.linalg.norm(heading)
+        out[i] = strip
+    return out
 
 
 def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=None, gcps=None,
@@ -173,8 +185,11 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
     else:
         from roadmetry.photo.sfm import reconstruct
 
-        cams, sfm_info = reconstruct(files, config, gcps=gcp, work=None)
-        source = sfm_info["georeferenced_by"]
+        obs = Path(gcps).parent / "gcp_observations.csv" if gcps else None
+        cams, sfm_info = reconstruct(files, config, gcps=gcp,
+                                     observations=obs if obs and obs.exists() else None)
+        source = f"SfM ({sfm_info['pairing']}), georeferenced by " \
+            f"{sfm_info['georeferenced_by']}"
     timers["poses"] = time.perf_counter() - tick
     imgs = [read_image(f) for f in files]
     for f, im, c in zip(files, imgs, cams):
@@ -247,6 +262,7 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
     check = check_survey(cams, ground_z, strips=strips)
     area = len(xyz) * pc.resolution_m ** 2
     summary = {"images": len(files), "poses": source, "points": int(len(xyz)),
+               "sfm": sfm_info if poses is None else None,
                "pixels_kept_pct": round(100 * kept / max(total, 1), 2),
                "resolution_m": pc.resolution_m, "covered_m2": round(area, 2),
                "points_per_cm2": round(len(xyz) / (area * 1e4), 4), **check,
@@ -254,7 +270,9 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
     with atomic_dir(out_dir, overwrite=overwrite) as tmp:
         write_cloud(tmp / "cloud.laz", xyz, rgb, count, crs=crs)
         write_cameras(cams, tmp / "cameras.csv")
-        line = road_path(cams, strips)
+        c0 = cams[0]
+        along = min(c0.width, c0.height) * c0.gsd_mm(ground_z) / 1000.0
+        line = road_path(cams, strips, extend_m=0.5 * along)
         np.savetxt(tmp / "path.csv", line, delimiter=",", header="x,y", comments="",
                    fmt="%.4f")
         with open(tmp / "quality.csv", "w", newline="") as fh:
@@ -274,6 +292,8 @@ def write_cloud(path: Path, xyz, rgb, count, *, crs=None) -> None:
     import laspy
 
     header = laspy.LasHeader(point_format=7, version="1.4")
+    header.add_extra_dims([laspy.ExtraBytesParams("views", np.uint16, description="pixels "
+                                                  "pooled into the point")])
     header.scales = np.array([1e-4, 1e-4, 1e-4])
     header.offsets = np.floor(xyz.min(axis=0))
     if crs is not None:
@@ -284,7 +304,8 @@ def write_cloud(path: Path, xyz, rgb, count, *, crs=None) -> None:
     las.red, las.green, las.blue = rgb16[:, 0], rgb16[:, 1], rgb16[:, 2]
     las.intensity = (rgb.astype(float) @ [0.299, 0.587, 0.114] * 257).astype(np.uint16)
     las.classification = np.full(len(xyz), 11, np.uint8)
-    las.point_source_id = np.minimum(count, 65535).astype(np.uint16)
+    las.point_source_id = np.ones(len(xyz), np.uint16)
+    las.views = np.minimum(count, 65535).astype(np.uint16)
     las.write(str(path))
 
 

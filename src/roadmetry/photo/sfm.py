@@ -216,8 +216,7 @@ def _size(path):
 
 
 def _write_priors(pycolmap, db_path, positions):
-    db = pycolmap.Database()
-    db.open(str(db_path))
+    db = pycolmap.Database.open(str(db_path))
     try:
         for image in db.read_all_images():
             xyz = positions.get(image.name)
