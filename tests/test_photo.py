@@ -132,6 +132,37 @@ def test_photo_refuses_bad_input(survey, tmp_path):
                                  str(tmp_path / "o")])
     assert r.exit_code != 0 and "no pose for 2 image(s)" in r.output
     assert not (tmp_path / "o").exists()
+    # two images 100 m apart: no overlap
+    import shutil
+
+    from roadmetry.photo.camera import write_cameras
+
+    two = tmp_path / "two"
+    two.mkdir()
+    cams = read_cameras(sim / "cameras_true.csv")[:2]
+    for c in cams:
+        shutil.copy(sim / "images" / f"{c.name}.png", two)
+    far = [cams[0], cams[1].with_pose(cams[1].R, cams[1].C + [100.0, 0, 0])]
+    write_cameras(far, tmp_path / "far.csv")
+    r = CliRunner().invoke(app, ["photo", str(two), "--poses", str(tmp_path / "far.csv"),
+                                 "-o", str(tmp_path / "o")])
+    assert r.exit_code != 0 and "no other image overlaps it" in r.output
+    # an image of another camera (size) among them
+    PIL.open(two / f"{cams[1].name}.png").resize((700, 466)).save(two / f"{cams[1].name}.png")
+    write_cameras(cams, tmp_path / "near.csv")
+    r = CliRunner().invoke(app, ["photo", str(two), "--poses", str(tmp_path / "near.csv"),
+                                 "-o", str(tmp_path / "o")])
+    assert r.exit_code != 0 and "mixed cameras" in r.output
+    # ground control observations naming an image the folder does not hold
+    (tmp_path / "gcp").mkdir()
+    shutil.copy(sim / "gcps.csv", tmp_path / "gcp")
+    (tmp_path / "gcp" / "gcp_observations.csv").write_text(
+        "image,name,u,v\nIMG_9999,GCP01,10,10\n")
+    pytest.importorskip("pycolmap")
+    r = CliRunner().invoke(app, ["photo", str(sim / "images"), "--gcp",
+                                 str(tmp_path / "gcp" / "gcps.csv"), "-o", str(tmp_path / "o")])
+    assert r.exit_code != 0 and "IMG_9999" in r.output and "not in the image folder" in r.output
+    assert not (tmp_path / "o").exists()
 
 
 @pytest.fixture(scope="module")

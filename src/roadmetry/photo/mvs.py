@@ -92,7 +92,8 @@ def base_plane(points, *, iterations: int = 5):
 @numba.njit(parallel=True, cache=True)
 def _window_sums(a, r, out):
     """Mean of ``a`` (k, h, w) over (2r+1)^2 windows clipped at the borders, per layer:
-    running sums along rows, then along columns, each in parallel."""
+    running sums along rows, then down blocks of columns (read row by row), each in
+    parallel."""
     k, h, w = a.shape
     tmp = np.empty((k, h, w), np.float32)
     for q in numba.prange(k * h):
@@ -106,17 +107,26 @@ def _window_sums(a, r, out):
             if j - r - 1 >= 0:
                 acc -= a[c, i, j - r - 1]
             tmp[c, i, j] = acc / (min(w, j + r + 1) - max(0, j - r))
-    for q in numba.prange(k * w):
-        c, j = q // w, q % w
-        acc = 0.0
+    block = 64
+    nb = (w + block - 1) // block
+    for q in numba.prange(k * nb):
+        c, b = q // nb, q % nb
+        j0 = b * block
+        m = min(w, j0 + block) - j0
+        acc = np.zeros(block)
         for i in range(min(r, h)):
-            acc += tmp[c, i, j]
+            for p in range(m):
+                acc[p] += tmp[c, i, j0 + p]
         for i in range(h):
             if i + r < h:
-                acc += tmp[c, i + r, j]
+                for p in range(m):
+                    acc[p] += tmp[c, i + r, j0 + p]
             if i - r - 1 >= 0:
-                acc -= tmp[c, i - r - 1, j]
-            out[c, i, j] = acc / (min(h, i + r + 1) - max(0, i - r))
+                for p in range(m):
+                    acc[p] -= tmp[c, i - r - 1, j0 + p]
+            n = min(h, i + r + 1) - max(0, i - r)
+            for p in range(m):
+                out[c, i, j0 + p] = acc[p] / n
 
 
 @numba.njit(cache=True)
@@ -157,53 +167,58 @@ def _ncc_plane(rays, C, base, delta, P, k1, k2, cx, cy, fx, fy, img, ref, mi, vi
     """NCC per reference pixel of its (2r+1)^2 window against the neighbour warped
     through z = base + delta (see the module docstring); -1 where the window does not
     lie wholly inside the neighbour. Row pass (warp and running sums of the sample, its
-    square and its product with ``ref``), then column pass (sums and the NCC)."""
+    square and its product with ``ref``), then column pass over blocks of columns
+    (running sums down each column, memory read row by row, and the NCC)."""
     h, w = ref.shape
-    row = np.empty((h, 3, w), np.float32)
     for i in numba.prange(h):
+        row = np.empty((3, w), np.float32)
         for j in range(w):
             val, ok = _sample(rays, C, base, delta, P, k1, k2, cx, cy, fx, fy, img, r + 1, i,
                               j)
-            row[i, 0, j] = val
-            row[i, 1, j] = val * val
-            row[i, 2, j] = val * ref[i, j]
+            row[0, j] = val
+            row[1, j] = val * val
+            row[2, j] = val * ref[i, j]
             inside[i, j] = ok
         for c in range(3):
             acc = 0.0
             for j in range(min(r, w)):
-                acc += row[i, c, j]
+                acc += row[c, j]
             for j in range(w):
                 if j + r < w:
-                    acc += row[i, c, j + r]
+                    acc += row[c, j + r]
                 if j - r - 1 >= 0:
-                    acc -= row[i, c, j - r - 1]
+                    acc -= row[c, j - r - 1]
                 tmp[c, i, j] = acc / (min(w, j + r + 1) - max(0, j - r))
-    for j in numba.prange(w):
-        a0 = 0.0
-        a1 = 0.0
-        a2 = 0.0
+    block = 64
+    nb = (w + block - 1) // block
+    for b in numba.prange(nb):
+        j0 = b * block
+        j1 = min(w, j0 + block)
+        m = j1 - j0
+        a = np.zeros((3, block))
         for i in range(min(r, h)):
-            a0 += tmp[0, i, j]
-            a1 += tmp[1, i, j]
-            a2 += tmp[2, i, j]
+            for c in range(3):
+                for q in range(m):
+                    a[c, q] += tmp[c, i, j0 + q]
         for i in range(h):
-            if i + r < h:
-                a0 += tmp[0, i + r, j]
-                a1 += tmp[1, i + r, j]
-                a2 += tmp[2, i + r, j]
-            if i - r - 1 >= 0:
-                a0 -= tmp[0, i - r - 1, j]
-                a1 -= tmp[1, i - r - 1, j]
-                a2 -= tmp[2, i - r - 1, j]
-            if not inside[i, j]:
-                out[i, j] = -1.0
-                continue
             n = min(h, i + r + 1) - max(0, i - r)
-            mw = a0 / n
-            vw = a1 / n - mw * mw
-            cov = a2 / n - mi[i, j] * mw
-            d = vi[i, j] * vw
-            out[i, j] = cov / np.sqrt(d) if d > 1e-6 else -1.0
+            for c in range(3):
+                if i + r < h:
+                    for q in range(m):
+                        a[c, q] += tmp[c, i + r, j0 + q]
+                if i - r - 1 >= 0:
+                    for q in range(m):
+                        a[c, q] -= tmp[c, i - r - 1, j0 + q]
+            for q in range(m):
+                j = j0 + q
+                if not inside[i, j]:
+                    out[i, j] = -1.0
+                    continue
+                mw = a[0, q] / n
+                vw = a[1, q] / n - mw * mw
+                cov = a[2, q] / n - mi[i, j] * mw
+                d = vi[i, j] * vw
+                out[i, j] = cov / np.sqrt(d) if d > 1e-6 else -1.0
 
 
 @numba.njit(parallel=True, cache=True)
