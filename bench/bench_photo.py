@@ -31,7 +31,6 @@ def speed():
     from roadmetry.photo import mvs
     from roadmetry.simulate.imagery import (_moving_world, gcp_targets, plan_cameras,
                                             render)
-    from roadmetry.simulate.objects import place
     from roadmetry.simulate.presets import preset
 
     sc = preset("drone-study-178")
@@ -40,8 +39,6 @@ def speed():
     nb = mvs.neighbours(cams, ref, count=4)
     rng = np.random.default_rng(0)
     colours = np.random.default_rng(3).integers(20, 235, (len(sc.obstacles), 3))
-    static = place(sc.obstacles, sc.surface, sc.alignment)
-    del static
     imgs = {}
     t0 = time.perf_counter()
     for k in [ref] + nb:

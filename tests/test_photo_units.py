@@ -144,3 +144,36 @@ def test_plan_flight_cli():
                                  "5472", "3648", "--focal-mm", "8.8"])
     assert r.exit_code != 0
     assert "either the GSD" in r.output
+
+
+def test_user_masks_are_read_by_image_name(tmp_path):
+    from PIL import Image
+
+    from roadmetry.photo.job import read_mask
+
+    m = np.zeros((30, 40), np.uint8)
+    m[5:10, 20:25] = 255
+    Image.fromarray(m).save(tmp_path / "IMG_0001.png")
+    got = read_mask(tmp_path, "IMG_0001.jpg", (30, 40))  # by the image's stem
+    assert got.sum() == 25 and got[7, 22]
+    assert read_mask(tmp_path, "IMG_0002.jpg", (30, 40)) is None
+    with pytest.raises(InputError, match="masks must match their images"):
+        read_mask(tmp_path, "IMG_0001.png", (31, 40))
+
+
+def test_strips_and_path_from_a_lawnmower_flight():
+    from roadmetry.photo.job import road_path, strips_of
+
+    base = Camera(1000, 750, 1000.0, 1000.0, 500, 375)
+    cams = []
+    for k, y in enumerate((-2.0, 0.0, 2.0)):  # three strips along x, flown back and forth
+        xs = np.arange(0.0, 10.1, 1.0)
+        for x in (xs if k % 2 == 0 else xs[::-1]):
+            cams.append(base.with_pose(look_down(np.pi / 2), [x, y, 15.0]))
+    strips = strips_of(cams)
+    np.testing.assert_array_equal(strips, np.repeat([0, 1, 2], 11))
+    line = road_path(cams, strips, extend_m=1.5)
+    # the middle strip (flown backwards), carried on 1.5 m past each end, every metre
+    np.testing.assert_allclose(line[:, 1], 0.0, atol=1e-12)
+    assert line[0, 0] == pytest.approx(11.5) and line[-1, 0] == pytest.approx(-1.5)
+    assert np.allclose(np.hypot(*np.diff(line, axis=0).T)[:-1], 1.0)

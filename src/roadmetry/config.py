@@ -257,6 +257,8 @@ class RunConfig(_Section):
 class PhotoConfig(_Section):
     """``roadmetry photo``: drone images to a dense cloud (plane-sweep stereo and fusion)."""
 
+    estimator: Literal["plane-sweep"] = Field("plane-sweep", description="depth estimator "
+                                              "(roadmetry.photo.mvs.ESTIMATORS)")
     resolution_m: float = Field(0.015, gt=0, description="fused cloud: one point per cell of "
                                 "this size in plan (the drone study's cloud is about 1.5 cm)")
     height_m: float = Field(15.0, gt=0, description="flight height above the pavement, for "

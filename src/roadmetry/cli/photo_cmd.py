@@ -106,12 +106,14 @@ def plan_flight(sensor_mm: Annotated[tuple[float, float], typer.Option(
                  road_width_m=road_width_m, speed_m_s=speed_m_s, long_side=long_side)
         checked = None
         if check is not None:
+            import numpy as np
+
             from roadmetry.photo.camera import read_cameras
             from roadmetry.photo.job import strips_of
 
             cams = read_cameras(check)
             z = ground_z_m if ground_z_m is not None else \
-                float(__import__("numpy").median([c.C[2] for c in cams])) - p.height_m
+                float(np.median([c.C[2] for c in cams])) - p.height_m
             checked = check_survey(cams, z, strips=strips_of(cams))
     table = Table(title="flight plan")
     table.add_column("quantity")

@@ -221,10 +221,11 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
             under = [p for p in gcp_pts if foot.contains(shapely.Point(p[0], p[1]))]
             if len(under) >= 3:
                 base, base_src = mvs.base_plane(np.array(under)), "ground control"
-        dm = mvs.sweep(cam, im, [cams[k] for k in nb], [imgs[k] for k in nb], base=base,
-                       z_guess=guess, band_m=pc.band_m, planes=pc.planes, window=pc.window,
-                       aggregate=pc.aggregate, best_of=pc.best_of,
-                       min_confidence=pc.min_confidence, min_texture=pc.min_texture)
+        estimate = mvs.ESTIMATORS[pc.estimator]
+        dm = estimate(cam, im, [cams[k] for k in nb], [imgs[k] for k in nb], base=base,
+                      z_guess=guess, band_m=pc.band_m, planes=pc.planes, window=pc.window,
+                      aggregate=pc.aggregate, best_of=pc.best_of,
+                      min_confidence=pc.min_confidence, min_texture=pc.min_texture)
         if masks is not None:
             m = read_mask(Path(masks), files[i].name, dm.z.shape)
             if m is not None:

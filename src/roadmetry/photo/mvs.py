@@ -249,7 +249,7 @@ def _best_of(scores, k, out):
 
 
 @numba.njit(parallel=True, cache=True)
-def _track(score, k, best, best_k, prev, minus, plus, last):
+def _track(score, k, best, best_k, prev, minus, plus):
     h, w = score.shape
     for i in numba.prange(h):
         for j in range(w):
@@ -262,7 +262,6 @@ def _track(score, k, best, best_k, prev, minus, plus, last):
             elif best_k[i, j] == k - 1:
                 plus[i, j] = s
             prev[i, j] = s
-            last[i, j] = s
 
 
 def neighbours(cameras, ref: int, *, count: int = 4, ground_z: float | None = None,
@@ -433,7 +432,6 @@ def _sweep(ref_cam, ref, rays, cams, nimg, base, deltas, window, aggregate, best
     prev = np.full((h, w), np.nan, np.float32)
     minus = np.full((h, w), np.nan, np.float32)
     plus = np.full((h, w), np.nan, np.float32)
-    last = np.empty((h, w), np.float32)
     tmp = np.empty((3, h, w), np.float32)
     inside = np.empty((h, w), np.bool_)
     scores = np.empty((len(cams), h, w), np.float32)
@@ -452,7 +450,7 @@ def _sweep(ref_cam, ref, rays, cams, nimg, base, deltas, window, aggregate, best
             _window_sums(combined, aggregate // 2, agg)
         else:
             agg[:] = combined
-        _track(agg[0], k, best, best_k, prev, minus, plus, last)
+        _track(agg[0], k, best, best_k, prev, minus, plus)
     n = len(deltas)
     step = float(deltas[1] - deltas[0])
     edge = (best_k <= 0) | (best_k >= n - 1)

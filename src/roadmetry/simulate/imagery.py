@@ -40,7 +40,7 @@ operator clicked them).
 from __future__ import annotations
 
 import csv
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numba
@@ -77,7 +77,6 @@ class Flight:
     traffic_m_s: float = 12.0
     supersample: int = 2
     seed: int = 0
-    extra: dict = field(default_factory=dict)
 
     @property
     def focal_px(self) -> float:
@@ -121,8 +120,7 @@ def plan_cameras(scenario, flight: Flight) -> tuple[list[Camera], np.ndarray, np
             x, y, heading = al.point(np.array([s]))
             cx, cy = al.to_world(np.array([s]), np.array([off]))
             z = float(surf.height(np.array([s]), np.array([off]))[0]) + flight.height_m
-            # the image's x axis along the road, so its long side (width) runs... across:
-            # heading + 90 degrees puts x across the road and the long side with it
+            # the image's x axis (its long side) across the road: heading + 90 degrees
             R = look_down(float(heading[0]) + np.pi / 2, tilt)
             cams.append(base.with_pose(R, np.array([cx[0], cy[0], z]),
                                        name=f"IMG_{len(cams) + 1:04d}"))
