@@ -121,31 +121,17 @@ def look_down(heading_rad: float, tilt_rad: float = 0.0) -> np.ndarray:
 
 def quaternion_of(R) -> tuple[float, float, float, float]:
     """(qw, qx, qy, qz) of a rotation matrix, qw >= 0."""
-    R = np.asarray(R, float)
-    tr = np.trace(R)
-    if tr > 0:
-        s = 2 * np.sqrt(tr + 1)
-        q = [s / 4, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
-    else:
-        i = int(np.argmax(np.diag(R)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2 * np.sqrt(1 + R[i, i] - R[j, j] - R[k, k])
-        q = [0.0] * 4
-        q[0] = (R[k, j] - R[j, k]) / s
-        q[1 + i] = s / 4
-        q[1 + j] = (R[j, i] + R[i, j]) / s
-        q[1 + k] = (R[k, i] + R[i, k]) / s
-    q = np.asarray(q)
-    q = q / np.linalg.norm(q)
+    from scipy.spatial.transform import Rotation
+
+    x, y, z, w = Rotation.from_matrix(np.asarray(R, float)).as_quat()
+    q = np.array([w, x, y, z])
     return tuple(float(v) for v in (q if q[0] >= 0 else -q))
 
 
 def rotation_of(qw, qx, qy, qz) -> np.ndarray:
-    q = np.array([qw, qx, qy, qz], float)
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_quat([qx, qy, qz, qw]).as_matrix()
 
 
 def write_cameras(cameras, path: Path) -> None:

@@ -333,19 +333,11 @@ def sweep(ref_cam, ref_img, cams, imgs, *, base=None, z_guess=None, band_m: floa
                                    coarse_band_m if base is None else 0.3, coarse_planes,
                                    best_of, min_confidence)
     deltas = np.linspace(-band_m, band_m, planes)
-    z, conf, sharp = _sweep(ref_cam, ref, rays, cams, nimg, base_map, deltas, window,
-                            aggregate, best_of)
-    z = np.where((conf >= min_confidence) & (_texture(ref, window) >= min_texture), z, np.nan)
+    z, conf, sharp, texture = _sweep(ref_cam, ref, rays, cams, nimg, base_map, deltas,
+                                     window, aggregate, best_of)
+    z = np.where((conf >= min_confidence) & (texture >= min_texture), z, np.nan)
     return DepthMap(z.astype(np.float32), conf.astype(np.float32), plane, deltas, ref_cam,
                     sharp.astype(np.float32))
-
-
-def _texture(img, window):
-    """Standard deviation of the grey levels over each pixel's window."""
-    r = window // 2
-    two = np.empty((2,) + img.shape, np.float32)
-    _window_sums(np.stack([img, img * img]).astype(np.float32), r, two)
-    return np.sqrt(np.clip(two[1] - two[0] * two[0], 0, None))
 
 
 def _plane_heights(plane, C, rays):
@@ -372,7 +364,7 @@ def _coarse_base(ref_cam, ref, cams, nimg, centre, band_m, planes, best_of, min_
     srays = np.ascontiguousarray(sref.rays(np.column_stack([su.ravel(), sv.ravel()]))
                                  .reshape(hh, ww, 3))
     around = _plane_heights(centre, sref.C, srays)
-    z, conf, _ = _sweep(sref, sr, srays, small, [_shrink(im, f) for im in nimg], around,
+    z, conf, _, _ = _sweep(sref, sr, srays, small, [_shrink(im, f) for im in nimg], around,
                      np.linspace(-band_m, band_m, planes), 5, 3, best_of)
     good = np.isfinite(z) & (conf >= min_confidence)
     if good.sum() < 50:
@@ -464,7 +456,8 @@ def _sweep(ref_cam, ref, rays, cams, nimg, base, deltas, window, aggregate, best
     conf = np.where(edge, 0.0, best)
     with np.errstate(invalid="ignore"):
         sharp = np.where(np.isfinite(den) & ~edge, -den / step ** 2, 0.0)
-    return z, conf, sharp
+    # the texture of each pixel's window: the standard deviation of its grey levels
+    return z, conf, sharp, np.sqrt(np.clip(vi, 0, None))
 
 
 #: Depth estimators by name (a learned model plugs in here with sweep's signature).

@@ -149,12 +149,9 @@ def gcp_targets(scenario, flight: Flight) -> list[tuple[str, float, float]]:
 def world_to_frame(alignment, length_m, x, y):
     """(s, t) of world points: nearest station on a 0.25 m table, then two projections
     on the alignment's tangent there."""
-    from scipy.spatial import cKDTree
+    from roadmetry.simulate.sensors import _station_of
 
-    st = np.arange(-20.0, length_m + 20.0, 0.25)
-    px, py = alignment.to_world(st, np.zeros_like(st))
-    _, i = cKDTree(np.column_stack([px, py])).query(np.column_stack([x, y]))
-    s = st[i]
+    s = _station_of(alignment, x, y, length_m, beyond_m=20.0)
     for _ in range(2):
         qx, qy, h = alignment.point(s)
         dx, dy = x - qx, y - qy

@@ -121,11 +121,12 @@ def mobile_mapping(surface, alignment, *, length_m: float, spacing_m: float = 0.
     return PointChunk(x, y, z, attrs)
 
 
-def _station_of(alignment, x, y, length_m):
-    """Station of world points (nearest alignment point, 0.25 m resolution)."""
+def _station_of(alignment, x, y, length_m, *, beyond_m: float = 5.0):
+    """Station of world points (nearest alignment point, 0.25 m resolution, the line
+    carried ``beyond_m`` past both ends)."""
     from scipy.spatial import cKDTree
 
-    st = np.arange(-5.0, length_m + 5.0, 0.25)
+    st = np.arange(-beyond_m, length_m + beyond_m, 0.25)
     px, py = alignment.to_world(st, np.zeros_like(st))
     _, i = cKDTree(np.column_stack([px, py])).query(np.column_stack([x, y]))
     return st[i]
