@@ -80,6 +80,7 @@ class LidarPass:
     estimated_poses: np.ndarray = field(repr=False)
     sensor_xyz: np.ndarray = field(repr=False, default=None)  # (m, 3) in the sensor frame
     revolution: np.ndarray = field(repr=False, default=None)  # (m,) revolution of each point
+    imu: np.ndarray = field(repr=False, default=None)  # (k, 7): t wx wy wz ax ay az
 
     def write_scans(self, folder) -> int:
         """One scan per revolution, ``NNNNNN.pcd`` (binary) in the sensor frame as the
@@ -208,9 +209,61 @@ def drive(surface, alignment, model: LidarModel, *, start_m: float, end_m: float
     rev = np.arange(n_rev) * steps
     true_poses = _tum(xs[rev], ys[rev], zs[rev], heading[rev])
     est = _tum(xs[rev] + ex[0, rev], ys[rev] + ex[1, rev], zs[rev] + ex[2, rev], heading[rev])
+    imu = imu_samples(surface, alignment, model, start_m=start_m, sign=sign, lane=lane,
+                      duration_s=n_rev / model.rate_hz, rng=np.random.default_rng([seed, 3]))
+    imu[:, 0] += time_offset_s
     return LidarPass(PointChunk(x[order], y[order], z[order], attrs), tau[rev] + time_offset_s,
                      true_poses, est, np.concatenate(out_sensor)[order].astype(np.float32),
-                     np.concatenate(out_rev)[order])
+                     np.concatenate(out_rev)[order], imu)
+
+
+@dataclass(frozen=True)
+class ImuModel:
+    """An automotive MEMS IMU on the sensor, its axes the sensor's: sample rate, white noise
+    per sample and a constant bias per pass (std of the draw) of the gyro (rad/s) and the
+    accelerometer (m/s2)."""
+
+    rate_hz: float = 100.0
+    gyro_noise: float = 0.002
+    gyro_bias: float = 2e-4
+    accel_noise: float = 0.02
+    accel_bias: float = 0.005
+
+
+def imu_samples(surface, alignment, model: LidarModel, *, start_m: float, sign: float,
+                lane: float, duration_s: float, rng, imu: ImuModel = ImuModel()) -> np.ndarray:
+    """What an IMU on the drive's sensor measures (k, 7): time from the pass's start, angular
+    rate (rad/s) and specific force (m/s2) in the sensor's frame. The sensor is level (see
+    the module docstring), so the rate is the heading's and the force gravity's plus the
+    car's acceleration along its path, from the grade line, cross section and wander; the
+    road's millimetre roughness is left to the suspension."""
+    from roadmetry.inertial import GRAVITY_M_S2
+
+    v = model.speed_kmh / 3.6
+    tau = np.arange(0.0, duration_s + 1e-9, 1.0 / imu.rate_hz)
+    h = 0.05  # s, central differences (clipped inside the pass: its ends have no outside)
+    mid = np.clip(tau, h, max(h, duration_s - h))
+
+    def place(tt):
+        s_car = start_m + sign * v * tt
+        t_car = lane + model.wander_m * np.sin(2 * np.pi * s_car / model.wander_period_m)
+        x, y, head = _pose(alignment, s_car, t_car, sign < 0)
+        z = surface.vertical_m(s_car) + surface.cross_section_m(s_car, t_car) + model.height_m
+        return np.column_stack([x, y, z]), head
+
+    (p0, _), (p1, h1), (p2, _) = place(mid - h), place(mid), place(mid + h)
+    acc = (p2 - 2 * p1 + p0) / h ** 2
+    _, ha = place(mid - h)
+    _, hb = place(mid + h)
+    rate = np.angle(np.exp(1j * (hb - ha))) / (2 * h)
+    c, s = np.cos(h1), np.sin(h1)
+    up = acc[:, 2] + GRAVITY_M_S2
+    force = np.column_stack([c * acc[:, 0] + s * acc[:, 1], -s * acc[:, 0] + c * acc[:, 1], up])
+    gyro = np.column_stack([np.zeros_like(rate), np.zeros_like(rate), rate])
+    gyro = gyro + rng.normal(0, imu.gyro_bias, 3) + rng.normal(0, imu.gyro_noise, gyro.shape)
+    force = force + rng.normal(0, imu.accel_bias, 3) + rng.normal(0, imu.accel_noise,
+                                                                  force.shape)
+    return np.column_stack([tau, gyro, force])
 
 
 def _frame(alignment, reach_m: float) -> RoadFrame:

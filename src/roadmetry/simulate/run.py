@@ -4,7 +4,8 @@
 Files: ``cloud.laz`` (the survey, LAS 1.4 with GPS time and the pass as point source id;
 for the car-roof LiDAR also ``trajectories/pass<k>_true.txt`` and ``_estimated.txt``, TUM,
 and with ``raw_scans`` ``scans/pass<k>/NNNNNN.pcd``, one scan a revolution, with
-``times.txt``, and ``trajectories/pass<k>_gnss.txt``, a GNSS track of the pass),
+``times.txt``, ``trajectories/pass<k>_gnss.txt``, a GNSS track of the pass, and
+``trajectories/pass<k>_imu.txt``, the IMU on the sensor: t wx wy wz ax ay az),
 ``centreline.csv`` (the true path, x and y every 0.5 m), ``truth/rut.csv`` (per lane and
 metre), ``truth/iri.csv`` (per wheel path and 100 m / 20 m segment),
 ``truth/depressions.gpkg`` (outlines on the map, with area, depth and volume),
@@ -68,6 +69,9 @@ def lidar_passes(scenario: Scenario, folder: Path, *, seed: int, round_trips: in
                 * np.array([GNSS_SIGMA_M[0], GNSS_SIGMA_M[0], GNSS_SIGMA_M[1]])
             np.savetxt(folder / "trajectories" / f"pass{k + 1}_gnss.txt",
                        np.column_stack([run.time_s, fix]), fmt="%.6f", header="t x y z")
+            # and the IMU on the sensor (roadmetry.simulate.lidar.ImuModel)
+            np.savetxt(folder / "trajectories" / f"pass{k + 1}_imu.txt", run.imu,
+                       fmt="%.6f", header="t wx wy wz ax ay az")
         parts.append(run.points)
         t0 = float(run.time_s[-1]) + 5.0  # turning round at the end
     return PointChunk.concatenate(parts)
