@@ -211,6 +211,17 @@ class MappingConfig(_Section):
                                "scene (ICP) before they are combined")
     min_speed_m_s: float = Field(0.5, ge=0, description="a recording slower than this over its "
                                  "whole length has no motion to map")
+    imu: bool = Field(True, description="use the IMU where there is one (--imu or the bag's "
+                      "sensor_msgs/Imu): its rates predict each scan's turn, its gravity "
+                      "levels the odometry's roll and pitch")
+    imu_rotation_deg: tuple[float, float, float] = Field(
+        (0.0, 0.0, 0.0), description="the IMU's axes in the LiDAR's: roll, pitch, yaw (deg; "
+        "applied yaw, then pitch, then roll), the lidar-IMU extrinsic rotation")
+    imu_time_offset_s: float = Field(0.0, description="added to the IMU's times to bring "
+                                     "them into the scans' time base")
+    gravity_window_s: float = Field(5.0, gt=0, description="the IMU's gravity at a scan is "
+                                    "the mean of its specific force over this time (Gaussian "
+                                    "sigma, s), carried by its rates")
 
 
 class GroundConfig(_Section):

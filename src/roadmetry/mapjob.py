@@ -118,7 +118,8 @@ def quality_rows(result, counts) -> list[dict]:
             "offset_to_pass1_m": round(float(np.linalg.norm(a["shift_m"])), 4),
             "offset_dx_m": round(a["shift_m"][0], 4), "offset_dy_m": round(a["shift_m"][1], 4),
             "offset_dz_m": round(a["shift_m"][2], 4),
-            "offset_rotation_deg": round(a["rotation_deg"], 4)})
+            "offset_rotation_deg": round(a["rotation_deg"], 4),
+            "imu_levelling_deg": round(pm.imu["largest_deg"], 4) if pm.imu else ""})
     return rows
 
 
@@ -151,9 +152,11 @@ def scan_paths(inputs) -> list[Path]:
     return paths
 
 
-def map_inputs(inputs, config: RoadmetryConfig, *, gnss=(), topic=None, meta=None,
+def map_inputs(inputs, config: RoadmetryConfig, *, gnss=(), imu=(), topic=None, meta=None,
                model=None, progress=None):
-    """Open and map ``inputs``; returns the map, every scan's ground mask and the track."""
+    """Open and map ``inputs`` (``imu``: IMU files, else the recordings' own); returns the
+    map, every scan's ground mask and the track."""
+    from roadmetry.inertial import merge_imus, read_imu
     from roadmetry.mapping import classify, map_scans, merge_tracks, read_track
     from roadmetry.scans import open_scans
 
@@ -166,8 +169,9 @@ def map_inputs(inputs, config: RoadmetryConfig, *, gnss=(), topic=None, meta=Non
         from roadmetry.scans import Track
 
         track = Track(track.time_s, track.xyz, parse_crs(config.read.crs), track.source)
-    result = map_scans(sources, cfg, config.ground, track=track, path_config=config.path,
-                       progress=progress)
+    inertial = merge_imus([read_imu(m) for m in imu]) if imu else None
+    result = map_scans(sources, cfg, config.ground, track=track, imu=inertial,
+                       path_config=config.path, progress=progress)
     return result, classify(result, config.ground, _frame_of(result, config)), track
 
 
@@ -187,6 +191,8 @@ def write_outputs(result, masks, track, out_dir, config: RoadmetryConfig, *,
                    "crs": result.crs.to_wkt() if result.crs is not None else None,
                    "gnss": track.source if track is not None else
                    ("from the recording" if any(pm.georef for pm in result.passes) else None),
+                   "imu": [pm.imu for pm in result.passes] if any(pm.imu for pm in
+                                                                   result.passes) else None,
                    "ground_filter": result.ground_filter,
                    "attitude_refinement": [pm.georef.get("attitude", {})
                                            for pm in result.passes],
@@ -196,8 +202,8 @@ def write_outputs(result, masks, track, out_dir, config: RoadmetryConfig, *,
     return summary
 
 
-def run_map(inputs, out_dir, config: RoadmetryConfig, *, gnss=(), topic=None, meta=None,
-            model=None, overwrite: bool = False, progress=None) -> dict:
+def run_map(inputs, out_dir, config: RoadmetryConfig, *, gnss=(), imu=(), topic=None,
+            meta=None, model=None, overwrite: bool = False, progress=None) -> dict:
     """Map ``inputs`` (bags, pcaps or scan folders; a folder of folders: one pass each)
     into ``out_dir``; returns the summary written as ``map_summary.json``."""
     t0 = time.perf_counter()
@@ -205,7 +211,7 @@ def run_map(inputs, out_dir, config: RoadmetryConfig, *, gnss=(), topic=None, me
     for p in inputs:
         if not Path(p).exists():
             raise InputError(f"{p}: no such file or folder; check the scan input")
-    result, masks, track = map_inputs(inputs, config, gnss=gnss, topic=topic, meta=meta,
-                                      model=model, progress=progress)
+    result, masks, track = map_inputs(inputs, config, gnss=gnss, imu=imu, topic=topic,
+                                      meta=meta, model=model, progress=progress)
     return write_outputs(result, masks, track, out_dir, config, overwrite=overwrite,
                          seconds=time.perf_counter() - t0)

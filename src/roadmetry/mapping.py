@@ -7,7 +7,8 @@ mapping stage, KISS-ICP in the role of its NDT mapping).
    sensor's at the scan's last point. With a GNSS track the first ``start_m`` of scans are
    placed by the track (heading from its direction; pitch from its grade less the slope of
    the ground ahead in the scan) so that a sparse scanner's first scans, which match
-   themselves ring to ring, do not slide.
+   themselves ring to ring, do not slide. With an IMU its rates predict each scan's turn,
+   and :func:`roadmetry.inertial.level_by_gravity` then levels the poses by its gravity.
 2. :func:`georeference`: with GNSS, the odometry is fitted to the track by a similarity
    in plan, then turned onto the track's direction in ``georef_window_m`` windows every
    ``georef_step_m`` (interpolated between), then made to follow the track's residual
@@ -48,6 +49,7 @@ class PassMap:
     seconds: float = 0.0
     georef: dict = field(default_factory=dict)
     pass_id: int = 1
+    imu: dict = field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.scans)
@@ -66,7 +68,7 @@ class PassMap:
         return PassMap(self.source, self.stamp_s[index], self.poses[index],
                        [self.scans[i] for i in index],
                        [self.ground[i] for i in index] if self.ground else [],
-                       self.seconds, dict(self.georef), self.pass_id)
+                       self.seconds, dict(self.georef), self.pass_id, dict(self.imu))
 
 
 def _kiss_config(cfg: MappingConfig):
@@ -147,12 +149,14 @@ def check_time_base(track: Track, t0: float, t1: float, source: str) -> None:
 
 
 def odometry(scans: Iterable[Scan], cfg: MappingConfig, *, track: Track | None = None,
-             source: str = "", ground: GroundConfig | None = None,
+             source: str = "", ground: GroundConfig | None = None, orientation=None,
              progress=None) -> PassMap:
     """Register ``scans`` with KISS-ICP; with ``track`` (in the map's local coordinates) the
-    first ``cfg.start_m`` are placed by the track. With ``ground``, each scan's ray-filter
-    ground mask is found on the way (it also serves the attitude refinement); ``progress``
-    is called with the number of scans done."""
+    first ``cfg.start_m`` are placed by the track; with ``orientation`` (the IMU's,
+    :class:`roadmetry.inertial.Orientation`) each scan's turn since the last is predicted by
+    the IMU's rates (KISS-ICP's deskew and initial guess), not by the last turn. With
+    ``ground``, each scan's ray-filter ground mask is found on the way (it also serves the
+    attitude refinement); ``progress`` is called with the number of scans done."""
     from roadmetry.ground import ground_plane, ray_ground, sensor_height
 
     kiss = require("kiss_icp.kiss_icp", "scans")
@@ -188,6 +192,10 @@ def odometry(scans: Iterable[Scan], cfg: MappingConfig, *, track: Track | None =
             odo.local_map.update(down, prior)
             odo.last_pose = prior
         else:
+            if orientation is not None and stamps and orientation.covers(stamps[-1], ref_t):
+                delta = odo.last_delta.copy()
+                delta[:3, :3] = orientation.turn(stamps[-1], ref_t)
+                odo.last_delta = delta
             frame, _ = odo.register_frame(scan.xyz, times)
         if len(frame) != len(scan):
             raise RuntimeError("KISS-ICP's preprocessing dropped points; the attributes "
@@ -306,7 +314,7 @@ def georeference(pm: PassMap, track: Track, cfg: MappingConfig) -> PassMap:
         corrected[:, :3, 3] -= (w @ before) / np.maximum(w.sum(axis=1), 1e-12)[:, None]
     res = corrected[ok, :3, 3] - g[ok]
     out = PassMap(pm.source, pm.stamp_s, corrected, pm.scans, pm.ground, pm.seconds,
-                  dict(pm.georef), pm.pass_id)
+                  dict(pm.georef), pm.pass_id, dict(pm.imu))
     out.georef = {"scale": s2, "rms_m_similarity": rms_global,
                   "rms_m_windows": rms_windows,
                   "rms_m": float(np.sqrt(np.mean(np.sum(res ** 2, axis=1)))),
@@ -545,9 +553,14 @@ class MapResult:
 
 
 def map_scans(sources: list, cfg: MappingConfig, ground: GroundConfig, *,
-              track: Track | None = None, path_config=None, progress=None) -> MapResult:
-    """Map every source (a recording, or one pass each), georeference to ``track`` when
-    given, split recordings into passes, align the passes, and filter the ground."""
+              track: Track | None = None, imu=None, path_config=None,
+              progress=None) -> MapResult:
+    """Map every source (a recording, or one pass each), level each by the IMU's gravity
+    where there is an IMU (``imu``, else the sources' own; :mod:`roadmetry.inertial`),
+    georeference to ``track`` when given, split recordings into passes, align the passes,
+    and filter the ground."""
+    from roadmetry import inertial
+
     if track is None:
         own = [s.track() for s in sources]
         track = merge_tracks(own)
@@ -562,10 +575,21 @@ def map_scans(sources: list, cfg: MappingConfig, ground: GroundConfig, *,
     if track is not None:
         origin = np.floor(track.xyz[0])
         local = Track(track.time_s, track.xyz - origin, track.crs, track.source)
+    if imu is None and cfg.imu:
+        imu = inertial.merge_imus([s.imu() for s in sources])
+    orientation = None
+    if imu is not None and cfg.imu:
+        orientation = inertial.Orientation(inertial.in_sensor_axes(
+            imu, cfg.imu_rotation_deg, time_offset_s=cfg.imu_time_offset_s))
     passes = []
     for src in sources:
         pm = odometry(src, cfg, track=local, source=str(src.path), ground=ground,
-                      progress=progress)
+                      orientation=orientation, progress=progress)
+        if orientation is not None:
+            inertial.check_imu_time_base(orientation.imu, float(pm.stamp_s[0]),
+                                         float(pm.stamp_s[-1]), str(src.path))
+            pm.imu = inertial.level_by_gravity(pm, orientation, window_s=cfg.gravity_window_s,
+                                               track=local)
         if local is not None:
             check_time_base(local, float(pm.stamp_s[0]), float(pm.stamp_s[-1]), str(src.path))
             pm = georeference(pm, local, cfg)

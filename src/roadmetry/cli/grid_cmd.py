@@ -11,7 +11,7 @@ from typing import Annotated, Callable
 import typer
 
 from roadmetry.cli.options import (CellS, CellT, Cloud, Columns, ConfigFile, Crs, DropInvalid,
-                                   Gcp, Gnss, HalfWidth, Lanes, Meta, Model, Overwrite,
+                                   Gcp, Gnss, HalfWidth, ImuOpt, Lanes, Meta, Model, Overwrite,
                                    PathFormat, PathOpt, PerPass, Poses, Set, Timestamps, Topic,
                                    Units, ZUnits,
                                    build_config, parse_columns, parse_lanes, point_progress,
@@ -30,7 +30,7 @@ def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str
                 cell_s: CellS = None, cell_t: CellT = None, per_pass: PerPass = None,
                 config: ConfigFile = None, set_: Set = None, overwrite: Overwrite = False,
                 drop_invalid: DropInvalid = False, lanes: Lanes = None, gnss: Gnss = None,
-                topic: Topic = None, meta: Meta = None, model: Model = None,
+                imu: ImuOpt = None, topic: Topic = None, meta: Meta = None, model: Model = None,
                 poses: Poses = None, gcp: Gcp = None):
         from roadmetry.pipeline import open_survey_cloud, run
         from roadmetry.scans import is_scan_input
@@ -47,7 +47,7 @@ def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str
                                               crs=crs, overwrite=overwrite), "photo"
                 survey, path = mapped / "cloud.laz", path or mapped / "path.csv"
             elif is_scan_input(cloud):
-                mapped = map_first(cloud, output, cfg, gnss=gnss, topic=topic, meta=meta,
+                mapped = map_first(cloud, output, cfg, gnss=gnss, imu=imu, topic=topic, meta=meta,
                                    model=model, overwrite=overwrite)
                 survey, path = mapped / "ground.laz", path or mapped / "trajectory.tum"
             else:
@@ -82,7 +82,8 @@ def map_first(scans, output: Path, cfg, **kwargs) -> Path:
 
     check_output(output, overwrite=kwargs["overwrite"], inputs=(scans,))
     where = output.parent / f".{output.name}.map"
-    run_map([scans], where, cfg, gnss=kwargs.get("gnss") or (), topic=kwargs.get("topic"),
+    run_map([scans], where, cfg, gnss=kwargs.get("gnss") or (), imu=kwargs.get("imu") or (),
+            topic=kwargs.get("topic"),
             meta=kwargs.get("meta"), model=kwargs.get("model"), overwrite=True)
     return where
 

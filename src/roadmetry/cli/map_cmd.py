@@ -8,8 +8,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from roadmetry.cli.options import (ConfigFile, Crs, Gnss, Meta, Model, Overwrite, Set,
-                                   Topic, build_config, reported_errors)
+from roadmetry.cli.options import (ConfigFile, Crs, Gnss, ImuOpt, Meta, Model, Overwrite,
+                                   Set, Topic, build_config, reported_errors)
 
 
 def map_scans(inputs: Annotated[list[Path], typer.Argument(
@@ -17,14 +17,15 @@ def map_scans(inputs: Annotated[list[Path], typer.Argument(
                   "folder of .bin/.pcd/.ply scans; several, or a folder of such folders: one "
                   "pass each", show_default=False)],
               output: Annotated[Path, typer.Option("--output", "-o", help="output folder")],
-              gnss: Gnss = None, topic: Topic = None, meta: Meta = None, model: Model = None,
+              gnss: Gnss = None, imu: ImuOpt = None, topic: Topic = None, meta: Meta = None,
+              model: Model = None,
               ground: Annotated[Optional[str], typer.Option(
                   "--ground", help="ground filter: ray (default) or csf",
                   show_default=False)] = None,
               crs: Crs = None, config: ConfigFile = None, set_: Set = None,
               overwrite: Overwrite = False):
-    """Map raw car-roof LiDAR scans: KISS-ICP odometry (deskewed), georeferencing to GNSS,
-    passes aligned to one another, ground filtering.
+    """Map raw car-roof LiDAR scans: KISS-ICP odometry (deskewed), levelling by the IMU's
+    gravity, georeferencing to GNSS, passes aligned to one another, ground filtering.
 
     Writes OUTPUT/ground.laz, nonground.laz, trajectory.tum, passes/pass<k>.tum,
     quality.csv, map_summary.json and config.yaml; then
@@ -39,8 +40,8 @@ def map_scans(inputs: Annotated[list[Path], typer.Argument(
 
     with reported_errors():
         cfg = build_config(config, set_, **{"ground.method": ground, "read.crs": crs})
-        summary = run_map(inputs, output, cfg, gnss=gnss or (), topic=topic, meta=meta,
-                          model=model, overwrite=overwrite)
+        summary = run_map(inputs, output, cfg, gnss=gnss or (), imu=imu or (), topic=topic,
+                          meta=meta, model=model, overwrite=overwrite)
     table = Table(title=f"roadmetry map -> {output}")
     for col in ("pass", "scans", "points", "ground", "length m", "drift m", "to pass 1 m"):
         table.add_column(col)

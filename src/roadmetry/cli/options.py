@@ -16,6 +16,9 @@ Cloud = Annotated[Path, typer.Argument(help="point cloud (LAS/LAZ, PLY, PCD, E57
                                        "first)", show_default=False)]
 Gnss = Annotated[Optional[list[Path]], typer.Option(
     "--gnss", help="raw scans: GNSS/INS track (t x y z, TUM, or CSV), repeatable")]
+ImuOpt = Annotated[Optional[list[Path]], typer.Option(
+    "--imu", help="raw scans: IMU samples (t wx wy wz ax ay az, rad/s and m/s2), repeatable; "
+    "default: the bag's sensor_msgs/Imu")]
 Topic = Annotated[Optional[str], typer.Option("--topic", help="raw scans: the bag's point-cloud "
                                               "topic when it has several")]
 Meta = Annotated[Optional[Path], typer.Option("--meta", help="raw scans: Ouster metadata JSON "

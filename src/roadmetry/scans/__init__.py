@@ -4,7 +4,8 @@ Ouster pcap captures, and folders of KITTI ``.bin``, PCD or PLY scans.
 
 :func:`open_scans` picks the source by what ``path`` is; every source yields
 :class:`~roadmetry.scans.base.Scan` objects (one revolution, sensor frame, per-point time
-where the recording has it) and may carry a GNSS/odometry :class:`~roadmetry.scans.base.Track`.
+where the recording has it) and may carry a GNSS/odometry :class:`~roadmetry.scans.base.Track`
+and inertial samples (:class:`~roadmetry.scans.base.Imu`).
 """
 
 from __future__ import annotations
@@ -12,9 +13,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from roadmetry.errors import FormatError, InputError
-from roadmetry.scans.base import Scan, ScanSource, Track
+from roadmetry.scans.base import Imu, Scan, ScanSource, Track
 
-__all__ = ["Scan", "ScanSource", "Track", "open_scans", "is_scan_input"]
+__all__ = ["Imu", "Scan", "ScanSource", "Track", "open_scans", "is_scan_input"]
 
 BAG_SUFFIXES = (".bag", ".db3", ".mcap")
 PCAP_SUFFIXES = (".pcap", ".pcapng")

@@ -57,6 +57,20 @@ class Track:
         return int(self.time_s.shape[0])
 
 
+@dataclass(frozen=True)
+class Imu:
+    """Inertial samples: time (s), angular rate (rad/s) and specific force (m/s2, gravity
+    included: about +9.8 up at rest), both in the IMU's own axes."""
+
+    time_s: np.ndarray
+    gyro_rad_s: np.ndarray
+    accel_m_s2: np.ndarray
+    source: str = ""
+
+    def __len__(self) -> int:
+        return int(self.time_s.shape[0])
+
+
 class ScanSource(abc.ABC):
     """A recording of scans. Iterating yields :class:`Scan` objects in time order."""
 
@@ -73,6 +87,10 @@ class ScanSource(abc.ABC):
 
     def track(self) -> Track | None:
         """GNSS or odometry positions recorded beside the scans (None: none)."""
+        return None
+
+    def imu(self) -> Imu | None:
+        """Inertial samples recorded beside the scans (None: none)."""
         return None
 
     def describe(self) -> dict:

@@ -1,8 +1,8 @@
 # SPDX-License-Identifier: BSD-3-Clause
 """ROS 1 and ROS 2 bags read with ``rosbags`` (no ROS install): ``sensor_msgs/PointCloud2``
-or ``velodyne_msgs/VelodyneScan`` (decoded with ``velodyne-decoder``) scans, and the
+or ``velodyne_msgs/VelodyneScan`` (decoded with ``velodyne-decoder``) scans, the
 vehicle's positions from ``sensor_msgs/NavSatFix`` (projected to UTM) or
-``nav_msgs/Odometry``."""
+``nav_msgs/Odometry``, and its ``sensor_msgs/Imu`` samples."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from collections.abc import Iterator
 import numpy as np
 
 from roadmetry.errors import FormatError, InputError, require
-from roadmetry.scans.base import Scan, ScanSource, Track
+from roadmetry.scans.base import Imu, Scan, ScanSource, Track
 
 POINTS = ("sensor_msgs/msg/PointCloud2", "velodyne_msgs/msg/VelodyneScan")
 #: velodyne_msgs is not among rosbags' bundled types: its two messages, as in velodyne_msgs.
@@ -188,6 +188,30 @@ class RosbagSource(ScanSource):
         if not fixes:
             return Track(a[:, 0], a[:, 1:4], None, f"{self.path}:{topic}")
         return geographic_track(a[:, 0], a[:, 1], a[:, 2], a[:, 3], f"{self.path}:{topic}")
+
+
+    def imu(self) -> Imu | None:
+        """Angular rates and specific forces of the bag's first ``sensor_msgs/Imu`` topic
+        (header stamps); None without one. Messages whose rate or force is unknown
+        (covariance[0] = -1, as sensor_msgs documents) are skipped."""
+        topics = sorted(t for t, m in self.topics.items() if m == "sensor_msgs/msg/Imu")
+        if not topics:
+            return None
+        rows = []
+        with self._reader() as reader:
+            conns = [c for c in reader.connections if c.topic == topics[0]]
+            for conn, _, raw in reader.messages(connections=conns):
+                m = reader.deserialize(raw, conn.msgtype)
+                if m.angular_velocity_covariance[0] == -1 or \
+                        m.linear_acceleration_covariance[0] == -1:
+                    continue
+                w, a = m.angular_velocity, m.linear_acceleration
+                rows.append((_stamp(m.header), w.x, w.y, w.z, a.x, a.y, a.z))
+        if len(rows) < 2:
+            return None
+        r = np.asarray(rows, dtype=np.float64)
+        r = r[np.argsort(r[:, 0], kind="stable")]
+        return Imu(r[:, 0], r[:, 1:4], r[:, 4:7], f"{self.path}:{topics[0]}")
 
 
 def geographic_track(time_s, lon, lat, height, source: str) -> Track:
