@@ -35,6 +35,7 @@ def main():
     ap.add_argument("--scenario", default=str(ROOT / "tests" / "data" / "scenarios"
                                               / "mapping-street.yaml"))
     ap.add_argument("--ground", default="ray", choices=("ray", "csf"))
+    ap.add_argument("--no-imu", action="store_true", help="map without the IMU records")
     args = ap.parse_args()
     from roadmetry.config import load_config
     from roadmetry.mapjob import map_inputs, write_outputs
@@ -50,8 +51,12 @@ def main():
         print(f"simulated {sc.name} in {time.perf_counter() - t:.0f} s")
     cfg = load_config(overrides={"ground.method": args.ground})
     gnss = sorted((sim / "trajectories").glob("pass*_gnss.txt"))
+    imu = sorted((sim / "trajectories").glob("pass*_imu.txt")) if not args.no_imu else []
+    if not args.no_imu and len(imu) != len(gnss):
+        raise SystemExit(f"{sim}: no IMU records beside the GNSS tracks; simulate again "
+                         "(delete the folder) or give --no-imu")
     t0 = time.perf_counter()
-    result, masks, track = map_inputs([sim / "scans"], cfg, gnss=gnss)
+    result, masks, track = map_inputs([sim / "scans"], cfg, gnss=gnss, imu=imu)
     t1 = time.perf_counter()
     out = HERE / "out" / f"map_{sc.name}"
     write_outputs(result, masks, track, out, cfg, overwrite=True)
@@ -59,7 +64,8 @@ def main():
     scans = sum(len(pm) for pm in result.passes)
     odo = sum(pm.seconds for pm in result.passes)
     points = sum(len(s) for pm in result.passes for s in pm.scans)
-    print(f"{scans} scans ({points / scans:,.0f} points each), {sc.name}, ground {args.ground}")
+    print(f"{scans} scans ({points / scans:,.0f} points each), {sc.name}, ground {args.ground}"
+          f", {'no IMU' if args.no_imu else 'IMU'}")
     print(f"odometry + ray ground filter: {odo:.1f} s = {scans / odo:.1f} scans/s "
           "(a VLP-16 records 10)")
     print(f"mapping through classification: {t1 - t0:.1f} s = {scans / (t1 - t0):.1f} scans/s")
@@ -70,22 +76,35 @@ def main():
 
 
 def without_gnss(sim: Path, cfg) -> None:
-    """The odometry alone (no GNSS): each pass rigidly fitted to its true trajectory."""
+    """The odometry alone (no GNSS), then levelled by the IMU: each pass rigidly fitted to
+    its true trajectory; the largest position error, its height part, and the largest tilt
+    of a pose (the simulated sensor is level: every tilt is the odometry's error)."""
+    from roadmetry.inertial import Orientation, level_by_gravity, read_imu
     from roadmetry.mapping import odometry, umeyama
     from roadmetry.scans import open_scans
 
     for folder in sorted((sim / "scans").iterdir()):
-        pm = odometry(open_scans(folder), cfg.mapping, source=str(folder))
+        imu = sim / "trajectories" / f"{folder.name}_imu.txt"
+        o = Orientation(read_imu(imu)) if imu.exists() else None
+        pm = odometry(open_scans(folder), cfg.mapping, source=str(folder), orientation=o)
         true = np.loadtxt(sim / "trajectories" / f"{folder.name}_true.txt")
-        inside = pm.stamp_s <= true[-1, 0]
-        ti = np.column_stack([np.interp(pm.stamp_s[inside], true[:, 0], true[:, j])
-                              for j in (1, 2, 3)])
-        _, rot, shift = umeyama(pm.positions[inside], ti, scale=False)
-        err = np.linalg.norm(pm.positions[inside] @ rot.T + shift - ti, axis=1)
-        dist = np.linalg.norm(np.diff(ti, axis=0), axis=1).sum()
-        print(f"{folder.name} without GNSS: error at most {err.max():.2f} m = "
-              f"{100 * err.max() / dist:.1f} % of {dist:.1f} m; odometry length "
-              f"{pm.length_m:.1f} m")
+        for label in ("odometry (the IMU's rates its prediction)", "levelled by the IMU"):
+            if label.startswith("levelled"):
+                if o is None:
+                    break
+                level_by_gravity(pm, o, window_s=cfg.mapping.gravity_window_s)
+            inside = pm.stamp_s <= true[-1, 0]
+            ti = np.column_stack([np.interp(pm.stamp_s[inside], true[:, 0], true[:, j])
+                                  for j in (1, 2, 3)])
+            _, rot, shift = umeyama(pm.positions[inside], ti, scale=False)
+            e = pm.positions[inside] @ rot.T + shift - ti
+            err = np.linalg.norm(e, axis=1)
+            tilt = np.degrees(np.arcsin(np.hypot(pm.poses[:, 2, 0], pm.poses[:, 2, 1])))
+            dist = np.linalg.norm(np.diff(ti, axis=0), axis=1).sum()
+            print(f"{folder.name} without GNSS, {label}: error at most {err.max():.2f} m = "
+                  f"{100 * err.max() / dist:.1f} % of {dist:.1f} m (height "
+                  f"{np.abs(e[:, 2]).max():.3f} m), tilt at most {tilt.max():.2f} deg; "
+                  f"odometry length {pm.length_m:.1f} m")
 
 
 def accuracy(sc, sim: Path, out: Path, result, masks) -> None:
