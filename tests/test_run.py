@@ -93,7 +93,11 @@ def test_iri_per_100_m_within_10_percent_and_the_erd_gives_it_again(demo):
         erd = read_profile(out / f"longitudinal_lane{lane + 1}.erd")
         again = iri(erd.tracks[0], erd.dx_m, segment_m=100.0,
                     start_m=erd.distance_m[0] - erd.dx_m / 2)
-        assert again.iri_m_per_km[0] == pytest.approx(_f(r["iri_right_m_per_km"]), rel=1e-3)
+        # the profile's IRI, less the noise's own in quadrature, is the section's
+        noise = _f(r["iri_noise_right_m_per_km"])
+        assert 0 < noise < 0.3 * again.iri_m_per_km[0]
+        assert np.sqrt(again.iri_m_per_km[0] ** 2 - noise ** 2) == pytest.approx(
+            _f(r["iri_right_m_per_km"]), rel=1e-3)
 
 
 def test_transverse_heights_correlate_with_truth(demo):

@@ -23,8 +23,8 @@ from roadmetry.deformation import deformation_regions, grow
 from roadmetry.iri import iri
 from roadmetry.lanes import LaneLayout, find_lanes
 from roadmetry.mci import mci
-from roadmetry.profiles import (longitudinal, quiet, relative_rows, section_profile,
-                                smooth)
+from roadmetry.profiles import (longitudinal, longitudinal_noise, quiet, relative_rows,
+                                section_profile, smooth)
 from roadmetry.reference import quadric_fit, quadric_height, ransac_plane, road_reference
 from roadmetry.ride import flatness_sigma_mm
 from roadmetry.rutting import five_point_rut, straightedge_rut, wire_rut
@@ -230,21 +230,21 @@ def analyse(grids: Grids, config: RoadmetryConfig, *, survey_passes: int = 1,
     rel_pass = {p: [relative_rows(np.where(objects, np.nan, st["z_median_m"]), t,
                                   *lanes.lane(k)) for k in range(lanes.n_lanes)]
                 for p, st in grids.passes.items()}
-    longi = {}
+    longi, noise = {}, {}
     if grids.fine_z is not None:
         fs = grids.fine_stations_m
+        band = config.profiles.longitudinal_band_m
         for k in range(lanes.n_lanes):
             for side, f in (("right", 0), ("left", 1)):
                 offsets = np.interp(fs, s, wheel[:, k, f])
-                longi[(k, side)] = (offsets, longitudinal(fine_clean, t, offsets,
-                                                          band_m=config.profiles
-                                                          .longitudinal_band_m))
+                longi[(k, side)] = (offsets, longitudinal(fine_clean, t, offsets, band_m=band))
+                noise[(k, side)] = longitudinal_noise(fine_clean, t, offsets, band_m=band)
     timers["profiles"] = time.perf_counter() - tick
 
     tick = time.perf_counter()
     rows = section_rows(grids, config, lanes, rel, rel_pass, longi, (fs, dev_f, edges_f),
                         (objects, objects_f), z_clean, survey_passes=survey_passes,
-                        assumed=assumed)
+                        assumed=assumed, noise=noise)
     timers["sections"] = time.perf_counter() - tick
     return {"lanes": lanes, "reference": ref_f, "deviation": dev_f, "objects": objects,
             "deviation_stations_m": fs,
@@ -263,8 +263,17 @@ def _deviation(z, s, t, edges, config, object_height_m):
     return ref, np.where(objects, np.nan, z_clean - ref), objects, z_clean
 
 
+def _less_noise(measured: float, noise: float) -> float:
+    """An IRI less the IRI of its noise, in quadrature (the rectified slopes of independent
+    random profiles add as their variances); the measured value where the noise's is
+    unknown."""
+    if not np.isfinite(noise):
+        return measured
+    return float(np.sqrt(max(measured * measured - noise * noise, 0.0)))
+
+
 def section_rows(grids, config, lanes, rel, rel_pass, longi, deviation, objects, z, *,
-                 survey_passes, assumed) -> list[dict]:
+                 survey_passes, assumed, noise=None) -> list[dict]:
     s, t = grids.stations_m, grids.t_m
     ds = float(s[1] - s[0]) if len(s) > 1 else 1.0
     pc, sc = config.profiles, config.sections
@@ -275,10 +284,14 @@ def section_rows(grids, config, lanes, rel, rel_pass, longi, deviation, objects,
     fs, dev_f, _ = deviation
     out = []
     for length in sc.lengths_m:
-        iri_tracks = {}
+        iri_tracks, noise_tracks = {}, {}
+        start = float(grids.fine_stations_m[0] - dx / 2) if longi else 0.0
         for key, (_, h) in longi.items():
-            seg = iri(h, dx, segment_m=length, start_m=float(grids.fine_stations_m[0] - dx / 2))
-            iri_tracks[key] = seg
+            iri_tracks[key] = iri(h, dx, segment_m=length, start_m=start)
+            if noise and key in noise:
+                # gaps where the profile has none, so both runs cover the same length
+                n = np.where(np.isfinite(h), noise[key], np.nan)
+                noise_tracks[key] = iri(n, dx, segment_m=length, start_m=start)
         first = len(out)
         for k in range(lanes.n_lanes):
             lo_all, hi_all = lanes.lane(k)
@@ -315,7 +328,7 @@ def section_rows(grids, config, lanes, rel, rel_pass, longi, deviation, objects,
                 if rut is None:
                     flags.append("no_profile")
                 # IRI of this section from the continuous runs
-                iri_r = iri_l = valid = np.nan
+                iri_r = iri_l = valid = noise_r = noise_l = np.nan
                 sigma = np.nan
                 if longi:
                     j = int(round(a / length))
@@ -323,6 +336,12 @@ def section_rows(grids, config, lanes, rel, rel_pass, longi, deviation, objects,
                     if j < len(segs[0].iri_m_per_km):
                         iri_r, iri_l = (float(x.iri_m_per_km[j]) for x in segs)
                         valid = float(min(x.valid_m[j] for x in segs))
+                        if (k, "right") in noise_tracks:
+                            noise_r, noise_l = (float(noise_tracks[(k, q)].iri_m_per_km[j])
+                                                for q in ("right", "left"))
+                            if pc.iri_noise_correction:
+                                iri_r, iri_l = (_less_noise(v, m) for v, m in
+                                                ((iri_r, noise_r), (iri_l, noise_l)))
                     sig = []
                     for side in ("right", "left"):  # longitudinal profiles are on fs
                         try:
@@ -361,7 +380,9 @@ def section_rows(grids, config, lanes, rel, rel_pass, longi, deviation, objects,
                             "rut_uncertainty_mm": unc, "rut_passes": len(per_pass),
                             "iri_right_m_per_km": iri_r, "iri_left_m_per_km": iri_l,
                             "mri_m_per_km": float(np.mean([iri_r, iri_l])),
-                            "iri_valid_m": valid, "cross_slope_pct": slope,
+                            "iri_valid_m": valid, "iri_noise_right_m_per_km": noise_r,
+                            "iri_noise_left_m_per_km": noise_l,
+                            "cross_slope_pct": slope,
                             "deformation_area_pct": defo, "dh_mm": 1000 * dh,
                             "dv_m3": dv, "distress_level_pct":
                                 distress_level_pct(dv, area) if np.isfinite(dv) else np.nan,

@@ -121,6 +121,9 @@ class ProfilesConfig(_Section):
     longitudinal_band_m: float = Field(0.25, gt=0, description="half-width across the wheel "
                                        "path of the cells a longitudinal sample uses (measured "
                                        "on the presets: 0.25 m halves the IRI error of 0.1 m)")
+    iri_noise_correction: bool = Field(True, description="take the sensor noise's own IRI, "
+                                       "measured by splitting each sample's band in two, out of "
+                                       "the IRI in quadrature")
 
 
 class ReferenceConfig(_Section):

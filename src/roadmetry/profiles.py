@@ -121,6 +121,26 @@ def section_profile(rel_rows):
     return quiet(np.nanmedian, rel_rows, axis=0), np.isfinite(rel_rows).sum(axis=0)
 
 
+def longitudinal_noise(z_fine, t_centres, offsets, *, band_m: float = 0.1):
+    """The noise of :func:`longitudinal`'s heights, seen by splitting its band in two: per
+    fine station, half the difference between the median of the band's even cells and that
+    of its odd ones (cells 5 cm apart see the same pavement; what differs between the
+    halves is the sensor's noise, and half their difference has the variance of the noise
+    of their mean). NaN where either half is empty."""
+    n = z_fine.shape[0]
+    out = np.full(n, np.nan)
+    parity = np.arange(len(t_centres)) % 2
+    for i in range(n):
+        o = offsets[i]
+        if not np.isfinite(o):
+            continue
+        near = (np.abs(t_centres - o) <= band_m + 1e-9) & np.isfinite(z_fine[i])
+        a, b = near & (parity == 0), near & (parity == 1)
+        if a.any() and b.any():
+            out[i] = 0.5 * (np.median(z_fine[i, a]) - np.median(z_fine[i, b]))
+    return out
+
+
 def longitudinal(z_fine, t_centres, offsets, *, band_m: float = 0.1, min_cells: int = 1):
     """Heights along a wheel path: per fine station i, the median of ``z_fine[i]`` within
     ``band_m`` of ``offsets[i]``; NaN where fewer than ``min_cells`` cells are valid."""

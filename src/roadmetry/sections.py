@@ -37,6 +37,7 @@ DISTRESS_DEPTH_M = 0.1
 COLUMNS = ("section_m", "lane", "t_right_m", "t_left_m", "s_start_m", "s_end_m",
            "rut_right_mm", "rut_left_mm", "rut_max_mm", "rut_uncertainty_mm", "rut_passes",
            "iri_right_m_per_km", "iri_left_m_per_km", "mri_m_per_km", "iri_valid_m",
+           "iri_noise_right_m_per_km", "iri_noise_left_m_per_km",
            "cross_slope_pct", "deformation_area_pct", "dh_mm", "dv_m3", "distress_level_pct",
            "flatness_sigma_mm", "mci", "points_per_m2", "passes", "flags")
 #: Measures ranked (1: the worst: the largest, or for the MCI the smallest).
