@@ -79,10 +79,14 @@ def accuracy(name, sfm: bool):
         print(json.dumps({"what": "simulate", "preset": name,
                           "seconds": round(time.perf_counter() - t0, 1)}), flush=True)
     runs = [("true poses", ["--poses", str(sim / "cameras_true.csv")])]
-    if sfm:
-        runs.append(("SfM + GCP", []))
+    if sfm:  # the camera's calibrated focal length held, as docs/photo.md asks for nadir strips
+        import csv
+
+        with open(sim / "cameras_true.csv", encoding="utf-8") as fh:
+            fx = float(next(csv.DictReader(fh))["fx"])
+        runs.append(("SfM + GCP", ["--focal-px", f"{fx:.3f}"]))
     for label, extra in runs:
-        out = base / ("photo_true" if extra else "photo_sfm")
+        out = base / ("photo_true" if label == "true poses" else "photo_sfm")
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-m", "roadmetry.cli", "photo", str(sim / "images"),
                         "--gcp", str(sim / "gcps.csv"), "-o", str(out), "--overwrite",
@@ -96,6 +100,24 @@ def accuracy(name, sfm: bool):
         summary = json.loads((out / "photo_summary.json").read_text())
         result["seconds_by_stage"] = summary["seconds"]
         print(json.dumps(result), flush=True)
+    if sfm:  # the drone study's Tables 3-4: one reconstruction against the other
+        from roadmetry.cloudcompare import compare_clouds
+
+        for register in (True, False):
+            c = compare_clouds(base / "photo_sfm" / "cloud.laz", base / "photo_true" / "cloud.laz",
+                               base / ("c2c_icp" if register else "c2c"), register=register,
+                               overwrite=True)
+            print(json.dumps({"what": "compare-clouds", "preset": name, "a": "SfM + GCP",
+                              "b": "true poses", "icp": c.get("icp", {}).get("shift_m"),
+                              "icp_rotation_deg": c.get("icp", {}).get("rotation_deg"),
+                              "c2c_mean_mm": 1000 * c["c2c"]["mean_m"],
+                              "c2c_std_mm": 1000 * c["c2c"]["std_m"],
+                              "c2plane_mean_mm": 1000 * c["c2plane"]["mean_m"],
+                              "c2plane_std_mm": 1000 * c["c2plane"]["std_m"],
+                              "points_a_outside_b": c["points_a_outside_b"],
+                              "density_a_per_cm2": c["density_a"]["points_per_cm2"],
+                              "density_b_per_cm2": c["density_b"]["points_per_cm2"]}),
+                  flush=True)
 
 
 def main(argv=None):

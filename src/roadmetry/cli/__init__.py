@@ -8,9 +8,9 @@ import logging
 
 import typer
 
-from roadmetry.cli import (compare_cmd, config_cmd, db_cmd, frame_cmd, grid_cmd, info_cmd,
-                           iri_cmd, map_cmd, photo_cmd, report_cmd, run_cmd,
-                           rut_cmd, simulate_cmd)
+from roadmetry.cli import (cloudcompare_cmd, compare_cmd, config_cmd, db_cmd, frame_cmd,
+                           grid_cmd, info_cmd, iri_cmd, map_cmd, photo_cmd, report_cmd,
+                           run_cmd, rut_cmd, simulate_cmd)
 
 app = typer.Typer(name="roadmetry", no_args_is_help=True, add_completion=False,
                   help="Pavement condition from 3D road scans.\n\n"
@@ -38,6 +38,7 @@ photo_cmd.register(app)
 run_cmd.register(app)
 report_cmd.register(app)
 compare_cmd.register(app)
+cloudcompare_cmd.register(app)
 db_cmd.register(app)
 iri_cmd.register(app)
 rut_cmd.register(app)
