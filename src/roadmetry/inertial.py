@@ -193,12 +193,15 @@ def gravity_up(orientation: Orientation, stamps, velocity_body, *, window_s: flo
     out = np.full((len(stamps), 3), np.nan)
     frames = orientation.at(stamps)
     seg, seg_at = orientation.segment(t), orientation.segment(stamps)
+    lo = np.searchsorted(t, stamps - 3 * window_s)
+    hi = np.searchsorted(t, stamps + 3 * window_s, side="right")
     for k, ts in enumerate(stamps):
-        near = (np.abs(t - ts) <= 3 * window_s) & (seg == seg_at[k])
-        if near.sum() < 3:
+        near = slice(lo[k], hi[k])
+        same = seg[near] == seg_at[k]
+        if same.sum() < 3:
             continue
-        wt = np.exp(-0.5 * ((t[near] - ts) / window_s) ** 2)
-        g = (g_first[near] * wt[:, None]).sum(axis=0) / wt.sum()
+        wt = np.exp(-0.5 * ((t[near][same] - ts) / window_s) ** 2)
+        g = (g_first[near][same] * wt[:, None]).sum(axis=0) / wt.sum()
         out[k] = frames[k].inv().apply(g / np.linalg.norm(g))
     return out
 
@@ -207,11 +210,12 @@ def _velocity(stamps, positions, half_s: float = 0.5):
     """Velocities (n, 3) of a trajectory: the slope of a line through its positions within
     ``half_s`` of each stamp."""
     out = np.zeros((len(stamps), 3))
+    lo = np.searchsorted(stamps, stamps - half_s)
+    hi = np.searchsorted(stamps, stamps + half_s, side="right")
     for k, ts in enumerate(stamps):
-        near = np.abs(stamps - ts) <= half_s
-        if near.sum() >= 2:
-            tt = stamps[near] - ts
-            pp = positions[near] - positions[near].mean(axis=0)
+        if hi[k] - lo[k] >= 2:
+            tt = stamps[lo[k]:hi[k]] - ts
+            pp = positions[lo[k]:hi[k]] - positions[lo[k]:hi[k]].mean(axis=0)
             out[k] = (tt[:, None] * pp).sum(axis=0) / max((tt * (tt - tt.mean())).sum(), 1e-12)
     return out
 
