@@ -226,6 +226,9 @@ def compare_clouds(a_path, b_path, out_dir, *, register: bool = True,
     # A's points over ground B covers (its 10 cm cells): beyond B's edges or holes a
     # distance measures the gap, not the clouds' agreement
     inside = covered(b0[:, :2], a0[:, :2])
+    if not inside.any():
+        raise InputError(f"{a_path}: none of its points lies over ground {b_path} covers; "
+                         "check that both are of the same place and in the same CRS")
     result["points_a_outside_b"] = int((~inside).sum())
     d = distances(a0[inside], b0, k=k, tree=tree)
     result["c2c"] = summary(d["c2c_m"])
