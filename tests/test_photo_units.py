@@ -177,3 +177,14 @@ def test_strips_and_path_from_a_lawnmower_flight():
     np.testing.assert_allclose(line[:, 1], 0.0, atol=1e-12)
     assert line[0, 0] == pytest.approx(11.5) and line[-1, 0] == pytest.approx(-1.5)
     assert np.allclose(np.hypot(*np.diff(line, axis=0).T)[:-1], 1.0)
+
+
+def test_image_positions_match_images_named_without_extension(tmp_path):
+    from roadmetry.photo.sfm import read_gps
+
+    (tmp_path / "gps.csv").write_text("image,x,y,z\nIMG_0001,1,2,3\nIMG_0002.png,4,5,6\n"
+                                      "OTHER,7,8,9\n")
+    got = read_gps(tmp_path / "gps.csv", ["IMG_0001.png", "IMG_0002.png"])
+    assert sorted(got) == ["IMG_0001.png", "IMG_0002.png"]
+    assert got["IMG_0001.png"].tolist() == [1.0, 2.0, 3.0]
+    assert sorted(read_gps(tmp_path / "gps.csv")) == ["IMG_0001", "IMG_0002.png", "OTHER"]

@@ -30,15 +30,25 @@ import numpy as np
 from roadmetry.errors import InputError, require
 
 
-def read_gps(path: Path) -> dict[str, np.ndarray]:
+def read_gps(path: Path, images=()) -> dict[str, np.ndarray]:
+    """Image positions (image, x, y, z) keyed by the image file's name: a row may name its
+    image with or without the extension (``IMG_0001`` for ``IMG_0001.png``); rows naming no
+    image of ``images`` (when given) are left out."""
     rows = list(csv.DictReader(open(path, newline="", encoding="utf-8")))
     if not rows or any(k not in rows[0] for k in ("image", "x", "y", "z")):
         raise InputError(f"{path}: an image position file needs the columns image, x, y, z")
+    names = set(images)
+    stems = {Path(n).stem: n for n in images}
+    out = {}
     try:
-        return {r["image"]: np.array([float(r["x"]), float(r["y"]), float(r["z"])])
-                for r in rows}
+        for r in rows:
+            name = r["image"] if not names or r["image"] in names \
+                else stems.get(Path(r["image"]).stem)
+            if name is not None:
+                out[name] = np.array([float(r["x"]), float(r["y"]), float(r["z"])])
     except ValueError:
         raise InputError(f"{path}: x, y, z must be numbers") from None
+    return out
 
 
 def read_observations(path: Path, images, gcps) -> list[tuple[str, str, float, float]]:
@@ -92,7 +102,7 @@ def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=N
     names = [f.name for f in files]
     pc = config.photo
     gps_path = Path(gps) if gps else folder.parent / "gps.csv"
-    positions = read_gps(gps_path) if gps_path.exists() else {}
+    positions = read_gps(gps_path, names) if gps_path.exists() else {}
     obs_path = Path(observations) if observations else folder.parent / "gcp_observations.csv"
     obs = read_observations(obs_path, names, gcps) if gcps and obs_path.exists() else []
     with tempfile.TemporaryDirectory(dir=work) as tmp:
