@@ -301,7 +301,7 @@ def test_odometry_without_gnss_levelled_by_the_imu(street):
     tilt0, dz0 = errors()
     info = level_by_gravity(pm, o, window_s=cfg.gravity_window_s)
     tilt1, dz1 = errors()
-    # measured: 2.4 degrees and 0.18 m before; 0.15 degrees and 0.12 m after
+    # measured: 2.25 degrees and 0.18 m before; 0.15 degrees and 0.12 m after
     assert info["velocity"] == "odometry" and info["scans"] == 108
     assert tilt0 > 1.0 and tilt1 < 0.25
     assert dz1 < 0.8 * dz0

@@ -21,7 +21,8 @@ def compare_clouds(a: Annotated[Path, typer.Argument(help="the cloud compared",
                        "--no-icp", help="the clouds are in one frame already: no "
                        "registration")] = False,
                    max_points: Annotated[int, typer.Option(
-                       "--max-points", min=10, help="ICP: points of A drawn each iteration")]
+                       "--max-points", min=10, help="ICP: points of A it registers (a seeded "
+                       "subsample)")]
                    = 50_000,
                    area: Annotated[Optional[str], typer.Option(
                        "--area", help="density over this box: x0,y0,x1,y1 in the clouds' "
@@ -65,7 +66,9 @@ def compare_clouds(a: Annotated[Path, typer.Argument(help="the cloud compared",
     console.print(table)
     if "icp" in res:
         i = res["icp"]
-        console.print(f"ICP: {i['iterations']} iterations, shift "
+        state = "" if i["converged"] else " (not converged: the clouds may slide along a " \
+            "flat road)"
+        console.print(f"ICP: {i['iterations']} iterations{state}, shift "
                       f"{', '.join(f'{1000 * v:.1f}' for v in i['shift_m'])} mm, rotation "
                       f"{i['rotation_deg']:.4f} deg, RMS {1000 * i['rms_m']:.2f} mm")
     console.print(f"density: A {res['density_a']['points_per_cm2']:.2f}/cm2, B "
