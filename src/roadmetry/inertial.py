@@ -250,7 +250,8 @@ def level_by_gravity(pm, orientation: Orientation, *, window_s: float = 5.0,
     up_world = np.einsum("kij,kj->ki", rot, up)
     corr = np.array([_turn(u / np.linalg.norm(u), np.array([0.0, 0.0, 1.0]))
                      if ok else np.eye(3) for u, ok in zip(up_world, good)])
-    # scans outside the record take the correction of the nearest one inside
+    # a scan without its own (outside the record, or a gap) takes the next scan's, the
+    # last's after the end
     idx = np.flatnonzero(good)
     nearest = idx[np.clip(np.searchsorted(idx, np.arange(len(stamps))), 0, len(idx) - 1)]
     corr = corr[nearest]

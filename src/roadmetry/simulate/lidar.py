@@ -251,10 +251,8 @@ def imu_samples(surface, alignment, model: LidarModel, *, start_m: float, sign: 
         z = surface.vertical_m(s_car) + surface.cross_section_m(s_car, t_car) + model.height_m
         return np.column_stack([x, y, z]), head
 
-    (p0, _), (p1, h1), (p2, _) = place(mid - h), place(mid), place(mid + h)
+    (p0, ha), (p1, h1), (p2, hb) = place(mid - h), place(mid), place(mid + h)
     acc = (p2 - 2 * p1 + p0) / h ** 2
-    _, ha = place(mid - h)
-    _, hb = place(mid + h)
     rate = np.angle(np.exp(1j * (hb - ha))) / (2 * h)
     c, s = np.cos(h1), np.sin(h1)
     up = acc[:, 2] + GRAVITY_M_S2
