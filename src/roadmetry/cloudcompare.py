@@ -206,6 +206,7 @@ def compare_clouds(a_path, b_path, out_dir, *, register: bool = True,
                          "reproject one of them first")
     origin = np.floor(b.min(axis=0))
     a0, b0 = a - origin, b - origin
+    a_given = a0  # the densities are the clouds' own, before any registration
     lo, hi = np.maximum(a0.min(axis=0), b0.min(axis=0)), np.minimum(a0.max(axis=0),
                                                                     b0.max(axis=0))
     if np.any(hi[:2] <= lo[:2]):
@@ -235,7 +236,7 @@ def compare_clouds(a_path, b_path, out_dir, *, register: bool = True,
     result["c2plane"] = summary(d["c2plane_m"])
     box = None if area is None else (area[0] - origin[0], area[1] - origin[1],
                                      area[2] - origin[0], area[3] - origin[1])
-    result["density_a"] = density_per_cm2(a0[:, :2], box=box)
+    result["density_a"] = density_per_cm2(a_given[:, :2], box=box)
     result["density_b"] = density_per_cm2(b0[:, :2], box=box)
     result["density_ratio"] = result["density_a"]["points_per_cm2"] / \
         result["density_b"]["points_per_cm2"] if result["density_b"]["points_per_cm2"] else None
