@@ -92,9 +92,13 @@ def icp(a: np.ndarray, b: np.ndarray, *, max_points: int = 50_000, iterations: i
 def _planes(b, tree, index, k):
     """Centre and upward unit normal of the least-squares plane through the ``k`` nearest
     points of ``b`` around each of its points ``index``."""
-    k = min(k, len(b))
-    _, nb = tree.query(b[index], k=k, workers=-1)
-    near = b[nb.reshape(len(index), -1)]
+    _, nb = tree.query(b[index], k=min(k, len(b)), workers=-1)
+    return _plane_fit(b[nb.reshape(len(index), -1)])
+
+
+def _plane_fit(near):
+    """Centre and upward unit normal (the direction of least spread) of each set of points
+    ``near`` (n, k, 3)."""
     centre = near.mean(axis=1)
     c = near - centre[:, None, :]
     normal = np.linalg.eigh(np.einsum("nki,nkj->nij", c, c))[1][:, :, 0]
@@ -128,11 +132,7 @@ def distances(a: np.ndarray, b: np.ndarray, *, k: int = 6, tree=None) -> dict:
     d, j = tree.query(a, k=k, workers=-1)
     if k == 1:
         d, j = d[:, None], j[:, None]
-    near = b[j]  # (n, k, 3)
-    centre = near.mean(axis=1)
-    c = near - centre[:, None, :]
-    normal = np.linalg.eigh(np.einsum("nki,nkj->nij", c, c))[1][:, :, 0]  # least spread
-    normal *= np.where(normal[:, 2] < 0, -1.0, 1.0)[:, None]
+    centre, normal = _plane_fit(b[j])
     return {"c2c_m": d[:, 0], "c2plane_m": np.einsum("ni,ni->n", a - centre, normal)}
 
 
@@ -151,11 +151,10 @@ def summary(values: np.ndarray, *, bins: int = 50) -> dict:
 
 def covered(ref_xy: np.ndarray, xy: np.ndarray, *, cell_m: float = 0.1) -> np.ndarray:
     """Which points ``xy`` fall in a ``cell_m`` cell holding a point of ``ref_xy``."""
-    def key(v):
-        c = np.floor(np.asarray(v) / cell_m).astype(np.int64)
-        return c[:, 0] * 4_000_003 + c[:, 1]
+    from roadmetry.mapping import _cell_keys
 
-    return np.isin(key(xy), np.unique(key(ref_xy)))
+    keys = _cell_keys(np.vstack([ref_xy, xy]), cell_m)  # one numbering for both
+    return np.isin(keys[len(ref_xy):], keys[:len(ref_xy)])
 
 
 def density_per_cm2(xy: np.ndarray, *, box=None, cell_m: float = 0.1) -> dict:
@@ -169,8 +168,9 @@ def density_per_cm2(xy: np.ndarray, *, box=None, cell_m: float = 0.1) -> dict:
         inside = (xy[:, 0] >= x0) & (xy[:, 0] < x1) & (xy[:, 1] >= y0) & (xy[:, 1] < y1)
         n, area = int(inside.sum()), (x1 - x0) * (y1 - y0)
     else:
-        cells = np.unique(np.floor(xy / cell_m).astype(np.int64), axis=0)
-        n, area = len(xy), len(cells) * cell_m * cell_m
+        from roadmetry.mapping import _cell_keys
+
+        n, area = len(xy), len(np.unique(_cell_keys(xy, cell_m))) * cell_m * cell_m
     return {"points": n, "area_m2": float(area),
             "points_per_cm2": float(n / (area * 1e4)) if area > 0 else float("nan")}
 

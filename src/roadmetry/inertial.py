@@ -87,16 +87,6 @@ def in_sensor_axes(imu: Imu, rotation_deg, *, time_offset_s: float = 0.0) -> Imu
                imu.source)
 
 
-def check_imu_time_base(imu: Imu, t0: float, t1: float, source: str) -> None:
-    """Refuse an IMU record that does not cover the scans' time span."""
-    a, b = float(imu.time_s[0]), float(imu.time_s[-1])
-    if min(b, t1) - max(a, t0) < 0.5 * (t1 - t0):
-        raise InputError(f"{imu.source or 'the IMU'}: its times {a:.3f}-{b:.3f} s do not cover "
-                         f"the scans of {source} ({t0:.3f}-{t1:.3f} s): another time base; "
-                         f"give --set mapping.imu_time_offset_s={t0 - a:.3f} or an IMU record "
-                         "in the scans' time base")
-
-
 #: A pause between IMU samples longer than this (s) ends a continuous record.
 MAX_GAP_S = 0.5
 

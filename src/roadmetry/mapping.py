@@ -138,14 +138,20 @@ def track_at(track: Track, t: np.ndarray, *, max_gap_s: float = 1.0):
 
 def check_time_base(track: Track, t0: float, t1: float, source: str) -> None:
     """Refuse a GNSS track that does not overlap the scans' time span."""
-    a, b = float(np.min(track.time_s)), float(np.max(track.time_s))
-    overlap = min(b, t1) - max(a, t0)
-    if overlap < 0.5 * (t1 - t0):
-        raise InputError(f"{track.source or 'the GNSS track'}: its times {a:.3f}-{b:.3f} s do "
-                         f"not cover the scans of {source} ({t0:.3f}-{t1:.3f} s): another time "
-                         "base (GPS week seconds, UTC, bag time?); give "
-                         f"--set mapping.gnss_time_offset_s={t0 - a:.3f} or a track in the "
-                         "scans' time base")
+    refuse_other_time_base(track.time_s, t0, t1, name=track.source or "the GNSS track",
+                           source=source, setting="gnss_time_offset_s", record="a track")
+
+
+def refuse_other_time_base(times, t0: float, t1: float, *, name: str, source: str,
+                           setting: str, record: str) -> None:
+    """Refuse a record (GNSS, IMU) whose ``times`` cover less than half the scans' span
+    t0..t1, naming the ``mapping.<setting>`` offset that would bring it in."""
+    a, b = float(np.min(times)), float(np.max(times))
+    if min(b, t1) - max(a, t0) < 0.5 * (t1 - t0):
+        raise InputError(f"{name}: its times {a:.3f}-{b:.3f} s do not cover the scans of "
+                         f"{source} ({t0:.3f}-{t1:.3f} s): another time base (GPS week "
+                         f"seconds, UTC, bag time?); give --set mapping.{setting}="
+                         f"{t0 - a:.3f} or {record} in the scans' time base")
 
 
 def odometry(scans: Iterable[Scan], cfg: MappingConfig, *, track: Track | None = None,
@@ -586,8 +592,10 @@ def map_scans(sources: list, cfg: MappingConfig, ground: GroundConfig, *,
         pm = odometry(src, cfg, track=local, source=str(src.path), ground=ground,
                       orientation=orientation, progress=progress)
         if orientation is not None:
-            inertial.check_imu_time_base(orientation.imu, float(pm.stamp_s[0]),
-                                         float(pm.stamp_s[-1]), str(src.path))
+            refuse_other_time_base(orientation.imu.time_s, float(pm.stamp_s[0]),
+                                   float(pm.stamp_s[-1]), name=orientation.imu.source or
+                                   "the IMU", source=str(src.path),
+                                   setting="imu_time_offset_s", record="an IMU record")
             pm.imu = inertial.level_by_gravity(pm, orientation, window_s=cfg.gravity_window_s,
                                                track=local)
         if local is not None:

@@ -140,9 +140,8 @@ def drive(surface, alignment, model: LidarModel, *, start_m: float, end_m: float
     tau = tau.ravel()
     azimuth = np.tile(np.deg2rad(np.arange(steps) * model.azimuth_step_deg), n_rev)
     sign = -1.0 if reverse else 1.0
-    s_car = start_m + sign * v * tau
     lane = model.lane_offset_m * (-1.0 if reverse else 1.0)
-    t_car = lane + model.wander_m * np.sin(2 * np.pi * s_car / model.wander_period_m)
+    s_car, t_car = _on_lane(model, start_m, sign, lane, tau)
     frame = _frame(alignment, model.max_range_m)
     xs, ys, heading = _pose(alignment, s_car, t_car, reverse)
     zs = surface.height(s_car, t_car) + model.height_m
@@ -239,14 +238,12 @@ def imu_samples(surface, alignment, model: LidarModel, *, start_m: float, sign: 
     road's millimetre roughness is left to the suspension."""
     from roadmetry.inertial import GRAVITY_M_S2
 
-    v = model.speed_kmh / 3.6
     tau = np.arange(0.0, duration_s + 1e-9, 1.0 / imu.rate_hz)
     h = 0.05  # s, central differences (clipped inside the pass: its ends have no outside)
     mid = np.clip(tau, h, max(h, duration_s - h))
 
     def place(tt):
-        s_car = start_m + sign * v * tt
-        t_car = lane + model.wander_m * np.sin(2 * np.pi * s_car / model.wander_period_m)
+        s_car, t_car = _on_lane(model, start_m, sign, lane, tt)
         x, y, head = _pose(alignment, s_car, t_car, sign < 0)
         z = surface.vertical_m(s_car) + surface.cross_section_m(s_car, t_car) + model.height_m
         return np.column_stack([x, y, z]), head
@@ -262,6 +259,13 @@ def imu_samples(surface, alignment, model: LidarModel, *, start_m: float, sign: 
     force = force + rng.normal(0, imu.accel_bias, 3) + rng.normal(0, imu.accel_noise,
                                                                   force.shape)
     return np.column_stack([tau, gyro, force])
+
+
+def _on_lane(model: LidarModel, start_m: float, sign: float, lane: float, tau):
+    """Station and offset of the car at times ``tau`` from the pass's start: its speed
+    along the road, its lane with the slow sideways wander."""
+    s_car = start_m + sign * model.speed_kmh / 3.6 * np.asarray(tau, dtype=float)
+    return s_car, lane + model.wander_m * np.sin(2 * np.pi * s_car / model.wander_period_m)
 
 
 def _frame(alignment, reach_m: float) -> RoadFrame:
