@@ -1,7 +1,8 @@
 """Speed and accuracy of ``roadmetry photo`` on rendered drone surveys.
 
-    python bench/bench_photo.py speed            # one 1.1 MP depth map, 64 planes
+    python bench/bench_photo.py speed [--backend torch --device cuda]   # one 1.1 MP map
     python bench/bench_photo.py accuracy photo-street [--sfm]
+    python bench/bench_photo.py end-to-end drone-study-178
 
 speed: renders five 1280 x 860 images of the drone-study-178 preset (one reference and
 its four best neighbours) and times one plane-sweep depth map at 64 planes, twice (the
@@ -9,7 +10,10 @@ first call compiles). accuracy: simulates the preset once into bench/data/photo/
 (kept), runs ``roadmetry photo`` with the true poses (and with SfM poses georeferenced by
 the ground control with --sfm), and scores the cloud against the noise-free surface:
 height error on 1.5 cm road cells away from vehicles, completeness of 5 cm road cells
-within the flown stations, points standing on vehicles. One line of JSON per result.
+within the flown stations, points standing on vehicles. end-to-end: as a user would run
+it, ``roadmetry photo`` on the images alone with the GCP file (no observations beside it:
+the targets are found in the images; the focal length from the EXIF), timed by stage and
+scored the same way. One line of JSON per result.
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 
 
-def speed():
+def speed(backend="numba", device="cpu"):
     from roadmetry.photo import mvs
     from roadmetry.simulate.imagery import (_moving_world, gcp_targets, plan_cameras,
                                             render)
@@ -50,10 +54,12 @@ def speed():
     for label in ("first (compiles)", "second"):
         t0 = time.perf_counter()
         dm = mvs.sweep(cams[ref], imgs[ref], [cams[k] for k in nb], [imgs[k] for k in nb],
-                       base=base, z_guess=cams[ref].C[2] - sc.flight.height_m)
+                       base=base, z_guess=cams[ref].C[2] - sc.flight.height_m,
+                       backend=backend, device=device)
         dt = time.perf_counter() - t0
         base = dm.base
-        print(json.dumps({"what": "depth map", "call": label, "pixels": int(dm.z.size),
+        print(json.dumps({"what": "depth map", "backend": backend, "device": device,
+                          "call": label, "pixels": int(dm.z.size),
                           "planes": 64, "neighbours": len(nb), "seconds": round(dt, 2),
                           "render_seconds_per_image": round(t_render, 2),
                           "machine": platform.machine(), "cpus": _cpus()}), flush=True)
@@ -66,18 +72,8 @@ def _cpus():
 
 
 def accuracy(name, sfm: bool):
-    from roadmetry.simulate.presets import preset
-    from roadmetry.simulate.run import write_survey
-
-    sc = preset(name)
-    base = HERE / "data" / "photo" / name
-    sim = base / "sim"
-    if not (sim / "truth" / "truth.json").exists():
-        sim.mkdir(parents=True, exist_ok=True)
-        t0 = time.perf_counter()
-        write_survey(sc, sim, seed=0)
-        print(json.dumps({"what": "simulate", "preset": name,
-                          "seconds": round(time.perf_counter() - t0, 1)}), flush=True)
+    sc, sim = _simulated(name)
+    base = sim.parent
     runs = [("true poses", ["--poses", str(sim / "cameras_true.csv")])]
     if sfm:  # the camera's calibrated focal length held, as docs/photo.md asks for nadir strips
         import csv
@@ -120,14 +116,60 @@ def accuracy(name, sfm: bool):
                   flush=True)
 
 
+def _simulated(name):
+    from roadmetry.simulate.presets import preset
+    from roadmetry.simulate.run import write_survey
+
+    sc = preset(name)
+    sim = HERE / "data" / "photo" / name / "sim"
+    if not (sim / "truth" / "truth.json").exists():
+        sim.mkdir(parents=True, exist_ok=True)
+        t0 = time.perf_counter()
+        write_survey(sc, sim, seed=0)
+        print(json.dumps({"what": "simulate", "preset": name,
+                          "seconds": round(time.perf_counter() - t0, 1)}), flush=True)
+    return sc, sim
+
+
+def end_to_end(name):
+    import shutil
+
+    from roadmetry.simulate.score import photo_cloud
+
+    sc, sim = _simulated(name)
+    base = sim.parent
+    control = base / "control"  # the GCP file alone: the targets are found in the images
+    control.mkdir(exist_ok=True)
+    shutil.copy(sim / "gcps.csv", control / "gcps.csv")
+    out = base / "photo_end_to_end"
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "roadmetry.cli", "photo", str(sim / "images"),
+                    "--gcp", str(control / "gcps.csv"), "--crs", sc.crs, "-o", str(out),
+                    "--overwrite"], check=True, stdout=subprocess.DEVNULL,
+                   stderr=subprocess.DEVNULL)
+    seconds = time.perf_counter() - t0
+    summary = json.loads((out / "photo_summary.json").read_text())
+    result = {"what": "end to end", "preset": name, "images": summary["images"],
+              "seconds": round(seconds, 1), "seconds_by_stage": summary["seconds"],
+              "poses": summary["poses"], "targets": (summary["sfm"] or {}).get("targets"),
+              "points": summary["points"], "points_per_cm2": summary["points_per_cm2"],
+              "machine": platform.machine(), "cpus": _cpus()}
+    result |= photo_cloud(sc, out / "cloud.laz")
+    print(json.dumps(result), flush=True)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("what", choices=["speed", "accuracy"])
+    ap.add_argument("what", choices=["speed", "accuracy", "end-to-end"])
     ap.add_argument("preset", nargs="?", default="photo-street")
     ap.add_argument("--sfm", action="store_true")
+    ap.add_argument("--backend", choices=["numba", "torch"], default="numba")
+    ap.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
     a = ap.parse_args(argv)
     if a.what == "speed":
-        speed()
+        speed(a.backend, a.device)
+    elif a.what == "end-to-end":
+        end_to_end(a.preset)
     else:
         accuracy(a.preset, a.sfm)
 

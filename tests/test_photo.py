@@ -165,13 +165,54 @@ def test_photo_refuses_bad_input(survey, tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+def test_targets_found_in_the_rendered_images(survey):
+    """The painted targets found (and told apart) in the images through cameras placed
+    roughly by the image GPS, against where the renderer says their centres are."""
+    import csv
+
+    from scipy.spatial.transform import Rotation
+
+    from roadmetry.photo.job import read_gcps, read_image
+    from roadmetry.photo.mvs import grey
+    from roadmetry.photo.sfm import level_on_gps, read_gps
+    from roadmetry.photo.targets import observe
+
+    sc, sim = survey
+    cams = read_cameras(sim / "cameras_true.csv")
+    gps = read_gps(sim / "gps.csv", [c.name for c in cams])
+    # an SfM model's frame: the cameras turned, scaled and shifted anyhow
+    R = Rotation.from_euler("xyz", [0.3, -0.5, 2.0]).as_matrix()
+    model = [c.with_pose(c.R @ R.T, 0.37 * R @ c.C + [5.0, 6.0, 7.0]) for c in cams]
+    s, Rr, t = level_on_gps(model, [gps[c.name] for c in cams])
+    rough = [c.with_pose(c.R @ Rr.T, s * Rr @ c.C + t) for c in model]
+    off = np.sqrt(np.mean([np.sum((a.C - b.C) ** 2) for a, b in zip(rough, cams)]))
+    assert 0.1 < off < 1.5  # metres off, as the GPS leaves them
+    greys = [grey(read_image(sim / "images" / f"{c.name}.png")) for c in cams]
+    found, placed = observe(rough, greys, read_gcps(sim / "gcps.csv"), size_m=0.5)
+    truth = {(r["image"], r["name"]): (float(r["u"]), float(r["v"]))
+             for r in csv.DictReader(open(sim / "gcp_observations.csv"))}
+    assert all((img, n) in truth for img, n, _, _ in found)  # no target taken for another
+    err = [np.hypot(u - truth[img, n][0], v - truth[img, n][1]) for img, n, u, v in found]
+    # 16 of the 20 views (a car or its shadow lies over the other four), to 0.03 px
+    # typically (0.15 mm at 5 mm GSD)
+    assert len(found) >= 0.75 * len(truth)
+    assert np.median(err) < 0.05 and max(err) < 0.25
+    assert placed is not None and len({n for _, n, _, _ in found}) == 3
+
+
 @pytest.fixture(scope="module")
 def photo_sfm(survey):
+    """SfM with the focal length of the images' EXIF and the targets found in the images
+    (the GCP file alone, without the renderer's observations beside it)."""
+    import shutil
+
     sc, sim = survey
     out = sim.parent / "photo_sfm"
-    focal = read_cameras(sim / "cameras_true.csv")[0].fx  # the camera's calibration
-    r = CliRunner().invoke(app, ["photo", str(sim / "images"), "--gcp", str(sim / "gcps.csv"),
-                                 "--focal-px", str(focal), "-o", str(out)])
+    gcp = sim.parent / "control"
+    gcp.mkdir()
+    shutil.copy(sim / "gcps.csv", gcp)
+    r = CliRunner().invoke(app, ["photo", str(sim / "images"), "--gcp", str(gcp / "gcps.csv"),
+                                 "--crs", "EPSG:28992", "-o", str(out)])
     assert r.exit_code == 0, r.output
     return out
 
@@ -182,12 +223,19 @@ def test_sfm_poses_georeferenced_by_ground_control(survey, photo_sfm):
     got = read_cameras(photo_sfm / "cameras.csv")
     assert len(got) == len(true)  # every image registered
     err = np.array([c.C - true[c.name.rsplit(".", 1)[0]].C for c in got])
-    assert np.sqrt(np.mean(err ** 2)) < 0.005  # camera centres within 5 mm
+    # camera centres within 1 cm: three targets 3-5 m apart, each triangulated to 1-1.5 mm
+    # in height from nadir views, tilt the model by about 0.4 mrad, 6 mm at 15 m up
+    # (measured: 5.1, 6.0, 1.1 mm RMS in x, y, z); the cloud on the ground far less
+    assert np.sqrt(np.mean(err ** 2)) < 0.01
     summary = json.loads((photo_sfm / "photo_summary.json").read_text())
     assert "3 ground control points" in summary["poses"]
+    assert summary["sfm"]["targets"].startswith("3 of 3 found in the images")
+    assert summary["sfm"]["focal_from"] == "EXIF"
+    assert summary["sfm"]["focal_px"] == pytest.approx(3000.0, rel=1e-6)
     assert summary["sfm"]["pairing"] == "exhaustive"  # 15 images: under 50
     score = photo_cloud(sc, photo_sfm / "cloud.laz")
     assert score["height_rmse_mm"] <= 3.0, score
+    assert abs(score["height_mean_mm"]) <= 1.0, score
     assert score["completeness_pct"] >= 85.0, score
 
 
@@ -253,3 +301,36 @@ def test_chain_images_to_rut_and_settlement_depth(survey, photo):
     assert float(a["area_m2"]) == pytest.approx(float(b["area_m2"]), rel=0.2)
     # no vehicle stands in our cloud as a deformation: no heave region
     assert not [r for r in our_regions if r["kind"] == "heave"]
+
+
+def test_torch_sweep_is_the_numba_sweep(survey):
+    """The torch backend (here on the CPU; on a GPU with --device cuda) computes the same
+    depth map as the numba one: same pixels kept, heights alike to hundredths of a mm
+    (float32 box sums against float64 ones move a few winners by a fraction of a plane)."""
+    pytest.importorskip("torch")
+    from roadmetry.photo import mvs
+    from roadmetry.photo.job import read_image
+
+    sc, sim = survey
+    cams = read_cameras(sim / "cameras_true.csv")
+    ref = 7
+    nb = mvs.neighbours(cams, ref, count=4)
+    small = [mvs.scaled(c, 2) for c in cams]  # 700 x 466: a quarter of the work
+
+    def img(k):
+        return mvs._shrink(mvs.grey(read_image(sim / "images" / f"{cams[k].name}.png")), 2)
+
+    maps = {be: mvs.sweep(small[ref], img(ref), [small[k] for k in nb], [img(k) for k in nb],
+                          z_guess=cams[ref].C[2] - 15.0, backend=be)
+            for be in ("numba", "torch")}
+    a, b = maps["numba"].z, maps["torch"].z
+    assert np.isfinite(a).mean() > 0.85
+    assert np.mean(np.isfinite(a) != np.isfinite(b)) < 1e-3
+    both = np.isfinite(a) & np.isfinite(b)
+    dz = np.abs(a - b)[both]
+    assert np.median(dz) < 2e-5 and np.percentile(dz, 99) < 3e-4  # m
+    from roadmetry.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="numba backend runs on the CPU"):
+        mvs.sweep(small[ref], img(ref), [small[nb[0]]], [img(nb[0])], z_guess=0.0,
+                  device="cuda")

@@ -273,6 +273,11 @@ class PhotoConfig(_Section):
 
     estimator: Literal["plane-sweep"] = Field("plane-sweep", description="depth estimator "
                                               "(roadmetry.photo.mvs.ESTIMATORS)")
+    device: Literal["cpu", "cuda"] = Field("cpu", description="where the sweep runs: cpu "
+                                           "(numba, unless backend is torch) or cuda (torch)")
+    backend: Literal["numba", "torch"] | None = Field(None, description="the sweep's "
+                                                      "backend; default: numba on the cpu, "
+                                                      "torch on cuda")
     resolution_m: float = Field(0.015, gt=0, description="fused cloud: one point per cell of "
                                 "this size in plan (the drone study's cloud is about 1.5 cm)")
     height_m: float = Field(15.0, gt=0, description="flight height above the pavement, for "
@@ -301,7 +306,17 @@ class PhotoConfig(_Section):
                            "agreeing other views (all of them where fewer see it)")
     focal_px: float | None = Field(None, gt=0, description="SfM: a calibrated focal length "
                                    "(pixels), held fixed (reduces the bowl of parallel nadir "
-                                   "strips); default: refined from the EXIF or image size")
+                                   "strips); default: the EXIF's, held fixed too")
+    refine_focal: bool = Field(False, description="SfM: refine the focal length (and a radial "
+                               "distortion) in the bundle adjustment, from the EXIF's or the "
+                               "image size; only with oblique strips")
+    detect_targets: bool = Field(True, description="SfM with --gcp and no "
+                                 "gcp_observations.csv: find the quartered targets in the "
+                                 "images (told apart by the image GPS)")
+    target_size_m: float = Field(0.5, gt=0, description="side of the painted quartered "
+                                 "targets (ground control), m")
+    target_search_m: float = Field(2.0, gt=0, description="targets are looked for within "
+                                   "this of where the GPS-placed model puts them, m")
     max_exhaustive: int = Field(50, ge=2, description="SfM: up to this many images are "
                                 "matched exhaustively; more: sequential + GPS-spatial pairs")
 

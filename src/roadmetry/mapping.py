@@ -241,14 +241,15 @@ def odometry(scans: Iterable[Scan], cfg: MappingConfig, *, track: Track | None =
 
 
 def umeyama(src: np.ndarray, dst: np.ndarray, *, scale: bool = True):
-    """The similarity (s, R, t) minimising |dst - (s R src + t)|^2 (Umeyama 1991)."""
+    """The similarity (s, R, t) minimising |dst - (s R src + t)|^2 (Umeyama 1991), in 3D or
+    in plan (points (n, 2))."""
     mu_s, mu_d = src.mean(axis=0), dst.mean(axis=0)
     a, b = src - mu_s, dst - mu_d
     cov = b.T @ a / len(src)
     u, d, vt = np.linalg.svd(cov)
-    sign = np.eye(3)
+    sign = np.eye(len(d))
     if np.linalg.det(u) * np.linalg.det(vt) < 0:
-        sign[2, 2] = -1
+        sign[-1, -1] = -1
     rot = u @ sign @ vt
     s = float(np.trace(np.diag(d) @ sign) / a.var(axis=0).sum()) if scale else 1.0
     return s, rot, mu_d - s * rot @ mu_s

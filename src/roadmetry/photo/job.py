@@ -168,6 +168,11 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
     if crs is not None:
         _crs(crs)
     gcp = read_gcps(gcps) if gcps else {}
+    backend = pc.backend or ("torch" if pc.device == "cuda" else "numba")
+    if backend == "torch":  # refused now, not after the SfM
+        from roadmetry.photo.mvs_torch import device_of
+
+        device_of(pc.device)
     if masks is not None and not Path(masks).is_dir():
         raise InputError(f"{masks}: not a folder; give the folder of mask PNGs (one per image, "
                          "named as the image)")
@@ -187,7 +192,10 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
 
         obs = Path(gcps).parent / "gcp_observations.csv" if gcps else None
         cams, sfm_info = reconstruct(files, config, gcps=gcp,
-                                     observations=obs if obs and obs.exists() else None)
+                                     observations=obs if obs and obs.exists() else None,
+                                     crs=crs)
+        if crs is None and sfm_info.get("crs"):
+            crs = sfm_info["crs"]  # the UTM zone the EXIF GPS was put into
         source = f"SfM ({sfm_info['pairing']}), georeferenced by " \
             f"{sfm_info['georeferenced_by']}"
     timers["poses"] = time.perf_counter() - tick
@@ -225,7 +233,8 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
         dm = estimate(cam, im, [cams[k] for k in nb], [imgs[k] for k in nb], base=base,
                       z_guess=guess, band_m=pc.band_m, planes=pc.planes, window=pc.window,
                       aggregate=pc.aggregate, best_of=pc.best_of,
-                      min_confidence=pc.min_confidence, min_texture=pc.min_texture)
+                      min_confidence=pc.min_confidence, min_texture=pc.min_texture,
+                      backend=backend, device=pc.device)
         if masks is not None:
             m = read_mask(Path(masks), files[i].name, dm.z.shape)
             if m is not None:
@@ -263,6 +272,7 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
     check = check_survey(cams, ground_z, strips=strips)
     area = len(xyz) * pc.resolution_m ** 2
     summary = {"images": len(files), "poses": source, "points": int(len(xyz)),
+               "sweep": f"{backend} on {pc.device}",
                "sfm": sfm_info if poses is None else None,
                "pixels_kept_pct": round(100 * kept / max(total, 1), 2),
                "resolution_m": pc.resolution_m, "covered_m2": round(area, 2),

@@ -1,18 +1,20 @@
 # SPDX-License-Identifier: BSD-3-Clause
 """Structure from motion with pycolmap (COLMAP's CPU pipeline), georeferenced.
 
-1. SIFT features of every image, one camera shared by all (``SIMPLE_RADIAL``; with
-   ``photo.focal_px`` a ``PINHOLE`` camera whose calibrated focal length is held fixed in
-   the bundle adjustment, which takes out most of the smooth height bowl that parallel
-   nadir strips leave in a self-calibrated model).
+1. SIFT features of every image, one camera shared by all: a ``PINHOLE`` camera whose
+   focal length (``photo.focal_px``, a calibration, else the EXIF's) is held fixed in the
+   bundle adjustment, which takes out most of the smooth height bowl that parallel nadir
+   strips leave in a self-calibrated model; with ``photo.refine_focal`` a
+   ``SIMPLE_RADIAL`` camera refined from it (or from the image size).
 2. Pairs: every pair up to ``photo.max_exhaustive`` images; beyond, sequential pairs
    (the ten exposures either side in the order of the files) plus spatial pairs from the
-   images' GPS positions (``gps.csv`` beside the image folder: image, x, y, z), never
-   exhaustive.
+   images' GPS positions (``gps.csv`` beside the image folder: image, x, y, z; else
+   the EXIF GPS), never exhaustive.
 3. Incremental mapping; the largest model is kept.
 4. Georeferencing, a similarity (scale, rotation, shift: Umeyama) from the model's frame
    to the world: onto the ground control points when three or more are observed
-   (``gcp_observations.csv`` beside ``gcps.csv``: image, name, u, v; each point
+   (``gcp_observations.csv`` beside ``gcps.csv``: image, name, u, v; without it the
+   painted targets are found in the images, :mod:`roadmetry.photo.targets`; each point
    triangulated in the model from its observations), else onto the images' GPS positions.
 
 The poses are returned as :class:`roadmetry.photo.camera.Camera` (COLMAP's convention,
@@ -90,10 +92,47 @@ def similarity(src, dst):
     return umeyama(np.asarray(src, float), np.asarray(dst, float), scale=True)
 
 
-def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=None):
+def camera_and_positions(files, config, *, gps=None, crs=None, need_crs=False):
+    """(focal length in pixels or None, where it came from, image positions, where they
+    came from, the positions' CRS or None) of a survey, from ``photo.focal_px`` or the
+    EXIF (:mod:`roadmetry.photo.exif`), and from ``gps`` (gps.csv, default: beside the
+    images' folder; in the survey's CRS) or the EXIF GPS in ``crs`` (the UTM zone when
+    None, unless ``need_crs``: ground control in a CRS of its own). Refuses images of
+    mixed cameras and, unless ``photo.refine_focal``, a survey with no focal length."""
+    from roadmetry.photo import exif
+
+    files = [Path(f) for f in files]
+    names = [f.name for f in files]
+    pc = config.photo
+    exifs = [exif.read_exif(f) for f in files]
+    exif.one_camera(exifs, files)
+    focal, focal_src = pc.focal_px, "photo.focal_px"
+    if not focal:
+        focal, focal_src = exifs[0].focal_px(), "EXIF"
+    if not focal and not pc.refine_focal:
+        raise InputError(f"{files[0]}: no focal length in its EXIF (FocalLength with "
+                         "FocalPlaneXResolution, or FocalLengthIn35mmFilm); give the "
+                         "camera's calibrated --focal-px, or set photo.refine_focal=true "
+                         "to self-calibrate (oblique strips needed)")
+    gps_path = Path(gps) if gps else files[0].parent.parent / "gps.csv"
+    if gps_path.exists():
+        return focal, focal_src, read_gps(gps_path, names), f"{gps_path.name}", crs
+    if not any(e.has_gps for e in exifs):
+        return focal, focal_src, {}, None, crs
+    if crs is None and need_crs:
+        raise InputError(f"{files[0].parent}: the images' GPS (EXIF, latitude and longitude) "
+                         "must be put into the ground control's CRS: give it with --crs")
+    where = exif.survey_crs(exifs, crs)
+    return focal, focal_src, exif.positions(exifs, where), "EXIF GPS", where
+
+
+def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=None,
+                crs=None):
     """(cameras in the world, info) of the images ``files``. ``gcps``: name -> xyz;
-    ``observations``: path of gcp_observations.csv (default: beside the images' folder);
-    ``gps``: path of gps.csv (default: beside the images' folder)."""
+    ``observations``: path of gcp_observations.csv (without one the targets are found in
+    the images, :mod:`roadmetry.photo.targets`);
+    ``gps``: path of gps.csv (default: beside the images' folder; else the EXIF GPS);
+    ``crs``: the survey's CRS (the EXIF GPS goes into it)."""
     pycolmap = require("pycolmap", "photo")
     from roadmetry.photo.camera import Camera
 
@@ -101,29 +140,25 @@ def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=N
     folder = files[0].parent
     names = [f.name for f in files]
     pc = config.photo
-    gps_path = Path(gps) if gps else folder.parent / "gps.csv"
-    positions = read_gps(gps_path, names) if gps_path.exists() else {}
-    obs_path = Path(observations) if observations else folder.parent / "gcp_observations.csv"
-    obs = read_observations(obs_path, names, gcps) if gcps and obs_path.exists() else []
+    obs = read_observations(Path(observations), names, gcps) if gcps and observations else []
+    focal, focal_src, positions, positions_src, where = camera_and_positions(
+        files, config, gps=gps, crs=crs, need_crs=bool(gcps))
     with tempfile.TemporaryDirectory(dir=work) as tmp:
         tmp = Path(tmp)
         db = tmp / "database.db"
         reader = pycolmap.ImageReaderOptions()
         first = _size(files[0])
-        if pc.focal_px:
+        if focal and not pc.refine_focal:
             reader.camera_model = "PINHOLE"
-            reader.camera_params = f"{pc.focal_px},{pc.focal_px},{first[0] / 2},{first[1] / 2}"
+            reader.camera_params = f"{focal},{focal},{first[0] / 2},{first[1] / 2}"
         else:
             reader.camera_model = "SIMPLE_RADIAL"
+            if focal:
+                reader.camera_params = f"{focal},{first[0] / 2},{first[1] / 2},0"
         ext = pycolmap.FeatureExtractionOptions()
         ext.num_threads = 2
         ext.use_gpu = False
         ext.sift.max_num_features = 8192
-        for f in files[1:]:
-            if _size(f) != first:
-                raise InputError(f"{f}: {_size(f)[0]} x {_size(f)[1]} px, {files[0].name} is "
-                                 f"{first[0]} x {first[1]}; one survey, one camera: put "
-                                 "images of other cameras in their own folder")
         pycolmap.extract_features(db, folder, image_names=names,
                                   camera_mode=pycolmap.CameraMode.SINGLE,
                                   reader_options=reader, extraction_options=ext,
@@ -152,7 +187,7 @@ def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=N
         opts.num_threads = 2
         opts.random_seed = 0
         opts.multiple_models = False
-        if pc.focal_px:
+        if focal and not pc.refine_focal:
             opts.ba_refine_focal_length = False
             opts.ba_refine_principal_point = False
             opts.ba_refine_extra_params = False
@@ -184,7 +219,14 @@ def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=N
                          "breaks)")
     # georeferencing
     info = {"registered": registered, "images": len(files), "pairing": pairing,
-            "points3D": int(rec.num_points3D())}
+            "points3D": int(rec.num_points3D()), "focal_px": float(next(iter(cams.values())).fx),
+            "focal_from": focal_src if focal else "self-calibrated",
+            "focal_refined": bool(pc.refine_focal or not focal),
+            "positions_from": positions_src,
+            "crs": where.to_string() if where is not None and not isinstance(where, str)
+            else where}
+    if gcps and not obs and pc.detect_targets:
+        obs = _found_targets(cams, files, gcps, positions, pc, info)
     by_gcp = {}
     for img, name, u, v in obs:
         if img in cams:
@@ -200,7 +242,8 @@ def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=N
         if len(common) < 3:
             raise InputError(f"{folder}: the model cannot be placed in the world: give three "
                              "or more ground control points seen in two images each "
-                             "(--gcp with gcp_observations.csv) or image GPS (gps.csv)")
+                             "(--gcp, with gcp_observations.csv or targets found in the "
+                             "images) or image GPS (EXIF or gps.csv)")
         src = np.array([cams[n].C for n in common])
         dst = np.array([positions[n] for n in common])
         info["georeferenced_by"] = f"GPS of {len(common)} images"
@@ -218,6 +261,52 @@ def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=N
     return out, info
 
 
+def level_on_gps(cams, xyz):
+    """(s, R, t) placing a model of nadir images roughly on their GPS positions ``xyz``:
+    levelled so that the cameras' mean optical axis points down, then turned, scaled and
+    shifted in plan onto the GPS (a 2D similarity) and lifted to its mean height. Metres
+    of GPS noise over a short survey make a full 3D fit tilt by tens of degrees and
+    scale by tens of percent; the plan fit over the strips' width does not."""
+    from scipy.spatial.transform import Rotation
+
+    from roadmetry.mapping import umeyama
+
+    down = np.mean([c.R[2] for c in cams], axis=0)
+    down /= np.linalg.norm(down)
+    Rl = Rotation.align_vectors([[0.0, 0.0, -1.0]], [down])[0].as_matrix()
+    C = np.array([c.C for c in cams]) @ Rl.T
+    g = np.asarray(xyz, float)
+    s2, R2, t2 = umeyama(C[:, :2], g[:, :2], scale=True)
+    R = np.eye(3)
+    R[:2, :2] = R2
+    R = R @ Rl
+    t = np.r_[t2, np.mean(g[:, 2]) - s2 * np.mean(C[:, 2])]
+    return float(s2), R, t
+
+
+def _found_targets(cams, files, gcps, positions, pc, info):
+    """Observations of the ground control found in the images
+    (:func:`roadmetry.photo.targets.observe`) through the model placed on the images'
+    GPS; none without GPS (nothing then tells which target is which)."""
+    from roadmetry.photo.job import read_image
+    from roadmetry.photo.mvs import grey
+    from roadmetry.photo.targets import observe
+
+    common = [n for n in cams if n in positions]
+    if len(common) < 3:
+        info["targets"] = "not searched: no image GPS to tell the targets apart"
+        return []
+    s, R, t = level_on_gps([cams[n] for n in common], [positions[n] for n in common])
+    order = [f for f in files if f.name in cams]
+    rough = [cams[f.name].with_pose(cams[f.name].R @ R.T, s * R @ cams[f.name].C + t)
+             for f in order]
+    found, _ = observe(rough, [grey(read_image(f)) for f in order], gcps,
+                       size_m=pc.target_size_m, search_m=pc.target_search_m)
+    info["targets"] = f"{len({n for _, n, _, _ in found})} of {len(gcps)} found in the " \
+        f"images ({len(found)} observations)"
+    return found
+
+
 def _size(path):
     from PIL import Image
 
@@ -228,6 +317,7 @@ def _size(path):
 def _write_priors(pycolmap, db_path, positions):
     db = pycolmap.Database.open(str(db_path))
     try:
+        db.clear_pose_priors()  # pycolmap's own, from the EXIF GPS: ours, in the survey's CRS
         for image in db.read_all_images():
             xyz = positions.get(image.name)
             if xyz is None:

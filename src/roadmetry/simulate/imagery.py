@@ -31,10 +31,11 @@ true coordinates.
 Per image the truth is written too: ``truth/depth/NAME.npy`` (float32, depth along the
 optical axis, m), ``truth/masks/NAME.png`` (255 on vehicles), ``truth/boxes.csv`` (one
 row per vehicle seen: image, kind parked/moving, pixel box); and ``cameras_true.csv``
-(poses and intrinsics), ``gps.csv`` (the image positions as a drone's EXIF records them,
-with ``gps_sigma_m`` noise), ``gcps.csv`` (name, x, y, z) and ``gcp_observations.csv``
-(image, name, u, v: where each target's centre is seen, for tests and for surveys whose
-operator clicked them).
+(poses and intrinsics), ``gps.csv`` (the image positions as a drone's GPS records them,
+with ``gps_sigma_m`` noise; the same positions, as latitude, longitude and altitude, and
+the camera's focal length, in each image's EXIF), ``gcps.csv`` (name, x, y, z) and
+``gcp_observations.csv`` (image, name, u, v: where each target's centre is seen, for
+tests and for surveys whose operator clicked them).
 """
 
 from __future__ import annotations
@@ -305,16 +306,25 @@ def render(scenario, camera: Camera, flight: Flight, world, colours, gcps, rng):
     dist = np.where(on_ob, r_ob, dist_ground)
     # colour
     mat = surf.material(s, t)
+    quarters = []
     for _, gs, gt in gcps:
         ds_, dt_ = s - gs, t - gt
         half = flight.gcp_size_m / 2
         inside = (np.abs(ds_) <= half) & (np.abs(dt_) <= half)
         black = inside & ((ds_ > 0) == (dt_ > 0))
         mat = np.where(inside, np.where(black, GCP_KIND, MARKING), mat)
+        # the black share of each sample's footprint (a box of GSD / supersample): the
+        # quarters' edges where they fall within a sample, not snapped to the samples
+        a = step / flight.supersample
+        fs = np.clip(ds_[inside] / a + 0.5, 0.0, 1.0)
+        ft = np.clip(dt_[inside] / a + 0.5, 0.0, 1.0)
+        quarters.append((inside, fs * ft + (1 - fs) * (1 - ft)))
     rgb = np.empty((len(d), 3))
     for code in np.unique(mat):
         m = mat == code
         rgb[m] = (25, 25, 25) if code == GCP_KIND else RGB[int(code)]
+    for inside, share in quarters:
+        rgb[inside] = share[:, None] * (25, 25, 25) + (1 - share[:, None]) * RGB[MARKING]
     # asphalt takes the full grain; paint (markings, targets) is smoother and brighter
     paint = (mat == MARKING) | (mat == GCP_KIND)
     g = grain(s, t, flight.gsd_mm / 1000.0, flight.seed)
@@ -361,6 +371,33 @@ def render(scenario, camera: Camera, flight: Flight, world, colours, gcps, rng):
     return (np.clip(img, 0, 255).round().astype(np.uint8), depth.astype(np.float32), vehicle)
 
 
+#: The rendered camera's pixel pitch (the drone study's camera: 2.4 um), for its EXIF.
+PIXEL_MM = 0.0024
+
+
+def _exifs(crs, cams, gps):
+    """Each image's EXIF: the camera (focal length for ``PIXEL_MM`` pixels) and, where the
+    scenario has a CRS, the noisy GPS position as latitude, longitude and altitude."""
+    from roadmetry.photo.exif import exif_of
+
+    lonlat = [(0.0, 0.0)] * len(cams)
+    if crs:
+        from pyproj import CRS, Transformer
+
+        tr = Transformer.from_crs(CRS.from_user_input(crs), CRS.from_epsg(4326),
+                                  always_xy=True)
+        lon, lat = tr.transform([g[0] for g in gps], [g[1] for g in gps])
+        lonlat = list(zip(lon, lat))
+    out = []
+    for cam, g, (lon, lat) in zip(cams, gps, lonlat):
+        ex = exif_of("roadmetry", "rendered nadir camera", cam.fx * PIXEL_MM, PIXEL_MM, lat,
+                     lon, float(g[2]))
+        if not crs:
+            del ex[0x8825]
+        out.append(ex)
+    return out
+
+
 def write_images(scenario, folder: Path, flight: Flight) -> dict:
     """Render ``flight`` over ``scenario`` into ``folder`` (see the module docstring)."""
     from PIL import Image
@@ -377,11 +414,15 @@ def write_images(scenario, folder: Path, flight: Flight) -> dict:
     static = place(scenario.obstacles, scenario.surface, scenario.alignment)
     colours = np.random.default_rng([flight.seed, 3]).integers(20, 235, (len(static), 3))
     boxes = []
-    for cam, when in zip(cams, times):
+    sig_h, sig_v = flight.gps_sigma_m
+    gps_rng = np.random.default_rng([flight.seed, 43])
+    gps = [cam.C + gps_rng.normal(0, 1, 3) * (sig_h, sig_h, sig_v) for cam in cams]
+    exifs = _exifs(scenario.crs, cams, gps)
+    for cam, when, exif in zip(cams, times, exifs):
         world = _moving_world(scenario, scenario.obstacles, when, flight.traffic_m_s) \
             if scenario.obstacles else np.zeros((0, 12))
         img, depth, vehicle = render(scenario, cam, flight, world, colours, gcps, rng)
-        Image.fromarray(img).save(folder / "images" / f"{cam.name}.png")
+        Image.fromarray(img).save(folder / "images" / f"{cam.name}.png", exif=exif)
         np.save(truth / "depth" / f"{cam.name}.npy", depth)
         Image.fromarray(np.where(vehicle >= 0, 255, 0).astype(np.uint8)).save(
             truth / "masks" / f"{cam.name}.png")
@@ -391,13 +432,11 @@ def write_images(scenario, folder: Path, flight: Flight) -> dict:
             boxes.append((cam.name, "moving" if moving else "parked", int(uu.min()),
                           int(vv.min()), int(uu.max()) + 1, int(vv.max()) + 1))
     write_cameras(cams, folder / "cameras_true.csv")
-    sig_h, sig_v = flight.gps_sigma_m
     with open(folder / "gps.csv", "w", newline="") as f:
         wr = csv.writer(f)
         wr.writerow(["image", "x", "y", "z", "strip", "time_s"])
-        for cam, k, when in zip(cams, strips, times):
-            e = rng.normal(0, 1, 3) * (sig_h, sig_h, sig_v)
-            wr.writerow([cam.name, *(f"{v:.3f}" for v in cam.C + e), int(k), f"{when:.2f}"])
+        for cam, k, when, g in zip(cams, strips, times, gps):
+            wr.writerow([cam.name, *(f"{v:.3f}" for v in g), int(k), f"{when:.2f}"])
     with open(truth / "boxes.csv", "w", newline="") as f:
         wr = csv.writer(f)
         wr.writerow(["image", "kind", "u0", "v0", "u1", "v1"])
