@@ -18,17 +18,22 @@ def photo(images: Annotated[Path, typer.Argument(help="folder of the survey's im
               "--poses", help="camera poses and intrinsics (cameras.csv, COLMAP convention); "
               "without it the poses come from SfM (pycolmap)", show_default=False)] = None,
           gcp: Annotated[Optional[Path], typer.Option(
-              "--gcp", help="ground control: CSV name, x, y, z", show_default=False)] = None,
+              "--gcp", help="ground control: CSV name, x, y, z (with gcp_observations.csv "
+              "beside it, or the targets are found in the images)", show_default=False)] = None,
           masks: Annotated[Optional[Path], typer.Option(
               "--masks", help="folder of masks, one PNG per image (non-zero: vehicle)",
               show_default=False)] = None,
           focal_px: Annotated[Optional[float], typer.Option(
               "--focal-px", help="SfM: the camera's calibrated focal length in pixels, held "
-              "fixed (nadir strips leave the focal length and the heights ambiguous)",
+              "fixed (default: the EXIF's; nadir strips leave the focal length and the "
+              "heights ambiguous)",
               show_default=False)] = None,
           resolution_cm: Annotated[Optional[float], typer.Option(
               "--resolution-cm", help="cloud resolution, cm (default 1.5)",
               show_default=False)] = None,
+          device: Annotated[Optional[str], typer.Option(
+              "--device", help="where the depth maps are computed: cpu (numba) or cuda "
+              "(torch on the GPU; pip install 'roadmetry[gpu]')", show_default=False)] = None,
           crs: Crs = None, config: ConfigFile = None, set_: Set = None,
           overwrite: Overwrite = False):
     """Drone images to a dense, metric, vehicle-free road cloud: plane-sweep stereo over
@@ -47,7 +52,7 @@ def photo(images: Annotated[Path, typer.Argument(help="folder of the survey's im
     with reported_errors():
         cfg = build_config(config, set_, **{
             "photo.resolution_m": None if resolution_cm is None else resolution_cm / 100.0,
-            "photo.focal_px": focal_px})
+            "photo.focal_px": focal_px, "photo.device": device})
         with Progress(transient=True) as bar:
             task = bar.add_task("depth maps", total=None)
             summary = run_photo(images, output, cfg, poses=poses, gcps=gcp, masks=masks,

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: BSD-3-Clause
 """Plane-sweep multi-view stereo over road-parallel surfaces (the classical core of
-MVSNet's cost volume), on the CPU with numba.
+MVSNet's cost volume), on the CPU with numba (or batched in torch, on a GPU:
+:mod:`roadmetry.photo.mvs_torch`).
 
 For a reference image and its neighbours, every pixel's ray is cut by the surfaces
 ``z = base(x, y) + delta_k`` (``base`` the pavement's level under each pixel from a
@@ -309,11 +310,27 @@ def neighbours(cameras, ref: int, *, count: int = 4, ground_z: float | None = No
 def sweep(ref_cam, ref_img, cams, imgs, *, base=None, z_guess=None, band_m: float = 0.06,
           planes: int = 64, window: int = 7, aggregate: int = 9, best_of: int = 2,
           min_confidence: float = 0.5, min_texture: float = 3.0, coarse_band_m: float = 1.5,
-          coarse_planes: int = 48) -> DepthMap:
+          coarse_planes: int = 48, backend: str = "numba", device: str = "cpu") -> DepthMap:
     """Depth (height) map of ``ref_img`` seen from ``ref_cam`` against neighbour cameras
     and grey images (see the module docstring). ``base``: (a, b, c) of the pavement's
     plane under the image; None: a coarse sweep over ``+-coarse_band_m`` around
-    ``z_guess`` (required then) finds it."""
+    ``z_guess`` (required then) finds it. ``backend``: ``numba`` (CPU) or ``torch``
+    (:mod:`roadmetry.photo.mvs_torch`, on ``device``: the same maths batched, for a
+    GPU)."""
+    if backend == "torch":
+        from functools import partial
+
+        from roadmetry.photo.mvs_torch import device_of, sweep_volume
+
+        device_of(device)
+        sweeper = partial(sweep_volume, device=device)
+    elif backend == "numba":
+        if device != "cpu":
+            raise ConfigError(f"the numba backend runs on the CPU, not on {device}; use the "
+                              "torch backend (photo.backend: torch) for a GPU")
+        sweeper = _sweep
+    else:
+        raise ConfigError(f"sweep backend {backend!r}: use numba or torch")
     if not cams:
         raise ConfigError(f"image {ref_cam.name}: no neighbour overlaps it; fly with more "
                           "overlap (75 % forward, 60 % side)")
@@ -331,10 +348,10 @@ def sweep(ref_cam, ref_img, cams, imgs, *, base=None, z_guess=None, band_m: floa
     base_map, plane = _coarse_base(ref_cam, ref, cams, nimg,
                                    (float(z_guess), 0.0, 0.0) if base is None else base,
                                    coarse_band_m if base is None else 0.3, coarse_planes,
-                                   best_of, min_confidence)
+                                   best_of, min_confidence, sweeper)
     deltas = np.linspace(-band_m, band_m, planes)
-    z, conf, sharp, texture = _sweep(ref_cam, ref, rays, cams, nimg, base_map, deltas,
-                                     window, aggregate, best_of)
+    z, conf, sharp, texture = sweeper(ref_cam, ref, rays, cams, nimg, base_map, deltas,
+                                      window, aggregate, best_of)
     z = np.where((conf >= min_confidence) & (texture >= min_texture), z, np.nan)
     return DepthMap(z.astype(np.float32), conf.astype(np.float32), plane, deltas, ref_cam,
                     sharp.astype(np.float32))
@@ -348,7 +365,8 @@ def _plane_heights(plane, C, rays):
     return C[2] + lam * rays[..., 2]
 
 
-def _coarse_base(ref_cam, ref, cams, nimg, centre, band_m, planes, best_of, min_confidence):
+def _coarse_base(ref_cam, ref, cams, nimg, centre, band_m, planes, best_of, min_confidence,
+                 sweeper=None):
     """(base heights per pixel, plane) from a sweep of the images shrunk COARSE_FACTOR
     times over +-band_m around the plane ``centre`` (a, b, c): its confident heights
     averaged over about 0.5 m, the plane fitted to them where there are too few,
@@ -364,8 +382,9 @@ def _coarse_base(ref_cam, ref, cams, nimg, centre, band_m, planes, best_of, min_
     srays = np.ascontiguousarray(sref.rays(np.column_stack([su.ravel(), sv.ravel()]))
                                  .reshape(hh, ww, 3))
     around = _plane_heights(centre, sref.C, srays)
-    z, conf, _, _ = _sweep(sref, sr, srays, small, [_shrink(im, f) for im in nimg], around,
-                     np.linspace(-band_m, band_m, planes), 5, 3, best_of)
+    z, conf, _, _ = (sweeper or _sweep)(sref, sr, srays, small, [_shrink(im, f) for im in nimg],
+                                        around, np.linspace(-band_m, band_m, planes), 5, 3,
+                                        best_of)
     good = np.isfinite(z) & (conf >= min_confidence)
     if good.sum() < 50:
         raise ConfigError(f"image {ref_cam.name}: the coarse sweep found no pavement "
@@ -443,6 +462,13 @@ def _sweep(ref_cam, ref, rays, cams, nimg, base, deltas, window, aggregate, best
         else:
             agg[:] = combined
         _track(agg[0], k, best, best_k, prev, minus, plus)
+    return _winner(best, best_k, minus, plus, deltas, base, vi)
+
+
+def _winner(best, best_k, minus, plus, deltas, base, vi):
+    """(z, confidence, sharpness, texture) from the best score per pixel, its surface
+    and the scores either side of it: the parabola's vertex between surfaces, winners on
+    the band's edge rejected."""
     n = len(deltas)
     step = float(deltas[1] - deltas[0])
     edge = (best_k <= 0) | (best_k >= n - 1)
