@@ -111,6 +111,8 @@ def test_fused_cloud_with_true_poses(survey, photo):
     assert score["height_rmse_mm"] <= 1.0, score
     assert abs(score["height_mean_mm"]) <= 0.3, score
     assert score["completeness_pct"] >= 85.0, score
+    # where a moving car was in some views, the pavement comes from the others (98 %)
+    assert score["completeness_under_moving_pct"] >= 90.0, score
     # nothing of the vehicles stands in the cloud
     assert score["raised_pct"] <= 0.01, score
     summary = json.loads((photo / "photo_summary.json").read_text())
@@ -153,6 +155,12 @@ def test_photo_refuses_bad_input(survey, tmp_path):
     r = CliRunner().invoke(app, ["photo", str(two), "--poses", str(tmp_path / "near.csv"),
                                  "-o", str(tmp_path / "o")])
     assert r.exit_code != 0 and "mixed cameras" in r.output
+    # a GPU asked for where torch sees none: refused before any work
+    torch = pytest.importorskip("torch")
+    if not torch.cuda.is_available():
+        r = CliRunner().invoke(app, ["photo", str(sim / "images"), "--device", "cuda", "-o",
+                                     str(tmp_path / "o")])
+        assert r.exit_code == 2 and "torch sees no CUDA device" in r.output
     # ground control observations naming an image the folder does not hold
     (tmp_path / "gcp").mkdir()
     shutil.copy(sim / "gcps.csv", tmp_path / "gcp")

@@ -237,10 +237,13 @@ def photo_cloud(scenario, cloud, *, cell_m: float = 0.05) -> dict:
     RMSE, 99th percentile of |error|, mm) of its points on the lanes within the flown
     stations and 0.3 m or more from a parked vehicle's outline; completeness (share of
     ``cell_m`` road cells there holding a point); points standing 5 cm or more above the
-    surface there (what a vehicle would leave)."""
+    surface there (what a vehicle would leave); and the completeness of the cells a moving
+    vehicle covered in at least one exposure (the drone study's Fig. 4: filled from the
+    views where it was elsewhere) and of those under a parked one (seen by no view but
+    at a slant)."""
     import laspy
 
-    from roadmetry.simulate.imagery import world_to_frame
+    from roadmetry.simulate.imagery import _moving_world, plan_cameras, world_to_frame
     from roadmetry.simulate.objects import footprint_mask, place
 
     las = laspy.read(cloud)
@@ -264,7 +267,28 @@ def photo_cloud(scenario, cloud, *, cell_m: float = 0.05) -> dict:
            + np.floor((t[on] - lo) / cell_m).astype(int))
     hit = np.zeros(S.size, bool)
     hit[idx[(idx >= 0) & (idx < S.size)]] = True
+    # points anywhere on the lanes for the cells under vehicles (the parked margin too)
+    lanes = (s >= s0) & (s <= s1) & (t >= lo) & (t <= hi)
+    idx_all = (np.floor((s[lanes] - s0) / cell_m).astype(int) * len(tt)
+               + np.floor((t[lanes] - lo) / cell_m).astype(int))
+    seen = np.zeros(S.size, bool)
+    seen[idx_all[(idx_all >= 0) & (idx_all < S.size)]] = True
+    moving = [k for k, ob in enumerate(scenario.obstacles) if ob.pass_id > 0]
+    under_moving = np.zeros(S.size, bool)
+    if moving:
+        _, _, times = plan_cameras(scenario, fl)
+        for when in times:
+            w = _moving_world(scenario, scenario.obstacles, when, fl.traffic_m_s)[moving]
+            under_moving |= footprint_mask(w, cx, cy)
+    under_moving &= open_cells
+    under_parked = footprint_mask(world, cx, cy)
+
+    def share(cells):
+        return round(100 * float(seen[cells].mean()), 2) if cells.any() else None
+
     return {"road_points": int(on.sum()),
+            "completeness_under_moving_pct": share(under_moving),
+            "completeness_under_parked_pct": share(under_parked),
             "height_mean_mm": round(1000 * float(err.mean()), 3),
             "height_rmse_mm": round(1000 * float(np.sqrt(np.mean(err ** 2))), 3),
             "height_p99_mm": round(1000 * float(np.percentile(np.abs(err), 99)), 3),
