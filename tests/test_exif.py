@@ -78,6 +78,6 @@ def test_mixed_cameras_and_missing_exif_refused(tmp_path):
     assert pos_src == "EXIF GPS" and crs.to_epsg() == 32631
     d = np.diff([pos[f"{k}.png"][1] for k in range(3)])
     assert d == pytest.approx(11.13, abs=0.02)  # 1e-4 degree of latitude
-    # ground control in its own CRS: the EXIF GPS cannot be put into it without --crs
-    with pytest.raises(InputError, match="--crs"):
-        camera_and_positions(c, RoadmetryConfig(), need_crs=True)
+    # ground control in a CRS not given: the EXIF GPS cannot be put into it
+    _, _, pos, pos_src, crs = camera_and_positions(c, RoadmetryConfig(), need_crs=True)
+    assert (pos, pos_src, crs) == ({}, "EXIF GPS not used: no --crs", None)

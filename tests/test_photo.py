@@ -171,6 +171,15 @@ def test_photo_refuses_bad_input(survey, tmp_path):
                                  str(tmp_path / "gcp" / "gcps.csv"), "-o", str(tmp_path / "o")])
     assert r.exit_code != 0 and "IMG_9999" in r.output and "not in the image folder" in r.output
     assert not (tmp_path / "o").exists()
+    # ground control to find in the images, the images' EXIF GPS but no CRS to put it in
+    (tmp_path / "exif" / "images").mkdir(parents=True)
+    for c in read_cameras(sim / "cameras_true.csv")[:3]:
+        shutil.copy(sim / "images" / f"{c.name}.png", tmp_path / "exif" / "images")
+    (tmp_path / "gcp" / "gcp_observations.csv").unlink()
+    r = CliRunner().invoke(app, ["photo", str(tmp_path / "exif" / "images"), "--gcp",
+                                 str(tmp_path / "gcp" / "gcps.csv"), "-o", str(tmp_path / "o")])
+    assert r.exit_code == 2 and "told apart by the image GPS" in r.output
+    assert "give --crs" in r.output and not (tmp_path / "o").exists()
 
 
 def test_targets_found_in_the_rendered_images(survey):

@@ -97,8 +97,9 @@ def camera_and_positions(files, config, *, gps=None, crs=None, need_crs=False):
     came from, the positions' CRS or None) of a survey, from ``photo.focal_px`` or the
     EXIF (:mod:`roadmetry.photo.exif`), and from ``gps`` (gps.csv, default: beside the
     images' folder; in the survey's CRS) or the EXIF GPS in ``crs`` (the UTM zone when
-    None, unless ``need_crs``: ground control in a CRS of its own). Refuses images of
-    mixed cameras and, unless ``photo.refine_focal``, a survey with no focal length."""
+    None; not used when None and ``need_crs``: ground control in a CRS not given). Refuses
+    images of mixed cameras and, unless ``photo.refine_focal``, a survey with no focal
+    length."""
     from roadmetry.photo import exif
 
     files = [Path(f) for f in files]
@@ -119,9 +120,8 @@ def camera_and_positions(files, config, *, gps=None, crs=None, need_crs=False):
         return focal, focal_src, read_gps(gps_path, names), f"{gps_path.name}", crs
     if not any(e.has_gps for e in exifs):
         return focal, focal_src, {}, None, crs
-    if crs is None and need_crs:
-        raise InputError(f"{files[0].parent}: the images' GPS (EXIF, latitude and longitude) "
-                         "must be put into the ground control's CRS: give it with --crs")
+    if crs is None and need_crs:  # the ground control's CRS is not known
+        return focal, focal_src, {}, "EXIF GPS not used: no --crs", None
     where = exif.survey_crs(exifs, crs)
     return focal, focal_src, exif.positions(exifs, where), "EXIF GPS", where
 
@@ -143,6 +143,13 @@ def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=N
     obs = read_observations(Path(observations), names, gcps) if gcps and observations else []
     focal, focal_src, positions, positions_src, where = camera_and_positions(
         files, config, gps=gps, crs=crs, need_crs=bool(gcps))
+    if gcps and not obs and pc.detect_targets and not positions:
+        hint = "give --crs (the ground control's CRS) for the images' EXIF GPS" \
+            if positions_src else "add a gps.csv beside the image folder (image, x, y, z)"
+        raise InputError(f"{folder}: ground control without gcp_observations.csv beside the "
+                         "GCP file: the targets found in the images are told apart by the "
+                         f"image GPS, and there is none to use; {hint}, or give the "
+                         "observations")
     with tempfile.TemporaryDirectory(dir=work) as tmp:
         tmp = Path(tmp)
         db = tmp / "database.db"
