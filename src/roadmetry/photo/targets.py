@@ -17,10 +17,11 @@ which the target (a disc of 0.4 times its side) is most nearly point symmetric.
 
 Identification (:func:`observe`): the ground control points are projected into every
 image through poses that are roughly placed (the SfM model put on the images' GPS), the
-nearest candidate within ``search_m`` of each projection taken, each point triangulated
-from its observations, the model fitted onto the points (a similarity), and the
-association repeated twice with the tightened projection (within 12 pixels), observations
-more than 3 pixels off their point's triangulation dropped at the end.
+nearest candidate within ``search_m`` of each projection taken (a candidate serving two
+points in one image serves neither), each point triangulated from its observations (the
+farthest dropped until all lie within 3 pixels of it), the model fitted onto the points
+(a similarity), and the association repeated twice with the tightened projection (within
+12 pixels).
 """
 
 from __future__ import annotations
@@ -197,9 +198,10 @@ def observe(cams, greys, gcps: dict, *, size_m: float, search_m: float = 2.0,
                     continue
                 key = (q, n)
                 if key not in cache:
+                    # searched in the first round's wide window only
                     cache[key] = candidates(greys[q], size_px, min_contrast=min_contrast,
                                             roi=(u - reach, v - reach, u + reach, v + reach)) \
-                        if it == 0 else cache.get(key, np.zeros((0, 3)))
+                        if it == 0 else np.zeros((0, 3))
                 found = cache[key]
                 if not len(found):
                     continue
