@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from roadmetry.errors import ConfigError, InputError
+from roadmetry.errors import InputError
 
 # EXIF tag numbers (CIPA DC-008)
 MAKE, MODEL = 0x010F, 0x0110
@@ -163,11 +163,9 @@ def survey_crs(exifs: list[ImageExif], crs=None):
     from pyproj.database import query_utm_crs_info
 
     if crs is not None:
-        try:
-            return CRS.from_user_input(crs)
-        except Exception:
-            raise ConfigError(f"--crs {crs!r}: not a CRS pyproj knows; give e.g. EPSG:28992") \
-                from None
+        from roadmetry.photo.job import _crs
+
+        return _crs(crs)
     lat = float(np.mean([e.lat_deg for e in exifs if e.has_gps]))
     lon = float(np.mean([e.lon_deg for e in exifs if e.has_gps]))
     info = query_utm_crs_info(datum_name="WGS 84",
