@@ -3,6 +3,7 @@
     python bench/bench_photo.py speed [--backend torch --device cuda]   # one 1.1 MP map
     python bench/bench_photo.py accuracy photo-street [--sfm]
     python bench/bench_photo.py end-to-end drone-study-178
+    python bench/bench_photo.py detector [--epochs 60]
 
 speed: renders five 1280 x 860 images of the drone-study-178 preset (one reference and
 its four best neighbours) and times one plane-sweep depth map at 64 planes, twice (the
@@ -13,7 +14,12 @@ height error on 1.5 cm road cells away from vehicles, completeness of 5 cm road 
 within the flown stations, points standing on vehicles. end-to-end: as a user would run
 it, ``roadmetry photo`` on the images alone with the GCP file (no observations beside it:
 the targets are found in the images; the focal length from the EXIF), timed by stage and
-scored the same way. One line of JSON per result.
+scored the same way. detector: renders two drone-study-178 surveys (seeds 0 and 1) at
+320 x 215 px (20 mm GSD) to train on and photo-street (seed 1) at 480 x 320 px to
+validate on, runs ``roadmetry train-detector`` (YOLOv8n from scratch, 256 px), and scores
+the model's masks against the truth masks of the tests' survey (photo-street seed 0 over
+12-17 m at full size): vehicle pixels masked, other pixels masked, vehicles found. One
+line of JSON per result.
 """
 
 from __future__ import annotations
@@ -158,18 +164,80 @@ def end_to_end(name):
     print(json.dumps(result), flush=True)
 
 
+def _small(preset, seed, width, folder):
+    """``preset`` rendered with ``width`` px wide images over the same footprint."""
+    from dataclasses import replace
+
+    from roadmetry.simulate.presets import preset as make
+    from roadmetry.simulate.run import write_survey
+
+    sc = make(preset, seed=seed)
+    w, h = sc.flight.image_px
+    sc.flight = replace(sc.flight, image_px=(width, round(width * h / w)),
+                        gsd_mm=sc.flight.gsd_mm * w / width)
+    if not (folder / "truth" / "truth.json").exists():
+        folder.mkdir(parents=True, exist_ok=True)
+        write_survey(sc, folder, seed=seed)
+    return sc
+
+
+def detector(epochs: int):
+    from dataclasses import replace
+
+    from roadmetry.config import RoadmetryConfig
+    from roadmetry.photo.detect import YoloMasks
+    from roadmetry.photo.train import survey_mask_scores
+    from roadmetry.simulate.presets import photo_street
+    from roadmetry.simulate.run import write_survey
+
+    base = HERE / "data" / "photo" / "detector"
+    t0 = time.perf_counter()
+    train = [base / "train-178-0", base / "train-178-1"]
+    for seed, folder in enumerate(train):
+        _small("drone-study-178", seed, 320, folder)
+    val = base / "val-street-1"
+    _small("photo-street", 1, 480, val)
+    test = base / "test-street-0"  # the survey of tests/test_photo.py
+    if not (test / "truth" / "truth.json").exists():
+        sc = photo_street(0)
+        sc.flight = replace(sc.flight, start_m=12.0, end_m=17.0, gcp_every_m=1.5)
+        test.mkdir(parents=True, exist_ok=True)
+        write_survey(sc, test, seed=0)
+    render = time.perf_counter() - t0
+    out = HERE / "out" / "detector"
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "roadmetry.cli", "train-detector", *map(str, train),
+                    "--val", str(val), "-o", str(out), "--epochs", str(epochs), "--imgsz",
+                    "256", "--seed", "0", "--overwrite"], check=True,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    seconds = time.perf_counter() - t0
+    info = json.loads((out / "training.json").read_text())
+    pc = RoadmetryConfig().photo
+    masker = YoloMasks(out / "detector.pt", classes=tuple(pc.detector_classes),
+                       confidence=pc.detector_confidence, margin_px=pc.detector_margin_px)
+    result = {"what": "detector", "epochs": epochs, "render_seconds": round(render, 1),
+              "train_seconds": round(seconds, 1), "dataset": info["dataset"],
+              "validation": info["validation"], "val_masking": info.get("masking"),
+              "test_masking": survey_mask_scores(masker, [test]),
+              "machine": platform.machine(), "cpus": _cpus()}
+    print(json.dumps(result), flush=True)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("what", choices=["speed", "accuracy", "end-to-end"])
+    ap.add_argument("what", choices=["speed", "accuracy", "end-to-end", "detector"])
     ap.add_argument("preset", nargs="?", default="photo-street")
     ap.add_argument("--sfm", action="store_true")
     ap.add_argument("--backend", choices=["numba", "torch"], default="numba")
     ap.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
+    ap.add_argument("--epochs", type=int, default=60)
     a = ap.parse_args(argv)
     if a.what == "speed":
         speed(a.backend, a.device)
     elif a.what == "end-to-end":
         end_to_end(a.preset)
+    elif a.what == "detector":
+        detector(a.epochs)
     else:
         accuracy(a.preset, a.sfm)
 

@@ -149,16 +149,19 @@ def test_plan_flight_cli():
 def test_user_masks_are_read_by_image_name(tmp_path):
     from PIL import Image
 
-    from roadmetry.photo.job import read_mask
+    from roadmetry.photo.detect import FolderMasks
 
     m = np.zeros((30, 40), np.uint8)
     m[5:10, 20:25] = 255
     Image.fromarray(m).save(tmp_path / "IMG_0001.png")
-    got = read_mask(tmp_path, "IMG_0001.jpg", (30, 40))  # by the image's stem
+    read_mask = FolderMasks(tmp_path)
+    got = read_mask("IMG_0001.jpg", np.zeros((30, 40, 3)))  # by the image's stem
     assert got.sum() == 25 and got[7, 22]
-    assert read_mask(tmp_path, "IMG_0002.jpg", (30, 40)) is None
+    assert read_mask("IMG_0002.jpg", np.zeros((30, 40, 3))) is None
     with pytest.raises(InputError, match="masks must match their images"):
-        read_mask(tmp_path, "IMG_0001.png", (31, 40))
+        read_mask("IMG_0001.png", np.zeros((31, 40, 3)))
+    with pytest.raises(InputError, match="not a folder"):
+        FolderMasks(tmp_path / "IMG_0001.png")
 
 
 def test_strips_and_path_from_a_lawnmower_flight():
@@ -188,3 +191,18 @@ def test_image_positions_match_images_named_without_extension(tmp_path):
     assert sorted(got) == ["IMG_0001.png", "IMG_0002.png"]
     assert got["IMG_0001.png"].tolist() == [1.0, 2.0, 3.0]
     assert sorted(read_gps(tmp_path / "gps.csv")) == ["IMG_0001", "IMG_0002.png", "OTHER"]
+
+
+def test_feature_masks_for_colmap_one_per_image(tmp_path):
+    from PIL import Image
+
+    from roadmetry.photo.sfm import _write_masks
+
+    m = np.zeros((6, 8), bool)
+    m[1:3, 2:5] = True
+    _write_masks(tmp_path / "masks", ["a.png", "b.jpg"], [m, None])
+    a = np.asarray(Image.open(tmp_path / "masks" / "a.png.png"))
+    b = np.asarray(Image.open(tmp_path / "masks" / "b.jpg.png"))
+    # COLMAP takes no feature where the mask is 0; an image without a mask file is skipped
+    assert (a == 0).sum() == 6 and (a[1:3, 2:5] == 0).all() and (a[~m] == 255).all()
+    assert (b == 255).all() and b.shape == (6, 8)

@@ -319,6 +319,18 @@ class PhotoConfig(_Section):
                                    "this of where the GPS-placed model puts them, m")
     max_exhaustive: int = Field(50, ge=2, description="SfM: up to this many images are "
                                 "matched exhaustively; more: sequential + GPS-spatial pairs")
+    detector_classes: list[str] = Field(
+        ["car", "truck", "bus", "motorcycle", "bicycle", "vehicle"],
+        description="--detector yolo:MODEL.pt: the model's classes to mask (COCO's road "
+        "vehicles, and the one class of roadmetry train-detector)")
+    detector_confidence: float = Field(0.25, gt=0, lt=1, description="--detector: boxes "
+                                       "below this confidence are not masked")
+    detector_margin_px: int = Field(8, ge=0, description="--detector: each box (or outline) "
+                                    "grown by this many pixels each side (the vehicle's edge, "
+                                    "blur)")
+    detector_imgsz: int | None = Field(None, ge=32, description="--detector: the image size "
+                                       "the model runs at (pixels, long side); default: the "
+                                       "size it was trained at (640 if it does not say)")
 
 
 class RoadmetryConfig(_Section):

@@ -10,10 +10,10 @@ from typing import Annotated, Callable
 
 import typer
 
-from roadmetry.cli.options import (CellS, CellT, Cloud, Columns, ConfigFile, Crs, DropInvalid,
-                                   Gcp, Gnss, HalfWidth, ImuOpt, Lanes, Meta, Model, Overwrite,
-                                   PathFormat, PathOpt, PerPass, Poses, Set, Timestamps, Topic,
-                                   Units, ZUnits,
+from roadmetry.cli.options import (CellS, CellT, Cloud, Columns, ConfigFile, Crs, Detector,
+                                   DropInvalid, Gcp, Gnss, HalfWidth, ImuOpt, Lanes, Masks, Meta,
+                                   Model, Overwrite, PathFormat, PathOpt, PerPass, Poses, Set,
+                                   Timestamps, Topic, Units, ZUnits,
                                    build_config, parse_columns, parse_lanes, point_progress,
                                    reported_errors)
 
@@ -31,7 +31,8 @@ def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str
                 config: ConfigFile = None, set_: Set = None, overwrite: Overwrite = False,
                 drop_invalid: DropInvalid = False, lanes: Lanes = None, gnss: Gnss = None,
                 imu: ImuOpt = None, topic: Topic = None, meta: Meta = None, model: Model = None,
-                poses: Poses = None, gcp: Gcp = None):
+                poses: Poses = None, gcp: Gcp = None, masks: Masks = None,
+                detector: Detector = None):
         from roadmetry.pipeline import open_survey_cloud, run
         from roadmetry.scans import is_scan_input
 
@@ -44,7 +45,8 @@ def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str
             mapped, kept_as = None, "map"
             if is_image_folder(cloud):
                 mapped, kept_as = photo_first(cloud, output, cfg, poses=poses, gcp=gcp,
-                                              crs=crs, overwrite=overwrite), "photo"
+                                              crs=crs, masks=masks, detector=detector,
+                                              overwrite=overwrite), "photo"
                 survey, path = mapped / "cloud.laz", path or mapped / "path.csv"
             elif is_scan_input(cloud):
                 mapped = map_first(cloud, output, cfg, gnss=gnss, imu=imu, topic=topic, meta=meta,
@@ -98,7 +100,8 @@ def is_image_folder(path) -> bool:
     return sum(1 for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES) >= 2
 
 
-def photo_first(images, output: Path, cfg, *, poses, gcp, crs, overwrite) -> Path:
+def photo_first(images, output: Path, cfg, *, poses, gcp, crs, masks=None, detector=None,
+                overwrite) -> Path:
     """Reconstruct drone images beside ``output`` (``.<name>.photo``); the caller moves the
     folder into the finished output as ``photo/``."""
     from roadmetry.export import check_output
@@ -106,7 +109,8 @@ def photo_first(images, output: Path, cfg, *, poses, gcp, crs, overwrite) -> Pat
 
     check_output(output, overwrite=overwrite, inputs=(images,))
     where = output.parent / f".{output.name}.photo"
-    run_photo(images, where, cfg, poses=poses, gcps=gcp, crs=crs, overwrite=True)
+    run_photo(images, where, cfg, poses=poses, gcps=gcp, crs=crs, masks=masks,
+              detector=detector, overwrite=True)
     return where
 
 

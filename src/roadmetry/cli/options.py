@@ -29,6 +29,12 @@ Poses = Annotated[Optional[Path], typer.Option(
     "--poses", help="images: camera poses (cameras.csv); default: SfM with pycolmap")]
 Gcp = Annotated[Optional[Path], typer.Option("--gcp", help="images: ground control (CSV name, "
                                              "x, y, z)")]
+Masks = Annotated[Optional[Path], typer.Option(
+    "--masks", help="images: folder of vehicle masks, one PNG per image (non-zero: vehicle)",
+    show_default=False)]
+Detector = Annotated[Optional[str], typer.Option(
+    "--detector", help="images: vehicles masked by a model, yolo:MODEL.pt (ultralytics "
+    "detection or segmentation; pip install 'roadmetry[detect]')", show_default=False)]
 PathOpt = Annotated[Optional[Path], typer.Option(
     "--path", "-p", help="trajectory (TUM, KITTI, CSV with t) or centreline (GeoJSON, GPKG, CSV); "
     "derived from the points when left out")]

@@ -8,7 +8,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from roadmetry.cli.options import ConfigFile, Crs, Overwrite, Set, build_config, reported_errors
+from roadmetry.cli.options import (ConfigFile, Crs, Detector, Masks, Overwrite, Set,
+                                   build_config, reported_errors)
 
 
 def photo(images: Annotated[Path, typer.Argument(help="folder of the survey's images (.jpg, "
@@ -20,9 +21,7 @@ def photo(images: Annotated[Path, typer.Argument(help="folder of the survey's im
           gcp: Annotated[Optional[Path], typer.Option(
               "--gcp", help="ground control: CSV name, x, y, z (with gcp_observations.csv "
               "beside it, or the targets are found in the images)", show_default=False)] = None,
-          masks: Annotated[Optional[Path], typer.Option(
-              "--masks", help="folder of masks, one PNG per image (non-zero: vehicle)",
-              show_default=False)] = None,
+          masks: Masks = None, detector: Detector = None,
           focal_px: Annotated[Optional[float], typer.Option(
               "--focal-px", help="SfM: the camera's calibrated focal length in pixels, held "
               "fixed (default: the EXIF's; nadir strips leave the focal length and the "
@@ -56,7 +55,7 @@ def photo(images: Annotated[Path, typer.Argument(help="folder of the survey's im
         with Progress(transient=True) as bar:
             task = bar.add_task("depth maps", total=None)
             summary = run_photo(images, output, cfg, poses=poses, gcps=gcp, masks=masks,
-                                crs=crs, overwrite=overwrite,
+                                detector=detector, crs=crs, overwrite=overwrite,
                                 progress=lambda i, n: bar.update(task, completed=i, total=n))
     Console().print(f"{summary['images']} images -> {summary['points']:,} points "
                     f"({summary['points_per_cm2']:.2f} per cm2, GSD "
@@ -143,6 +142,53 @@ def plan_flight(sensor_mm: Annotated[tuple[float, float], typer.Option(
         Console().print(t)
 
 
+def train_detector(
+        surveys: Annotated[Optional[list[Path]], typer.Argument(
+            help="rendered surveys (roadmetry simulate output folders with images/ and "
+            "truth/boxes.csv)", show_default=False)] = None,
+        output: Annotated[Path, typer.Option("--output", "-o", help="output folder")] = ...,
+        val: Annotated[Optional[list[Path]], typer.Option(
+            "--val", help="rendered survey(s) to validate on (default: the last fifth of "
+            "each survey's images)", show_default=False)] = None,
+        data: Annotated[Optional[Path], typer.Option(
+            "--data", help="or a YOLO dataset's data.yaml (your own labelled images)",
+            show_default=False)] = None,
+        model: Annotated[str, typer.Option(
+            "--model", help="ultralytics model configuration to train from scratch, or "
+            "weights (.pt) to fine-tune")] = "yolov8n.yaml",
+        epochs: Annotated[int, typer.Option("--epochs", min=1)] = 100,
+        imgsz: Annotated[int, typer.Option("--imgsz", min=32, help="training image size, "
+                                           "px")] = 640,
+        batch: Annotated[int, typer.Option("--batch", min=1)] = 16,
+        seed: Annotated[int, typer.Option("--seed")] = 0,
+        device: Annotated[str, typer.Option("--device", help="cpu, or a CUDA device (0)")]
+        = "cpu",
+        overwrite: Overwrite = False):
+    """Train a YOLOv8 vehicle detector from scratch on rendered drone surveys, for
+    `roadmetry photo --detector yolo:OUTPUT/detector.pt`.
+
+    Good for masking the simulator's vehicles, not real ones: for real photographs use a
+    model trained on real images (e.g. COCO's yolov8n.pt) or fine-tune one with --model
+    and --data.
+
+    Writes OUTPUT/detector.pt, results.csv, training.json and train_config.yaml.
+
+    Example: roadmetry train-detector sim-a sim-b --val sim-c -o out/detector --epochs 60
+    """
+    from rich.console import Console
+
+    from roadmetry.photo.train import train_detector as train
+
+    with reported_errors():
+        summary = train(list(surveys or ()), output, val=list(val or ()) or None, data=data,
+                        model=model, epochs=epochs, imgsz=imgsz, batch=batch, seed=seed,
+                        device=device, overwrite=overwrite)
+    v = summary["validation"]
+    Console().print(f"detector: precision {v['precision']:.3f}, recall {v['recall']:.3f}, "
+                    f"mAP50 {v['map50']:.3f} -> {output / 'detector.pt'}")
+
+
 def register(app: typer.Typer) -> None:
     app.command("photo")(photo)
+    app.command("train-detector")(train_detector)
     app.command("plan-flight")(plan_flight)

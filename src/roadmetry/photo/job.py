@@ -1,9 +1,11 @@
 # SPDX-License-Identifier: BSD-3-Clause
 """The ``roadmetry photo`` job: drone images in, a dense metric road cloud out.
 
-Stages (each timed in ``photo_summary.json``): poses (a camera file, or SfM with
-:mod:`roadmetry.photo.sfm`), masks (user-supplied masks; vehicles are dropped in fusion
-anyway: they stand outside the sweep's band and do not agree across views), depth maps
+Stages (each timed in ``photo_summary.json``): masks (the user's, or a YOLO detector's:
+:mod:`roadmetry.photo.detect`; masked pixels give SfM no feature and the depth map no
+height; with or without, fusion drops vehicles: they stand outside the sweep's band and
+do not agree across views), poses (a camera file, or SfM with
+:mod:`roadmetry.photo.sfm`), depth maps
 (:func:`roadmetry.photo.mvs.sweep` per image against its best neighbours; the pavement's
 base plane from the ground control points under the image where three or more are,
 else from a coarse sweep), fusion (:mod:`roadmetry.photo.fusion`).
@@ -16,7 +18,7 @@ used),
 or the mean of the two middle strips, every metre, carried on half a footprint past the
 first and last exposures; x, y),
 ``quality.csv`` (per image: pixels matched, median confidence, neighbours, base plane
-source), ``photo_summary.json`` (images, GSD and overlaps achieved, points, density,
+source, pixels masked), ``photo_summary.json`` (images, GSD and overlaps achieved, points, density,
 seconds per stage) and ``config.yaml``.
 """
 
@@ -56,21 +58,6 @@ def read_image(path: Path) -> np.ndarray:
     except (OSError, UnidentifiedImageError) as e:
         raise InputError(f"{path}: cannot read the image ({e}); replace or remove it") \
             from None
-
-
-def read_mask(folder: Path, name: str, shape) -> np.ndarray | None:
-    """True where the user's mask (``folder/<image stem>.png``, non-zero = masked) is."""
-    from PIL import Image
-
-    for p in (Path(folder) / f"{name}.png", Path(folder) / f"{Path(name).stem}.png"):
-        if p.exists():
-            with Image.open(p) as im:
-                m = np.asarray(im.convert("L")) > 0
-            if m.shape != shape:
-                raise InputError(f"{p}: mask is {m.shape[1]} x {m.shape[0]} px, its image "
-                                 f"{shape[1]} x {shape[0]}; masks must match their images")
-            return m
-    return None
 
 
 def read_gcps(path: Path) -> dict[str, np.ndarray]:
@@ -154,9 +141,12 @@ def strips_of(cameras) -> np.ndarray:
 
 
 def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=None, gcps=None,
-              masks=None, crs=None, overwrite: bool = False, progress=None) -> dict:
-    """Reconstruct ``images`` into ``out_dir`` (see the module docstring)."""
-    from roadmetry.photo import fusion, mvs
+              masks=None, detector=None, crs=None, overwrite: bool = False,
+              progress=None) -> dict:
+    """Reconstruct ``images`` into ``out_dir`` (see the module docstring). ``masks``: a
+    folder of the user's masks, or ``detector``: ``yolo:MODEL.pt``
+    (:func:`roadmetry.photo.detect.masker`)."""
+    from roadmetry.photo import detect, fusion, mvs
     from roadmetry.photo.camera import read_cameras, write_cameras
     from roadmetry.photo.flight import check_survey
 
@@ -173,9 +163,11 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
         from roadmetry.photo.mvs_torch import device_of
 
         device_of(pc.device)
-    if masks is not None and not Path(masks).is_dir():
-        raise InputError(f"{masks}: not a folder; give the folder of mask PNGs (one per image, "
-                         "named as the image)")
+    masker = detect.masker(config, masks=masks, detector=detector)  # refused now too
+    imgs = [read_image(f) for f in files]
+    tick = time.perf_counter()
+    vehicle = [masker(f.name, im) if masker else None for f, im in zip(files, imgs)]
+    timers["masks"] = time.perf_counter() - tick
     tick = time.perf_counter()
     if poses is not None:
         cams = read_cameras(poses)
@@ -193,13 +185,12 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
         obs = Path(gcps).parent / "gcp_observations.csv" if gcps else None
         cams, sfm_info = reconstruct(files, config, gcps=gcp,
                                      observations=obs if obs and obs.exists() else None,
-                                     crs=crs)
+                                     crs=crs, masks=vehicle if masker else None)
         if crs is None and sfm_info.get("crs"):
             crs = sfm_info["crs"]  # the UTM zone the EXIF GPS was put into
         source = f"SfM ({sfm_info['pairing']}), georeferenced by " \
             f"{sfm_info['georeferenced_by']}"
     timers["poses"] = time.perf_counter() - tick
-    imgs = [read_image(f) for f in files]
     for f, im, c in zip(files, imgs, cams):
         if im.shape[:2] != (c.height, c.width):
             raise InputError(f"{f}: {im.shape[1]} x {im.shape[0]} px but its camera says "
@@ -235,17 +226,16 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
                       aggregate=pc.aggregate, best_of=pc.best_of,
                       min_confidence=pc.min_confidence, min_texture=pc.min_texture,
                       backend=backend, device=pc.device)
-        if masks is not None:
-            m = read_mask(Path(masks), files[i].name, dm.z.shape)
-            if m is not None:
-                dm.z[m] = np.nan
+        if vehicle[i] is not None:
+            dm.z[vehicle[i]] = np.nan
         maps.append((dm, nb))
         good = np.isfinite(dm.z)
         rows.append({"image": files[i].name, "strip": int(strips[i]),
                      "matched_pct": round(100 * float(good.mean()), 2),
                      "median_confidence": round(float(np.median(dm.confidence[good])), 3)
                      if good.any() else "", "neighbours": " ".join(files[k].name for k in nb),
-                     "base": base_src})
+                     "base": base_src, "masked_pct": round(100 * float(vehicle[i].mean()), 2)
+                     if vehicle[i] is not None else ""})
         if progress:
             progress(i + 1, len(cams))
     timers["depth_maps"] = time.perf_counter() - tick
@@ -273,6 +263,8 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
     area = len(xyz) * pc.resolution_m ** 2
     summary = {"images": len(files), "poses": source, "points": int(len(xyz)),
                "sweep": f"{backend} on {pc.device}",
+               "masks": "none (fusion's checks only)" if masker is None else
+               f"folder {masks}" if masks is not None else f"detector {detector}",
                "sfm": sfm_info if poses is None else None,
                "pixels_kept_pct": round(100 * kept / max(total, 1), 2),
                "resolution_m": pc.resolution_m, "covered_m2": round(area, 2),

@@ -126,13 +126,28 @@ def camera_and_positions(files, config, *, gps=None, crs=None, need_crs=False):
     return focal, focal_src, exif.positions(exifs, where), "EXIF GPS", where
 
 
+def _write_masks(folder: Path, names, masks) -> None:
+    """COLMAP's feature masks: ``NAME.png`` beside each image's name, 0 where no
+    feature may be taken (every image gets one: COLMAP skips an image whose mask is
+    missing)."""
+    from PIL import Image
+
+    folder.mkdir()
+    shape = next(m.shape for m in masks if m is not None)
+    for name, m in zip(names, masks):
+        keep = np.ones(shape, bool) if m is None else ~m
+        Image.fromarray(np.where(keep, 255, 0).astype(np.uint8)).save(folder / f"{name}.png")
+
+
 def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=None,
-                crs=None):
+                crs=None, masks=None):
     """(cameras in the world, info) of the images ``files``. ``gcps``: name -> xyz;
     ``observations``: path of gcp_observations.csv (without one the targets are found in
     the images, :mod:`roadmetry.photo.targets`);
     ``gps``: path of gps.csv (default: beside the images' folder; else the EXIF GPS);
-    ``crs``: the survey's CRS (the EXIF GPS goes into it)."""
+    ``crs``: the survey's CRS (the EXIF GPS goes into it); ``masks``: per image (in the
+    order of ``files``) a bool mask, True on vehicles (no feature is taken there), or
+    None."""
     pycolmap = require("pycolmap", "photo")
     from roadmetry.photo.camera import Camera
 
@@ -162,6 +177,9 @@ def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=N
             reader.camera_model = "SIMPLE_RADIAL"
             if focal:
                 reader.camera_params = f"{focal},{first[0] / 2},{first[1] / 2},0"
+        if masks is not None and any(m is not None for m in masks):
+            _write_masks(tmp / "masks", names, masks)
+            reader.mask_path = str(tmp / "masks")
         ext = pycolmap.FeatureExtractionOptions()
         ext.num_threads = 2
         ext.use_gpu = False
