@@ -5,9 +5,13 @@ against the same run on the true surface.
 
 The survey: the photo-street preset flown over stations 12-17 m only (3 strips of 5
 nadir images, 1400 x 933 px from 15 m, 5 mm GSD, 75 % forward / 60 % side overlap), a
-parked car on the right edge and two driving ones, painted targets every 1.5 m."""
+parked car on the right edge and two driving ones, painted targets every 1.5 m. With the
+true poses the vehicles are masked by the YOLOv8n of tests/data/detector (trained on
+other rendered surveys, see its PROVENANCE.txt); the SfM route has no masks (fusion's
+checks alone)."""
 
 from dataclasses import replace
+from pathlib import Path
 
 import json
 
@@ -24,6 +28,7 @@ from roadmetry.simulate.run import write_survey
 from roadmetry.simulate.score import photo_cloud
 
 PIL = pytest.importorskip("PIL.Image")
+DETECTOR = Path(__file__).parent / "data" / "detector" / "vehicles-yolov8n.pt"
 
 
 def scenario():
@@ -47,7 +52,8 @@ def photo(survey):
     out = sim.parent / "photo"
     r = CliRunner().invoke(app, ["photo", str(sim / "images"), "--poses",
                                  str(sim / "cameras_true.csv"), "--gcp", str(sim / "gcps.csv"),
-                                 "-o", str(out), "--crs", "EPSG:28992"])
+                                 "-o", str(out), "--crs", "EPSG:28992",
+                                 "--detector", f"yolo:{DETECTOR}"])
     assert r.exit_code == 0, r.output
     return out
 
@@ -105,8 +111,22 @@ def test_targets_and_vehicles_where_the_truth_says(survey):
     assert 0.4 < np.median(err) < 2.5
 
 
+def test_trained_detector_masks_the_rendered_vehicles(survey):
+    from roadmetry.photo.detect import YoloMasks
+    from roadmetry.photo.train import survey_mask_scores
+
+    _, sim = survey
+    m = YoloMasks(DETECTOR, classes=("vehicle",))
+    assert m.imgsz == 256  # the size it was trained at
+    s = survey_mask_scores(m, [sim])
+    # against the renderer's masks (bench/RESULTS.md: 96.6 %, 0.84 %, 8 of 10)
+    assert s["vehicle_masked_pct"] >= 93.0, s
+    assert s["road_masked_pct"] <= 1.5, s
+    assert s["vehicles_seen"] == 10 and s["vehicles_found"] >= 8, s
+
+
 def test_fused_cloud_with_true_poses(survey, photo):
-    sc, _ = survey
+    sc, sim = survey
     score = photo_cloud(sc, photo / "cloud.laz")
     assert score["height_rmse_mm"] <= 1.0, score
     assert abs(score["height_mean_mm"]) <= 0.3, score
@@ -116,6 +136,15 @@ def test_fused_cloud_with_true_poses(survey, photo):
     # nothing of the vehicles stands in the cloud
     assert score["raised_pct"] <= 0.01, score
     summary = json.loads((photo / "photo_summary.json").read_text())
+    assert summary["masks"] == f"detector yolo:{DETECTOR}"
+    import csv
+
+    quality = {r["image"]: r for r in csv.DictReader(open(photo / "quality.csv"))}
+    for name, q in quality.items():  # masked where the truth has a vehicle, only there
+        truth = np.asarray(PIL.open(sim / "truth" / "masks" / name)) > 0
+        assert float(q["masked_pct"]) <= 100 * truth.mean() + 3.0
+        if truth.mean() > 0.05:
+            assert float(q["masked_pct"]) >= 0.8 * 100 * truth.mean()
     assert summary["forward_overlap"] == pytest.approx(0.75, abs=0.03)
     assert summary["gsd_mm_median"] == pytest.approx(5.0, abs=0.1)
     las = laspy.read(photo / "cloud.laz")
