@@ -325,7 +325,7 @@ class PhotoConfig(_Section):
         "vehicles, and the one class of roadmetry train-detector)")
     detector_confidence: float = Field(0.25, gt=0, lt=1, description="--detector: boxes "
                                        "below this confidence are not masked")
-    detector_margin_px: int = Field(8, ge=0, description="--detector: each box (or outline) "
+    detector_margin_px: int = Field(8, ge=0, description="--detector: each box "
                                     "grown by this many pixels each side (the vehicle's edge, "
                                     "blur)")
     detector_imgsz: int | None = Field(None, ge=32, description="--detector: the image size "

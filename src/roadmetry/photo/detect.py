@@ -7,8 +7,8 @@ feature). Two makers:
 
 - :class:`FolderMasks`: the user's masks, one PNG per image named as the image (non-zero:
   masked);
-- :class:`YoloMasks`: an ultralytics YOLO model file (``--detector yolo:MODEL.pt``): a
-  detection model's boxes, or a segmentation model's instance masks, of the classes in
+- :class:`YoloMasks`: an ultralytics YOLO model file (``--detector yolo:MODEL.pt``): the
+  boxes a detection (or segmentation) model finds of the classes in
   ``photo.detector_classes`` above ``photo.detector_confidence``, grown by
   ``photo.detector_margin_px`` (a vehicle's edge and the blur around it). COCO models
   (``yolov8n.pt``: car, truck, bus, motorcycle, bicycle) and the models of
@@ -98,26 +98,16 @@ class YoloMasks:
         self.imgsz = int(imgsz or trained_at or 640)
         self.device = device
 
-    def boxes(self, image: np.ndarray) -> np.ndarray:
-        """(n, 5): u0, v0, u1, v1 (pixels), confidence of the vehicles in ``image``."""
-        r = self._predict(image)
-        if r.boxes is None or len(r.boxes) == 0:
-            return np.zeros((0, 5))
-        return np.column_stack([r.boxes.xyxy.cpu().numpy(), r.boxes.conf.cpu().numpy()])
-
     def _predict(self, image):
         return self.model.predict(np.ascontiguousarray(image[..., ::-1]), imgsz=self.imgsz,
                                   conf=self.confidence, classes=self.class_ids,
-                                  device=self.device, verbose=False, retina_masks=True)[0]
+                                  device=self.device, verbose=False)[0]
 
     def __call__(self, name: str, image: np.ndarray) -> np.ndarray:
         r = self._predict(image)
         h, w = image.shape[:2]
         mask = np.zeros((h, w), bool)
-        inst = None if r.masks is None or not len(r.masks) else r.masks.data.cpu().numpy()
-        if inst is not None and inst.shape[1:] == (h, w):  # a segmentation model's outlines
-            mask |= (inst > 0.5).any(axis=0)
-        elif r.boxes is not None:
+        if r.boxes is not None:
             for u0, v0, u1, v1 in r.boxes.xyxy.cpu().numpy():
                 mask[max(int(np.floor(v0)), 0):int(np.ceil(v1)),
                      max(int(np.floor(u0)), 0):int(np.ceil(u1))] = True
