@@ -185,7 +185,7 @@ def detector(epochs: int):
     from dataclasses import replace
 
     from roadmetry.config import RoadmetryConfig
-    from roadmetry.photo.detect import YoloMasks
+    from roadmetry.photo.detect import yolo_masks
     from roadmetry.photo.train import survey_mask_scores
     from roadmetry.simulate.presets import photo_street
     from roadmetry.simulate.run import write_survey
@@ -212,9 +212,7 @@ def detector(epochs: int):
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     seconds = time.perf_counter() - t0
     info = json.loads((out / "training.json").read_text())
-    pc = RoadmetryConfig().photo
-    masker = YoloMasks(out / "detector.pt", classes=tuple(pc.detector_classes),
-                       confidence=pc.detector_confidence, margin_px=pc.detector_margin_px)
+    masker = yolo_masks(out / "detector.pt", RoadmetryConfig().photo)
     result = {"what": "detector", "epochs": epochs, "render_seconds": round(render, 1),
               "train_seconds": round(seconds, 1), "dataset": info["dataset"],
               "validation": info["validation"], "val_masking": info.get("masking"),

@@ -135,22 +135,28 @@ def masker(config, *, masks: Path | None = None, detector: str | None = None):
     if kind != "yolo" or not spec:
         raise ConfigError(f"--detector {detector!r}: give yolo:MODEL.pt (an ultralytics "
                           "detection or segmentation model)")
-    pc = config.photo
-    return YoloMasks(Path(spec), classes=tuple(pc.detector_classes),
+    return yolo_masks(Path(spec), config.photo)
+
+
+def yolo_masks(path: Path, pc, *, classes=None, device: str | None = None) -> YoloMasks:
+    """:class:`YoloMasks` with the settings of ``pc`` (the photo configuration);
+    ``classes`` and ``device`` (ultralytics' name) replace its classes and device."""
+    return YoloMasks(Path(path), classes=tuple(classes or pc.detector_classes),
                      confidence=pc.detector_confidence, margin_px=pc.detector_margin_px,
-                     imgsz=pc.detector_imgsz, device="0" if pc.device == "cuda" else "cpu")
+                     imgsz=pc.detector_imgsz,
+                     device=device or ("0" if pc.device == "cuda" else "cpu"))
 
 
-def mask_scores(masker, images, truth_masks) -> dict:
-    """A masker against the truth: ``images`` and ``truth_masks`` (bool) in the same
-    order. Returns the share of true vehicle pixels masked (``vehicle_masked_pct``, all
-    images pooled), of the other pixels masked (``road_masked_pct``), the vehicles seen
-    (connected true regions of at least 1 % of an image) and those at least half masked
+def mask_scores(masker, views) -> dict:
+    """A masker against the truth: ``views`` yields (name, image, truth mask). Returns
+    the share of true vehicle pixels masked (``vehicle_masked_pct``, all images pooled),
+    of the other pixels masked (``road_masked_pct``), the vehicles seen (connected true
+    regions of at least 1 % of an image) and those at least half masked
     (``vehicles_found``)."""
     from scipy.ndimage import label
 
     hit = veh = over = rest = seen = found = 0
-    for (name, im), truth in zip(images, truth_masks):
+    for name, im, truth in views:
         m = masker(name, im)
         m = np.zeros(truth.shape, bool) if m is None else m
         hit += int((m & truth).sum())

@@ -185,7 +185,7 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
         obs = Path(gcps).parent / "gcp_observations.csv" if gcps else None
         cams, sfm_info = reconstruct(files, config, gcps=gcp,
                                      observations=obs if obs and obs.exists() else None,
-                                     crs=crs, masks=vehicle if masker else None)
+                                     crs=crs, masks=vehicle)
         if crs is None and sfm_info.get("crs"):
             crs = sfm_info["crs"]  # the UTM zone the EXIF GPS was put into
         source = f"SfM ({sfm_info['pairing']}), georeferenced by " \

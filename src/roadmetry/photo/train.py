@@ -152,10 +152,11 @@ def train_detector(surveys, out_dir: Path, *, val=None, data: Path | None = None
             info = write_dataset(surveys, tmp / "dataset", val=val)
             data = tmp / "dataset" / "data.yaml"
         net = YOLO(str(start) if start.suffix == ".pt" else model)
-        net.train(data=str(data), epochs=epochs, imgsz=imgsz, batch=batch, seed=seed,
-                  deterministic=True, workers=0, device=device, pretrained=start.suffix == ".pt",
-                  plots=False, amp=False, patience=patience, flipud=0.5, verbose=False,
-                  project=str(tmp / "runs"), name="train", exist_ok=True)
+        metrics = net.train(data=str(data), epochs=epochs, imgsz=imgsz, batch=batch, seed=seed,
+                            deterministic=True, workers=0, device=device,
+                            pretrained=start.suffix == ".pt", plots=False, amp=False,
+                            patience=patience, flipud=0.5, verbose=False,
+                            project=str(tmp / "runs"), name="train", exist_ok=True)
         run = tmp / "runs" / "train"
         best = run / "weights" / "best.pt"
         if not best.exists():
@@ -164,16 +165,18 @@ def train_detector(surveys, out_dir: Path, *, val=None, data: Path | None = None
         shutil.copy2(best, tmp / "detector.pt")
         if (run / "results.csv").exists():
             shutil.copy2(run / "results.csv", tmp / "results.csv")
-        trained = YOLO(str(tmp / "detector.pt"))
-        val_metrics = trained.val(data=str(data), imgsz=imgsz, batch=batch, device=device,
-                                  plots=False, verbose=False, workers=0,
-                                  project=str(tmp / "runs"), name="val", exist_ok=True)
-        p, r, map50, map5095 = (float(v) for v in val_metrics.box.mean_results())
+        # the trainer's last validation is of the best weights, the ones kept
+        p, r, map50, map5095 = (float(v) for v in metrics.box.mean_results())
         summary = {"settings": settings, "dataset": info,
                    "validation": {"precision": round(p, 4), "recall": round(r, 4),
                                   "map50": round(map50, 4), "map50_95": round(map5095, 4)}}
         if val and surveys:
-            summary["masking"] = _masking(tmp / "detector.pt", val, imgsz=imgsz, device=device)
+            from roadmetry.config import RoadmetryConfig
+            from roadmetry.photo.detect import yolo_masks
+
+            masker = yolo_masks(tmp / "detector.pt", RoadmetryConfig().photo, classes=(CLASS,),
+                                device=device)
+            summary["masking"] = survey_mask_scores(masker, val)
         shutil.rmtree(tmp / "runs", ignore_errors=True)
         if info:
             shutil.rmtree(tmp / "dataset", ignore_errors=True)  # links to the surveys' images
@@ -184,33 +187,18 @@ def train_detector(surveys, out_dir: Path, *, val=None, data: Path | None = None
     return summary
 
 
-def _masking(weights: Path, val_surveys, *, imgsz: int, device: str) -> dict:
-    """The trained model's masks against the validation surveys' truth masks."""
-    from roadmetry.config import RoadmetryConfig
-    from roadmetry.photo.detect import YoloMasks
-
-    pc = RoadmetryConfig().photo
-    masker = YoloMasks(weights, classes=(CLASS,), confidence=pc.detector_confidence,
-                       margin_px=pc.detector_margin_px, imgsz=imgsz, device=device)
-    return survey_mask_scores(masker, val_surveys)
-
-
 def survey_mask_scores(masker, surveys) -> dict:
     """:func:`roadmetry.photo.detect.mask_scores` over rendered surveys' images."""
     from PIL import Image
 
     from roadmetry.photo.detect import mask_scores
 
-    def images():
+    def views():
         for sv in surveys:
             for p in sorted((Path(sv) / "images").glob("*.png")):
-                with Image.open(p) as im:
-                    yield p.name, np.asarray(im.convert("RGB"))
+                with Image.open(p) as im, \
+                        Image.open(Path(sv) / "truth" / "masks" / p.name) as truth:
+                    yield p.name, np.asarray(im.convert("RGB")), \
+                        np.asarray(truth.convert("L")) > 0
 
-    def truths():
-        for sv in surveys:
-            for p in sorted((Path(sv) / "images").glob("*.png")):
-                with Image.open(Path(sv) / "truth" / "masks" / p.name) as im:
-                    yield np.asarray(im.convert("L")) > 0
-
-    return mask_scores(masker, images(), truths())
+    return mask_scores(masker, views())
