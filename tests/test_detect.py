@@ -140,18 +140,20 @@ def test_grow_is_a_square_dilation():
     assert grow(m, 0) is m
 
 
-def test_train_detector_writes_a_vehicle_detector(small_survey, tmp_path):
+def test_train_detector_writes_a_vehicle_detector(small_survey, tmp_path, monkeypatch):
     import csv
 
     from roadmetry.photo.detect import YoloMasks
 
+    monkeypatch.chdir(tmp_path)
     out = tmp_path / "det"
-    args = ["train-detector", str(small_survey), "-o", str(out), "--epochs", "1", "--imgsz",
-            "96", "--batch", "8"]
+    args = ["train-detector", str(small_survey), "-o", "det", "--epochs", "1", "--imgsz",
+            "96", "--batch", "8"]  # a relative output, as typed
     r = CliRunner().invoke(app, args)
     assert r.exit_code == 0, r.output
     assert {p.name for p in out.iterdir()} == {"detector.pt", "results.csv", "training.json",
                                                "train_config.yaml"}
+    assert not (tmp_path / "runs").exists()  # nothing left beside it
     info = json.loads((out / "training.json").read_text())
     n = len(list((small_survey / "images").glob("*.png")))
     boxes = list(csv.DictReader(open(small_survey / "truth" / "boxes.csv")))

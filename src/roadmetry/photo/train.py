@@ -151,13 +151,15 @@ def train_detector(surveys, out_dir: Path, *, val=None, data: Path | None = None
         if data is None:
             info = write_dataset(surveys, tmp / "dataset", val=val)
             data = tmp / "dataset" / "data.yaml"
+        # absolute: ultralytics puts a relative project under ./runs/detect/ instead
+        runs = (tmp / "runs").resolve()
         net = YOLO(str(start) if start.suffix == ".pt" else model)
         metrics = net.train(data=str(data), epochs=epochs, imgsz=imgsz, batch=batch, seed=seed,
                             deterministic=True, workers=0, device=device,
                             pretrained=start.suffix == ".pt", plots=False, amp=False,
                             patience=patience, flipud=0.5, verbose=False,
-                            project=str(tmp / "runs"), name="train", exist_ok=True)
-        run = tmp / "runs" / "train"
+                            project=str(runs), name="train", exist_ok=True)
+        run = runs / "train"
         best = run / "weights" / "best.pt"
         if not best.exists():
             raise InputError(f"{data}: training wrote no weights; check the dataset's images "
@@ -177,7 +179,7 @@ def train_detector(surveys, out_dir: Path, *, val=None, data: Path | None = None
             masker = yolo_masks(tmp / "detector.pt", RoadmetryConfig().photo, classes=(CLASS,),
                                 device=device)
             summary["masking"] = survey_mask_scores(masker, val)
-        shutil.rmtree(tmp / "runs", ignore_errors=True)
+        shutil.rmtree(runs, ignore_errors=True)
         if info:
             shutil.rmtree(tmp / "dataset", ignore_errors=True)  # links to the surveys' images
         summary["seconds"] = round(time.perf_counter() - t0, 1)
