@@ -6,7 +6,7 @@ import pytest
 
 from roadmetry.deformation import find_regions
 from roadmetry.reference import (level_rotation, quadric_fit, quadric_height, ransac_plane,
-                                 road_reference)
+                                 road_reference, sunken_cells, tall_cells)
 from roadmetry.simulate.surface import Depression, RoadSurface, Rut, VerticalCurve
 
 
@@ -61,6 +61,58 @@ def test_road_reference_follows_grade_crown_and_curves_not_ruts():
                                                                       z)))
     plane_err = plane[0] + plane[1] * s[:, None] + plane[2] * t[None, :] - truth
     assert np.nanmax(np.abs(plane_err)) > 0.5  # why the default is not one plane
+
+
+@pytest.mark.parametrize(("radius_m", "depth_mm"), [(3.5, 40.0), (3.0, 25.0)])
+def test_road_reference_not_dragged_into_a_large_settlement(radius_m, depth_mm):
+    # a bowl 6-7 m across fills much of a lane's 10 m window: one robust fit sinks into
+    # it by several mm; the second fit, without the cells sunken_cells finds, in the
+    # windows dragged 2.5 mm or more below their 30 m fit, rests on the intact pavement
+    # (ruts 5-20 mm deep stay in the fit)
+    intact = RoadSurface(vertical=(VerticalCurve(0, 10), VerticalCurve(100, 13, 120),
+                                   VerticalCurve(200, 11)), cross_slope_pct=2.5, length_m=200)
+    rutted = RoadSurface(vertical=intact.vertical, cross_slope_pct=2.5, length_m=200,
+                         ruts=(Rut(-2.625, (0, 200), (8, 20)), Rut(-0.875, (0, 200), (5, 10)),
+                               Rut(0.875, (0, 200), (6, 6)), Rut(2.625, (0, 200), (12, 12))),
+                         depressions=(Depression(100, 0.5, radius_m, depth_mm, seed=2,
+                                                 irregularity=0.35),))
+    s, t, z, edges = _grid(rutted, 200.0, (-3.5, 0.0, 3.5))
+    z = z + np.random.default_rng(0).normal(0, 0.003, z.shape)
+    err_of = lambda ref: ref - intact.height(s[:, None], t[None, :])  # noqa: E731
+    bowl = rutted.depressions[0].height(s[:, None], t[None, :]) < -0.010
+    first = road_reference(z, s, t, edges)
+    sank = np.mean(err_of(first)[bowl])
+    assert sank < -0.0035  # why a second fit is needed
+    sunk = sunken_cells(z - first, s, t, depth_m=0.005)
+    assert sunk[bowl].all()  # the whole deep bowl, grown by its rim
+    assert sunk.mean() < 0.05  # and not the ruts: they run along the road
+    ref = first
+    for _ in range(2):
+        sunk = sunken_cells(z - ref, s, t, depth_m=0.005)
+        ref = road_reference(z, s, t, edges, exclude=sunk)
+    assert np.isfinite(ref).all()
+    assert abs(np.mean(err_of(ref)[bowl])) < min(0.35 * abs(sank), 0.002)
+    assert np.percentile(np.abs(err_of(ref)), 95) < 0.0006
+
+
+def test_tall_cells_find_a_bus_the_road_reference_would_rest_on():
+    # a bus 9 m x 2.7 m, 3.2 m tall, over most of a 3.5 m lane: the biweights (harder
+    # below) carry one fit onto its roof; the top-hat finds it whatever the grade and
+    # crossfall, and the fit without it rests on the road
+    surface = RoadSurface(vertical=(VerticalCurve(0, 10), VerticalCurve(100, 13, 120),
+                                    VerticalCurve(200, 11)), cross_slope_pct=2.5,
+                          length_m=200)
+    s, t, z, edges = _grid(surface, 200.0, (-3.5, 0.0, 3.5))
+    road = z.copy()
+    bus = (np.abs(s[:, None] - 100.0) <= 4.5) & (np.abs(t[None, :] - 1.8) <= 1.35)
+    z = np.where(bus, z + 3.2, z)
+    assert not tall_cells(road, s, t).any()  # a graded, crossfalling road has none
+    tall = tall_cells(z, s, t)
+    np.testing.assert_array_equal(tall, bus)
+    fooled = road_reference(z, s, t, edges)
+    assert np.nanmax(fooled - road) > 1.0  # why: the fit rests on the roof
+    ref = road_reference(np.where(tall, np.nan, z), s, t, edges)
+    assert np.nanmax(np.abs(ref - road)) < 0.001
 
 
 def test_deformation_regions_found_measured_and_classed():

@@ -25,10 +25,17 @@ from roadmetry.lanes import LaneLayout, find_lanes
 from roadmetry.mci import mci
 from roadmetry.profiles import (longitudinal, longitudinal_noise, quiet, relative_rows,
                                 section_profile, smooth)
-from roadmetry.reference import quadric_fit, quadric_height, ransac_plane, road_reference
+from roadmetry.reference import (quadric_fit, quadric_height, ransac_plane, road_reference,
+                                 sunken_cells, tall_cells)
 from roadmetry.ride import flatness_sigma_mm
 from roadmetry.rutting import five_point_rut, straightedge_rut, wire_rut
 from roadmetry.sections import COLUMNS, RANKED, distress_level_pct, dh_m, rank
+
+#: Objects this tall (m) and narrower than this square (m) are found by a top-hat before
+#: the reference is fitted (:func:`roadmetry.reference.tall_cells`): vehicles stand 1 m
+#: and more, the noise of a sparse VLP-16 cell a few cm.
+TALL_OBJECT_M = 0.3
+TALL_OBJECT_SIZE_M = 4.0
 
 #: Lane edges assumed when neither markings nor a paved extent are found: one 3.5 m lane
 #: on the path.
@@ -149,12 +156,15 @@ def _object_mask(dev, height_m, grow_cells):
     return grow(m, grow_cells) if m.any() else m
 
 
-def reference_surface(z, s, t, edges, config: RoadmetryConfig):
-    """The configured reference surface over the lanes of grid ``z`` (stations ``s``)."""
+def reference_surface(z, s, t, edges, config: RoadmetryConfig, *, exclude=None):
+    """The configured reference surface over the lanes of grid ``z`` (stations ``s``);
+    ``exclude``: cells the road reference leaves out (depressions found in a first
+    fit)."""
     r = config.reference
     if r.method == "road":
         return road_reference(z, s, t, edges, window_m=r.window_m,
-                              switch_m=1.5 * config.deformation.threshold_mm / 1000.0)
+                              switch_m=1.5 * config.deformation.threshold_mm / 1000.0,
+                              exclude=exclude)
     ref = np.full(z.shape, np.nan)
     lo, hi = edges[:, :1], edges[:, -1:]
     on_road = (t[None, :] >= lo) & (t[None, :] <= hi)
@@ -255,11 +265,29 @@ def analyse(grids: Grids, config: RoadmetryConfig, *, survey_passes: int = 1,
 def _deviation(z, s, t, edges, config, object_height_m):
     """Reference, deviation, object mask and heights without objects on one grid."""
     dt = float(t[1] - t[0])
-    ref = reference_surface(z, s, t, edges, config)
-    objects = _object_mask(z - ref, object_height_m, int(round(0.2 / dt)))
+    grow_cells = int(round(0.2 / dt))
+    # objects too large for the fit's weights to ignore (a bus across most of its lane)
+    # are taken out before the first fit: the top-hat does not need a reference
+    on_road = (t[None, :] >= edges[:, :1]) & (t[None, :] <= edges[:, -1:])
+    tall = tall_cells(np.where(on_road, z, np.nan), s, t, height_m=TALL_OBJECT_M,
+                      size_m=TALL_OBJECT_SIZE_M) if len(s) > 1 else np.zeros(z.shape, bool)
+    tall = grow(tall, grow_cells) if tall.any() else tall
+    ref = reference_surface(np.where(tall, np.nan, z), s, t, edges, config)
+    objects = _object_mask(z - ref, object_height_m, grow_cells) | tall
     z_clean = np.where(objects, np.nan, z)
     if objects.any():  # refit without the objects
         ref = reference_surface(z_clean, s, t, edges, config)
+    rc = config.reference
+    if rc.method == "road" and rc.exclude_mm > 0 and len(s) > 1:
+        # refit without the depressions the first fit sank into (a large settlement)
+        for _ in range(2):
+            sunk = sunken_cells(z_clean - ref, s, t, depth_m=rc.exclude_mm / 1000.0,
+                                core_m=config.deformation.threshold_mm / 1000.0,
+                                rut_window_m=config.deformation.rut_window_m)
+            if not sunk.any():
+                break
+            again = reference_surface(z_clean, s, t, edges, config, exclude=sunk)
+            ref = np.where(np.isfinite(again), again, ref)
     return ref, np.where(objects, np.nan, z_clean - ref), objects, z_clean
 
 

@@ -136,6 +136,10 @@ class ReferenceConfig(_Section):
     window_m: float = Field(10.0, gt=0, description="station window of one fit (windows "
                             "overlap by half)")
     ransac_distance_m: float = Field(0.02, gt=0, description="RANSAC inlier distance")
+    exclude_mm: float = Field(5.0, ge=0, description="road: a second fit leaves out the "
+                              "local depressions the first one found deeper than this "
+                              "(deviation averaged over 1 m), so a settlement metres "
+                              "across does not drag the reference into it; 0: one fit")
 
 
 class DeformationConfig(_Section):

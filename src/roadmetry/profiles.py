@@ -6,10 +6,10 @@ Within a lane its heights are made relative to the line through the heights at t
 lane's two edges (the markings; the car-roof study's cross-slope cancellation), so
 profiles of different stations and passes can be stacked although the road climbs
 and banks. A section's profile is the median of its stations' relative profiles per
-offset, smoothed by a robust local quadratic (``smooth``) before a rut method runs on
-it: the taut wire rests on the highest samples, so noise left in the profile lifts it
-and biases the depth upward; the median over stations and the smoothing take that
-noise out first.
+offset (where at least half of them see that offset), smoothed by a robust local
+quadratic (``smooth``) before a rut method runs on it: the taut wire rests on the
+highest samples, so noise left in the profile lifts it and biases the depth upward;
+the median over stations and the smoothing take that noise out first.
 
 Longitudinal: sampled every ``dx`` (25 cm) along each wheel path from the fine
 profile grid (median heights of 25 cm x 5 cm cells, i.e. of the points themselves,
@@ -116,9 +116,16 @@ def quiet(reduce, values, **kw):
         return reduce(values, **kw)
 
 
-def section_profile(rel_rows):
-    """Median over stations per offset, and the number of stations with a height there."""
-    return quiet(np.nanmedian, rel_rows, axis=0), np.isfinite(rel_rows).sum(axis=0)
+def section_profile(rel_rows, *, min_share: float = 0.5):
+    """Median over stations per offset, and the number of stations with a height there;
+    NaN at an offset seen by fewer than ``min_share`` of the stations that have a
+    profile (a vehicle parked over part of a section leaves its offsets to the few
+    stations beside it, whose median is no longer the section's)."""
+    rel_rows = np.asarray(rel_rows, dtype=float)
+    count = np.isfinite(rel_rows).sum(axis=0)
+    stations = int(np.isfinite(rel_rows).any(axis=1).sum()) if rel_rows.ndim == 2 else 0
+    prof = quiet(np.nanmedian, rel_rows, axis=0)
+    return np.where(count >= max(1.0, min_share * stations), prof, np.nan), count
 
 
 def longitudinal_noise(z_fine, t_centres, offsets, *, band_m: float = 0.1):

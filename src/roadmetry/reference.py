@@ -11,7 +11,21 @@
   Tukey biweights, harder on cells below the fit (so ruts, settlements and objects do
   not pull it: it rests on the intact pavement), the windows
   overlapping by half and blended with triangular weights so the surface is
-  continuous.
+  continuous. The biweights keep a rut or a small settlement out of the fit, but a
+  settlement several metres across fills much of a lane's window and drags the fit
+  down into it (by 5-10 mm under bowls 8 m across and 30-50 mm deep: the settlement
+  then reads shallower and smaller than it is). ``sunken_cells`` finds such
+  depressions in a first deviation map, and a second fit leaves them out
+  (``exclude``) in the windows whose first fit lies 2.5 mm or more below their wide
+  fit (dragged down; not where the road's own waves, which no window follows, dip
+  below the fit); a window left with too few cells for a fit takes the wide fit.
+  Those biweights are harder below the fit, so an object covering most of a window (a
+  bus 9 m long across most of its lane) would carry the fit onto its roof, and the road
+  around it would read as a depression metres deep: ``tall_cells`` finds such objects
+  first, by a morphological top-hat (the height above the grey opening by a
+  ``size_m`` square, wider than any vehicle: an opening leaves a plane, a grade or a
+  crossfall as they are and removes everything narrower than the square that stands
+  on them).
 
 Deviation = height - reference, signed (negative below: a rut or settlement), as a
 signed cloud-to-mesh distance measured vertically.
@@ -106,7 +120,8 @@ def _robust_lstsq(a, z, iterations: int = 8, c: float = 4.685, c_below: float = 
 
 
 def road_reference(z, stations, t_centres, edges, *, window_m: float = 10.0,
-                   switch_m: float = 0.015) -> np.ndarray:
+                   switch_m: float = 0.015, exclude=None,
+                   drag_m: float = 0.0025) -> np.ndarray:
     """Reference heights (n_s, n_t) per lane of a grid of heights ``z`` (n_s, n_t).
 
     ``edges``: (n_s, n_lanes + 1) lane edges per station (right to left); cells outside
@@ -116,8 +131,14 @@ def road_reference(z, stations, t_centres, edges, *, window_m: float = 10.0,
     three times its length (centred on it); the wide fit replaces the narrow one where
     the narrow one lies more than ``switch_m`` below the wide one in the window's
     middle (a settlement, not an undulation).
+
+    ``exclude``: (n_s, n_t) cells given no weight (the depressions of a first fit,
+    :func:`sunken_cells`), in the windows whose fit with every cell lies more than
+    ``drag_m`` below their wide fit in the middle; a window left with too few cells
+    takes its wide fit, and rows no fit reaches are NaN.
     """
     n_s, n_t = z.shape
+    usable = np.isfinite(z) if exclude is None else np.isfinite(z) & ~exclude
     ref = np.zeros((n_s, n_t))
     weight = np.zeros((n_s, n_t))
     ds = float(stations[1] - stations[0]) if n_s > 1 else 1.0
@@ -134,12 +155,31 @@ def road_reference(z, stations, t_centres, edges, *, window_m: float = 10.0,
             if i1 <= i0:
                 continue
             rows = slice(i0, i1)
-            coef = _window_fit(z, stations, t_centres, inside, i0, i1, stations[i0])
+            coef = _window_fit(z, stations, t_centres, inside & usable, i0, i1,
+                               stations[i0])
+            wide = _window_fit(z, stations, t_centres, inside & usable,
+                               max(0, i0 - 2 * half), min(n_s, i1 + 2 * half), stations[i0])
+            if exclude is not None and exclude[rows][inside[rows]].any():
+                # the cells left out are taken as a depression the fit sank into only
+                # where the window's own fit with them lies drag_m below its wide fit (a bowl
+                # drags the short window down more than the long one); elsewhere (the
+                # road's own waves, which the fit was never meant to follow) the fit
+                # with every cell stands
+                first = _window_fit(z, stations, t_centres, inside, i0, i1, stations[i0])
+                first_wide = _window_fit(z, stations, t_centres, inside, max(0, i0 - 2 * half),
+                                         min(n_s, i1 + 2 * half), stations[i0])
+                if first is not None and first_wide is not None:
+                    mid = 0.5 * (stations[i1 - 1] - stations[i0])
+                    tm = t_centres[inside[(i0 + i1) // 2]]
+                    drag = np.mean(_at(first_wide[0], mid, tm) - _at(first[0], mid, tm)) \
+                        if tm.size else 0.0
+                    if not drag > drag_m:
+                        coef, wide = first, first_wide
+            if coef is None:  # too few cells left in the window itself
+                coef = wide
             if coef is None:
                 continue
-            wide = _window_fit(z, stations, t_centres, inside, max(0, i0 - 2 * half),
-                               min(n_s, i1 + 2 * half), stations[i0])
-            if wide is not None:
+            if wide is not None and coef is not wide:
                 mid = 0.5 * (stations[i1 - 1] - stations[i0])
                 tm = t_centres[inside[(i0 + i1) // 2]]
                 if tm.size:
@@ -162,7 +202,8 @@ def road_reference(z, stations, t_centres, edges, *, window_m: float = 10.0,
 
 def _window_fit(z, stations, t_centres, inside, i0, i1, origin):
     """(coefficients of a + b s + c s^2 + d t about ``origin``, share of cells given no
-    weight) over rows i0..i1 of one lane; None with too few cells."""
+    weight) over rows i0..i1 of one lane (the cells ``inside``); None with too few
+    cells."""
     rows = slice(i0, i1)
     sel = inside[rows] & np.isfinite(z[rows])
     if sel.sum() < 12:
@@ -176,3 +217,68 @@ def _window_fit(z, stations, t_centres, inside, i0, i1, origin):
 
 def _at(coef, s, t):
     return coef[0] + coef[1] * s + coef[2] * s * s + coef[3] * t
+
+
+def sunken_cells(dev, stations, t_centres, *, depth_m: float, core_m: float = 0.010,
+                 rut_window_m: float = 20.0, smooth_m: float = 1.0,
+                 grow_m: float = 0.5) -> np.ndarray:
+    """Cells of a deviation map ``dev`` (n_s, n_t; NaN: no height) in a local depression:
+    the local part of the deviation (less its running median along the road over
+    ``rut_window_m``, which holds the ruts: a rut is the pavement's own shape along a
+    wheel path, and a reference without the wheel paths would have little left) averaged
+    over ``smooth_m`` x ``smooth_m`` (NaN ignored; the noise of single cells must not
+    decide) deeper than ``depth_m``, in connected areas that reach ``core_m`` deep
+    somewhere (a depression, not one of the road's own shallow dips), grown by
+    ``grow_m`` (the bowl's shallow rim)."""
+    from scipy import ndimage
+
+    from roadmetry.deformation import split_along
+
+    dev = np.asarray(dev, dtype=float)
+    if dev.shape[0] < 2 or dev.shape[1] < 2:
+        return np.zeros(dev.shape, dtype=bool)
+    _, local = split_along(dev, stations, window_m=rut_window_m)
+    ds = float(stations[1] - stations[0])
+    dt = float(t_centres[1] - t_centres[0])
+    size = (max(1, int(round(smooth_m / ds))), max(1, int(round(smooth_m / dt))))
+    ok = np.isfinite(local)
+    total = ndimage.uniform_filter(np.where(ok, local, 0.0), size=size, mode="constant")
+    count = ndimage.uniform_filter(ok.astype(float), size=size, mode="constant")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(count > 0.25, total / count, np.nan)
+    level = np.nan_to_num(mean, nan=0.0)
+    deep = level < -depth_m
+    if not deep.any():
+        return deep
+    labels, n = ndimage.label(deep)
+    lowest = ndimage.minimum(level, labels, index=np.arange(1, n + 1))
+    deep = np.isin(labels, 1 + np.flatnonzero(np.asarray(lowest) <= -core_m))
+    if not deep.any() or grow_m <= 0:
+        return deep
+    # grown by as many cells along each axis as grow_m spans (the cells are not square)
+    reach = (2 * int(round(grow_m / ds)) + 1, 2 * int(round(grow_m / dt)) + 1)
+    return ndimage.maximum_filter(deep, size=reach, mode="constant")
+
+
+def tall_cells(z, stations, t_centres, *, height_m: float = 0.3,
+               size_m: float = 4.0) -> np.ndarray:
+    """Cells of a height grid ``z`` (n_s, n_t; NaN: none) standing more than ``height_m``
+    above its grey opening by a ``size_m`` square (the white top-hat): objects narrower
+    than the square, whatever the road's grade and crossfall. Give ``z`` with the cells
+    off the carriageway NaN (a verge lower than the road would lower the opening at the
+    road's edge)."""
+    from scipy import ndimage
+
+    z = np.asarray(z, dtype=float)
+    if z.shape[0] < 2 or z.shape[1] < 2:
+        return np.zeros(z.shape, dtype=bool)
+    ds = float(stations[1] - stations[0])
+    dt = float(t_centres[1] - t_centres[0])
+    size = (max(1, int(round(size_m / ds))), max(1, int(round(size_m / dt))))
+    ok = np.isfinite(z)
+    low = ndimage.minimum_filter(np.where(ok, z, np.inf), size=size, mode="constant",
+                                 cval=np.inf)
+    opened = ndimage.maximum_filter(np.where(np.isfinite(low), low, -np.inf), size=size,
+                                    mode="constant", cval=-np.inf)
+    with np.errstate(invalid="ignore"):
+        return ok & np.isfinite(opened) & (z - opened > height_m)
