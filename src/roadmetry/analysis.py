@@ -156,15 +156,15 @@ def _object_mask(dev, height_m, grow_cells):
     return grow(m, grow_cells) if m.any() else m
 
 
-def reference_surface(z, s, t, edges, config: RoadmetryConfig, *, exclude=None):
+def reference_surface(z, s, t, edges, config: RoadmetryConfig, *, exclude=None, fits=None):
     """The configured reference surface over the lanes of grid ``z`` (stations ``s``);
     ``exclude``: cells the road reference leaves out (depressions found in a first
-    fit)."""
+    fit); ``fits``: the road reference's fits kept between calls on the same grid."""
     r = config.reference
     if r.method == "road":
         return road_reference(z, s, t, edges, window_m=r.window_m,
                               switch_m=1.5 * config.deformation.threshold_mm / 1000.0,
-                              exclude=exclude)
+                              exclude=exclude, fits=fits)
     ref = np.full(z.shape, np.nan)
     lo, hi = edges[:, :1], edges[:, -1:]
     on_road = (t[None, :] >= lo) & (t[None, :] <= hi)
@@ -270,13 +270,14 @@ def _deviation(z, s, t, edges, config, object_height_m):
     # are taken out before the first fit: the top-hat does not need a reference
     on_road = (t[None, :] >= edges[:, :1]) & (t[None, :] <= edges[:, -1:])
     tall = tall_cells(np.where(on_road, z, np.nan), s, t, height_m=TALL_OBJECT_M,
-                      size_m=TALL_OBJECT_SIZE_M) if len(s) > 1 else np.zeros(z.shape, bool)
+                      size_m=TALL_OBJECT_SIZE_M)
     tall = grow(tall, grow_cells) if tall.any() else tall
     ref = reference_surface(np.where(tall, np.nan, z), s, t, edges, config)
     objects = _object_mask(z - ref, object_height_m, grow_cells) | tall
     z_clean = np.where(objects, np.nan, z)
+    fits: dict = {}  # the fits on z_clean, for the calls below
     if objects.any():  # refit without the objects
-        ref = reference_surface(z_clean, s, t, edges, config)
+        ref = reference_surface(z_clean, s, t, edges, config, fits=fits)
     rc = config.reference
     if rc.method == "road" and rc.exclude_mm > 0 and len(s) > 1:
         # refit without the depressions the first fit sank into (a large settlement)
@@ -286,7 +287,7 @@ def _deviation(z, s, t, edges, config, object_height_m):
                                 rut_window_m=config.deformation.rut_window_m)
             if not sunk.any():
                 break
-            again = reference_surface(z_clean, s, t, edges, config, exclude=sunk)
+            again = reference_surface(z_clean, s, t, edges, config, exclude=sunk, fits=fits)
             ref = np.where(np.isfinite(again), again, ref)
     return ref, np.where(objects, np.nan, z_clean - ref), objects, z_clean
 

@@ -120,8 +120,8 @@ def _robust_lstsq(a, z, iterations: int = 8, c: float = 4.685, c_below: float = 
 
 
 def road_reference(z, stations, t_centres, edges, *, window_m: float = 10.0,
-                   switch_m: float = 0.015, exclude=None,
-                   drag_m: float = 0.0025) -> np.ndarray:
+                   switch_m: float = 0.015, exclude=None, drag_m: float = 0.0025,
+                   fits: dict | None = None) -> np.ndarray:
     """Reference heights (n_s, n_t) per lane of a grid of heights ``z`` (n_s, n_t).
 
     ``edges``: (n_s, n_lanes + 1) lane edges per station (right to left); cells outside
@@ -135,10 +135,24 @@ def road_reference(z, stations, t_centres, edges, *, window_m: float = 10.0,
     ``exclude``: (n_s, n_t) cells given no weight (the depressions of a first fit,
     :func:`sunken_cells`), in the windows whose fit with every cell lies more than
     ``drag_m`` below their wide fit in the middle; a window left with too few cells
-    takes its wide fit, and rows no fit reaches are NaN.
+    takes its wide fit, and rows no fit reaches are NaN. ``fits``: a dict to give every
+    call on the same ``z`` and ``edges`` (it keeps their fits with every cell).
     """
     n_s, n_t = z.shape
-    usable = np.isfinite(z) if exclude is None else np.isfinite(z) & ~exclude
+    fits = {} if fits is None else fits
+
+    def fit(k, inside, a, b, i0, *, every_cell):
+        # a fit with every cell, or one with no excluded cell in its rows, is the same in
+        # every call on this grid: kept in ``fits``, so a second fit refits only the
+        # windows around the excluded cells
+        a, b = max(0, a), min(n_s, b)
+        if every_cell or not exclude[a:b][inside[a:b]].any():
+            key = (k, a, b, i0)
+            if key not in fits:
+                fits[key] = _window_fit(z, stations, t_centres, inside, a, b, stations[i0])
+            return fits[key]
+        return _window_fit(z, stations, t_centres, inside & ~exclude, a, b, stations[i0])
+
     ref = np.zeros((n_s, n_t))
     weight = np.zeros((n_s, n_t))
     ds = float(stations[1] - stations[0]) if n_s > 1 else 1.0
@@ -155,37 +169,28 @@ def road_reference(z, stations, t_centres, edges, *, window_m: float = 10.0,
             if i1 <= i0:
                 continue
             rows = slice(i0, i1)
-            coef = _window_fit(z, stations, t_centres, inside & usable, i0, i1,
-                               stations[i0])
-            wide = _window_fit(z, stations, t_centres, inside & usable,
-                               max(0, i0 - 2 * half), min(n_s, i1 + 2 * half), stations[i0])
+            wide_rows = (i0 - 2 * half, i1 + 2 * half)
+            coef = fit(k, inside, i0, i1, i0, every_cell=exclude is None)
+            wide = fit(k, inside, *wide_rows, i0, every_cell=exclude is None)
             if exclude is not None and exclude[rows][inside[rows]].any():
                 # the cells left out are taken as a depression the fit sank into only
                 # where the window's own fit with them lies drag_m below its wide fit (a bowl
                 # drags the short window down more than the long one); elsewhere (the
                 # road's own waves, which the fit was never meant to follow) the fit
                 # with every cell stands
-                first = _window_fit(z, stations, t_centres, inside, i0, i1, stations[i0])
-                first_wide = _window_fit(z, stations, t_centres, inside, max(0, i0 - 2 * half),
-                                         min(n_s, i1 + 2 * half), stations[i0])
-                if first is not None and first_wide is not None:
-                    mid = 0.5 * (stations[i1 - 1] - stations[i0])
-                    tm = t_centres[inside[(i0 + i1) // 2]]
-                    drag = np.mean(_at(first_wide[0], mid, tm) - _at(first[0], mid, tm)) \
-                        if tm.size else 0.0
-                    if not drag > drag_m:
-                        coef, wide = first, first_wide
+                first = fit(k, inside, i0, i1, i0, every_cell=True)
+                first_wide = fit(k, inside, *wide_rows, i0, every_cell=True)
+                if first is not None and first_wide is not None and \
+                        not (_below(first, first_wide, stations, t_centres, inside, i0, i1)
+                             > drag_m):
+                    coef, wide = first, first_wide
             if coef is None:  # too few cells left in the window itself
                 coef = wide
             if coef is None:
                 continue
-            if wide is not None and coef is not wide:
-                mid = 0.5 * (stations[i1 - 1] - stations[i0])
-                tm = t_centres[inside[(i0 + i1) // 2]]
-                if tm.size:
-                    gap = np.mean(_at(wide[0], mid, tm) - _at(coef[0], mid, tm))
-                    if gap > switch_m:
-                        coef = wide
+            if wide is not None and coef is not wide and \
+                    _below(coef, wide, stations, t_centres, inside, i0, i1) > switch_m:
+                coef = wide
             coef = coef[0]
             si = stations[rows] - stations[i0]
             full = coef[0] + coef[1] * si[:, None] + coef[2] * si[:, None] ** 2 + \
@@ -217,6 +222,16 @@ def _window_fit(z, stations, t_centres, inside, i0, i1, origin):
 
 def _at(coef, s, t):
     return coef[0] + coef[1] * s + coef[2] * s * s + coef[3] * t
+
+
+def _below(fit, wide, stations, t_centres, inside, i0, i1) -> float:
+    """How far (m) window i0..i1's ``fit`` lies below its ``wide`` fit in the window's
+    middle, over the lane's cells there (0 where it has none)."""
+    mid = 0.5 * (stations[i1 - 1] - stations[i0])
+    tm = t_centres[inside[(i0 + i1) // 2]]
+    if not tm.size:
+        return 0.0
+    return float(np.mean(_at(wide[0], mid, tm) - _at(fit[0], mid, tm)))
 
 
 def sunken_cells(dev, stations, t_centres, *, depth_m: float, core_m: float = 0.010,
