@@ -140,3 +140,38 @@ def test_deformation_regions_found_measured_and_classed():
     assert by["rut"].length_m == pytest.approx(60.0, abs=0.5)
     assert by["heave"].max_depth_mm == pytest.approx(15.0, abs=0.01)
     assert by["depression"].polygon.area == pytest.approx(by["depression"].area_m2)
+
+
+def test_pothole_in_a_dip_split_out_a_small_deep_bowl_kept_whole():
+    # a 40 mm pothole inside a 20 mm dip (R 2.5 m), its walls sloping over 0.2 m as a
+    # cloud's cells blur them (8 mm from cell to cell across the road): the cells of the
+    # two join at every depth, and only the closing tells the pothole from the dip. A
+    # small deep bowl (R 1 m, 45 mm) sinks as far below the closing at its middle, but
+    # slopes gently out: it stays whole
+    surface = RoadSurface(vertical=(VerticalCurve(0, 0),), cross_slope_pct=0.0, length_m=60,
+                          depressions=(Depression(20, 1.5, 2.5, 20, irregularity=0.0),
+                                       Depression(45, -1.75, 1.0, 45, irregularity=0.0)))
+    s, t, z, _ = _grid(surface, 60.0, (-3.5, 0.0, 3.5))
+    r = np.hypot(s[:, None] - 20.5, t[None, :] - 1.8)
+    z = z - 0.040 * np.clip((0.4 - r) / 0.2, 0.0, 1.0)
+    regions = find_regions(z, s, t, threshold_m=0.010, along_road=False)
+    assert sorted(r.kind for r in regions) == ["depression", "depression", "pothole"]
+    hole = next(r for r in regions if r.kind == "pothole")
+    # 10 mm or more below the dip out to r = 0.2 + 0.2 x 30 / 40 m
+    assert hole.area_m2 == pytest.approx(np.pi * 0.35 ** 2, rel=0.15)
+    assert (hole.s_m, hole.t_m) == pytest.approx((20.5, 1.8), abs=0.1)
+    # 40 mm below the dip, whose depth over the pothole's flat bottom (0.58 +- 0.2 m from
+    # the dip's middle) is 10 (1 + cos(pi r / 2.5)) mm
+    def dip_mm(r):
+        return 10 * (1 + np.cos(np.pi * r / 2.5))
+    assert 40 + dip_mm(0.583) <= hole.max_depth_mm <= 40 + dip_mm(0.383) + 0.01
+    dip = next(r for r in regions if r.kind == "depression" and r.s_m < 30)
+    # the dip's 10 mm contour (r = R acos(0) / pi = 1.25 m) less the pothole inside it
+    assert dip.area_m2 == pytest.approx(np.pi * (1.25 ** 2 - 0.35 ** 2), rel=0.08)
+    assert dip.polygon.intersection(hole.polygon).area < 1e-9
+    bowl = next(r for r in regions if r.s_m > 30)
+    r10 = np.arccos(2 * 10 / 45 - 1) / np.pi
+    assert bowl.area_m2 == pytest.approx(np.pi * r10 ** 2, rel=0.08)
+    # its deepest cell centre lies 0.125 m along and 0.025 m across from its middle
+    assert bowl.max_depth_mm == pytest.approx(22.5 * (1 + np.cos(np.pi * np.hypot(0.125, 0.025))),
+                                              abs=0.1)

@@ -12,7 +12,8 @@ Regions under ``min_area`` are dropped (noise in a dense cloud makes small ones)
 they are 0.05 m2 or more and 25 mm deep or more (a pothole).
 
 Cells whose deviation exceeds ``threshold`` (down: ruts, settlements, potholes; up:
-heave, shoving) are clustered in two stages, sinking and rising cells apart:
+heave, shoving) are clustered in two stages, sinking and rising cells apart, and the
+sinking local areas then searched for potholes:
 
 1. DBSCAN on the cells' (s, t): the connected deformed areas;
 2. within each, DBSCAN on (s, t, w dz) with w chosen as the drone study's eq. 15 asks,
@@ -22,7 +23,17 @@ heave, shoving) are clustered in two stages, sinking and rising cells apart:
    depths step by more than the threshold, so a smooth bowl stays whole and a
    steep-walled pothole inside a shallow settlement comes apart. Where this splits the
    area into parts of at least ``min_area`` each that together keep at least 80 % of
-   its cells, the parts become the regions; otherwise the area stays whole.
+   its cells, the parts become the regions; otherwise the area stays whole;
+3. a pothole in a larger sinking area (a pothole in a dip or at the bottom of a
+   settlement, whose cells join the area's at every depth) is split out of it: the
+   cells of the area lying at least the threshold below the grey closing of the
+   deviation by a ``POTHOLE_SIZE_M`` square (the closing fills every pit narrower than
+   the square up to its surroundings, and leaves a bowl or a dip wider than it as it
+   is), in connected parts of at most 1 m2 holding at least ``SMALL_AREA_M2`` of cells
+   ``POTHOLE_DEPTH_M`` or more below it, with steep walls (the cells two around it lie
+   less than 30 % of its mean depth below the closing; the middle of a small deep bowl
+   sinks as far below the closing, but its depth below it falls off gently). Each such
+   part is a pothole; what is left of the area, in its connected parts, stays.
 
 Eq. 15 over a whole road would make w so large (the road's horizontal variance
 against millimetres of depth) that neighbouring cells a fraction of a millimetre
@@ -57,6 +68,10 @@ from roadmetry.dbscan import dbscan, height_weight
 #: deep (a pothole), m2 and m.
 SMALL_AREA_M2 = 0.05
 POTHOLE_DEPTH_M = 0.025
+#: A pothole is under 1 m2; a grey closing by a square this wide (m) fills it to its
+#: surroundings (stage 3 of the clustering).
+POTHOLE_SIZE_M = 1.5
+POTHOLE_AREA_M2 = 1.0
 
 
 @dataclass
@@ -156,7 +171,14 @@ def find_regions(dev, stations, t_centres, *, threshold_m: float = 0.010,
                 parts += pieces
             else:
                 parts.append(k)
-        for idx in parts:
+        potholes: list = []
+        if sign < 0 and not along_road:
+            pits = pit_depth(dev, stations, t_centres)
+            split = [_split_pits(idx, ii, jj, pits, dev.shape, threshold_m, ds * dt)
+                     for idx in parts]
+            parts = [q for rest, _ in split for q in rest]
+            potholes = [q for _, holes in split for q in holes]
+        for n_part, idx in enumerate(parts + potholes):
             k = np.zeros(len(s), dtype=bool)
             k[idx] = True
             area = k.sum() * ds * dt
@@ -176,6 +198,8 @@ def find_regions(dev, stations, t_centres, *, threshold_m: float = 0.010,
             near = _near_wheel_path(cells, stations, t_centres, wheel_paths)
             if along_road:
                 kind = "rut" if sign < 0 else "shoving"
+            elif n_part >= len(parts):
+                kind = "pothole"
             else:
                 kind = _classify(sign, area, depth, length, width,
                                  near if along_road is None else 0.0, ring)
@@ -184,6 +208,64 @@ def find_regions(dev, stations, t_centres, *, threshold_m: float = 0.010,
                                   float(depth.sum() * ds * dt), sc, tc, length, width, cells,
                                   poly))
     return regions
+
+
+def pit_depth(dev, stations, t_centres, *, size_m: float = POTHOLE_SIZE_M):
+    """How far each cell of ``dev`` lies below its grey closing by a ``size_m`` square
+    (the black top-hat), m; 0 where ``dev`` is NaN. Cells without a height neither
+    raise the closing nor lower it."""
+    from scipy import ndimage
+
+    ds = float(stations[1] - stations[0]) if len(stations) > 1 else 1.0
+    dt = float(t_centres[1] - t_centres[0]) if len(t_centres) > 1 else 1.0
+    size = (max(1, int(round(size_m / ds))), max(1, int(round(size_m / dt))))
+    ok = np.isfinite(dev)
+    high = ndimage.maximum_filter(np.where(ok, dev, -np.inf), size=size, mode="constant",
+                                  cval=-np.inf)
+    closed = ndimage.minimum_filter(np.where(np.isfinite(high), high, np.inf), size=size,
+                                    mode="constant", cval=np.inf)
+    with np.errstate(invalid="ignore"):
+        return np.where(ok & np.isfinite(closed), closed - dev, 0.0)
+
+
+def _split_pits(idx, ii, jj, pits, shape, threshold_m, cell_m2):
+    """(parts, potholes): ``idx`` (indices into the cells ``ii``, ``jj``) without its
+    potholes, in connected parts, and the potholes (stage 3); ``[idx]`` and none where it
+    has none or is no larger than one. A pothole's walls are steep: the cells two
+    around it lie less than 30 % of its mean depth below the closing (a bowl's core would
+    not: its depth below the closing falls off gently)."""
+    from scipy import ndimage
+
+    if len(idx) * cell_m2 <= POTHOLE_AREA_M2:
+        return [idx], []
+    a, b = ii[idx], jj[idx]
+    depth = pits[a, b]
+    mask = np.zeros(shape, dtype=bool)
+    mask[a, b] = depth >= threshold_m
+    comp, n = ndimage.label(mask)
+    if n == 0:
+        return [idx], []
+    which = comp[a, b]
+    size = np.bincount(which, minlength=n + 1) * cell_m2
+    core = np.bincount(which, weights=depth >= POTHOLE_DEPTH_M, minlength=n + 1) * cell_m2
+    pit = (size <= POTHOLE_AREA_M2) & (core >= SMALL_AREA_M2)
+    pit[0] = False
+    for q in np.flatnonzero(pit):
+        on = which == q
+        cells = np.column_stack([a[on], b[on]])
+        pit[q] = _ring_depth(pits, cells, 2) < 0.3 * float(depth[on].mean())
+    if not pit.any():
+        return [idx], []
+    potholes = [idx[which == q] for q in np.flatnonzero(pit)]
+    rest = ~pit[which]
+    parts = []
+    if rest.any():
+        left = np.zeros(shape, dtype=bool)
+        left[a[rest], b[rest]] = True
+        labels, m = ndimage.label(left)
+        where = labels[a, b]
+        parts = [idx[where == q] for q in range(1, m + 1)]
+    return parts, potholes
 
 
 def grow(mask, k: int):
