@@ -150,14 +150,15 @@ def _section_profile_r(scenario, run, lane_of):
     return float(np.corrcoef(h, tr)[0, 1])
 
 
-def _deformation(scenario, run, threshold_m):
+def true_deformations(surface, threshold_m, *, to_world=None):
+    """[(depression, outline, counts)] of every settlement and pothole of ``surface``
+    deep enough to have an outline: the union of 2 cm squares where it alone lies
+    ``threshold_m`` or more deep (in the road frame, or mapped by ``to_world(s, t) ->
+    (x, y)``), and whether it counts (a pothole, or 1 m2 or more)."""
     import shapely
 
-    regions = json.loads((run / "deformation_regions.geojson").read_text())["features"]
-    found = [shapely.make_valid(shapely.geometry.shape(f["geometry"])) for f in regions]
-    al, surf = scenario.alignment, scenario.surface
     truth = []
-    for dep in surf.depressions:
+    for dep in surface.depressions:
         reach = 2 * dep.radius_m
         ss, tt = np.meshgrid(np.arange(dep.station_m - reach, dep.station_m + reach, 0.02),
                              np.arange(dep.offset_m - reach, dep.offset_m + reach, 0.02),
@@ -166,11 +167,29 @@ def _deformation(scenario, run, threshold_m):
         if not deep.any():
             continue
         area = deep.sum() * 0.02 ** 2
-        x, y = al.to_world(ss[deep], tt[deep])
+        x, y = (to_world(ss[deep], tt[deep]) if to_world is not None
+                else (ss[deep], tt[deep]))
         poly = shapely.union_all([shapely.box(a - 0.0101, b - 0.0101, a + 0.0101, b + 0.0101)
                                   for a, b in zip(x, y)])
-        counts = dep.kind == "pothole" or area >= 1.0
-        truth.append((poly, counts))
+        truth.append((dep, poly, dep.kind == "pothole" or area >= 1.0))
+    return truth
+
+
+def best_iou(found, outline):
+    """The intersection over union of ``outline`` with the region of ``found`` that
+    covers most of it (0 without one)."""
+    best = max(found, key=lambda g: g.intersection(outline).area, default=None)
+    return best.intersection(outline).area / best.union(outline).area \
+        if best is not None else 0.0
+
+
+def _deformation(scenario, run, threshold_m):
+    import shapely
+
+    regions = json.loads((run / "deformation_regions.geojson").read_text())["features"]
+    found = [shapely.make_valid(shapely.geometry.shape(f["geometry"])) for f in regions]
+    al, surf = scenario.alignment, scenario.surface
+    truth = true_deformations(surf, threshold_m, to_world=al.to_world)
     # where the surface truly deforms by half the threshold or more (ruts, settlements,
     # potholes, patches, cracks; not the roughness): a region there is not false
     st = np.arange(0.125, scenario.length_m, 0.25)
@@ -181,15 +200,10 @@ def _deformation(scenario, run, threshold_m):
     x, y = al.to_world(ss[deformed], tg[deformed])
     zone = shapely.union_all([shapely.box(a - 0.2, b - 0.2, a + 0.2, b + 0.2)
                               for a, b in zip(x, y)]) if deformed.any() else None
-    hits = []
-    for poly, counts in truth:
-        best = max(found, key=lambda g: g.intersection(poly).area, default=None)
-        iou = best.intersection(poly).area / best.union(poly).area if best is not None else 0
-        if counts:
-            hits.append(iou >= 0.5)
+    hits = [best_iou(found, poly) >= 0.5 for _, poly, counts in truth if counts]
     false = 0
     for g in found:
-        if any(g.intersects(p) for p, _ in truth) or (zone is not None and g.intersects(zone)):
+        if any(g.intersects(p) for _, p, _ in truth) or (zone is not None and g.intersects(zone)):
             continue
         false += 1
     lane_km = len(surf.lanes) * scenario.length_m / 100.0
