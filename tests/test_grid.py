@@ -32,6 +32,9 @@ def _brute(s, t, z, attr, spec):
                 out["z_std_m"][i, j] = v.std()
                 out["z_min_m"][i, j] = v.min()
                 out["z_max_m"][i, j] = v.max()
+                med = np.median(v)
+                mad = np.median(np.abs(v - med))
+                out["z_robust_m"][i, j] = v[np.abs(v - med) <= 5 * 1.4826 * mad].mean()
                 out["intensity_mean"][i, j] = attr[m].mean()
     return out
 
@@ -60,6 +63,31 @@ def test_even_count_median_is_the_mean_of_the_middle_two():
     spec = GridSpec.for_road(0.0, 1.0, 0.05, cell_s_m=1.0, cell_t_m=0.1)
     g = grid_points(np.full(4, 0.5), np.zeros(4), np.array([4.0, 1.0, 3.0, 2.0]), spec=spec)[0]
     assert g["z_median_m"][0, 0] == 2.5 and g["z_std_m"][0, 0] == pytest.approx(np.sqrt(1.25))
+
+
+def test_robust_mean_leaves_out_what_stands_far_from_the_median():
+    # heights 1..9 mm and one more: median 5.5 mm, MAD 2.5 mm, so the clip is 5 x 1.4826 x
+    # 2.5 = 18.5 mm; a wheel's 60 mm point is left out, a 20 mm one (14.5 mm off) kept
+    spec = GridSpec.for_road(0.0, 1.0, 0.05, cell_s_m=1.0, cell_t_m=0.1)
+    for extra, expected in ((60.0, 5.0), (20.0, 65.0 / 10)):
+        z = np.append(np.arange(1.0, 10.0), extra) / 1000
+        g = grid_points(np.full(10, 0.5), np.zeros(10), z, spec=spec)[0]
+        assert g["z_robust_m"][0, 0] == pytest.approx(expected / 1000, abs=1e-15)
+        assert g["z_mean_m"][0, 0] == pytest.approx((45.0 + extra) / 10000, abs=1e-15)
+
+
+def test_robust_mean_matches_brute_force_with_outliers(rng):
+    # 5 % of the points 0.2-0.6 m up (wheels, kerb stones), cells of 1 to ~60 points
+    s, t, z, inten, _ = _points(rng, n=6_000, length=4.0, half=0.5)
+    z = np.where(rng.random(len(z)) < 0.05, z + rng.uniform(0.2, 0.6, len(z)), z)
+    for cell_s in (1.0, 0.05):
+        spec = GridSpec.for_road(0.0, 4.0, 0.5, cell_s_m=cell_s, cell_t_m=0.05)
+        g = grid_points(s, t, z, spec=spec)[0]
+        ref = _brute(s, t, z, inten, spec)
+        np.testing.assert_allclose(g["z_robust_m"], ref["z_robust_m"], rtol=1e-12, atol=1e-12)
+        if cell_s == 1.0:  # ~30 points a cell: the outliers are left out, the mean takes them
+            assert np.nanmax(np.abs(g["z_robust_m"] - ref["z_median_m"])) < 0.005
+            assert np.nanmax(g["z_mean_m"] - ref["z_median_m"]) > 0.03
 
 
 def test_any_cell_size():

@@ -19,7 +19,10 @@ import numpy as np
 from roadmetry.errors import ConfigError
 
 #: Statistics of z per cell, in the order of the GeoTIFF bands.
-Z_STATS = ("count", "z_mean_m", "z_median_m", "z_std_m", "z_min_m", "z_max_m")
+Z_STATS = ("count", "z_mean_m", "z_median_m", "z_std_m", "z_min_m", "z_max_m", "z_robust_m")
+#: A cell's robust mean keeps the heights within this many robust standard deviations
+#: (1.4826 x the median absolute deviation) of its median.
+ROBUST_CLIP = 5.0
 #: Mean attributes per cell (when the points carry them).
 ATTR_STATS = ("intensity_mean", "red_mean", "green_mean", "blue_mean")
 
@@ -169,6 +172,41 @@ def _sort_small(buf, k):
 
 
 @numba.njit(cache=True, nogil=True)
+def _robust_mean(run, k, med, total):
+    # The mean of the k sorted values of run within ROBUST_CLIP robust standard deviations
+    # of their median med (total: their sum). The deviations from the median below and
+    # above the middle are two ascending runs: merging them up to the middle gives the
+    # median absolute deviation in O(k), and the values kept are a contiguous range.
+    i = k // 2 - 1
+    j = k // 2
+    prev = 0.0
+    cur = 0.0
+    for _ in range(k // 2 + 1):
+        if i >= 0 and (j >= k or med - run[i] <= run[j] - med):
+            d = med - run[i]
+            i -= 1
+        else:
+            d = run[j] - med
+            j += 1
+        prev = cur
+        cur = d
+    mad = cur if k % 2 == 1 else 0.5 * (prev + cur)
+    limit = ROBUST_CLIP * 1.4826 * mad
+    a = 0
+    while med - run[a] > limit:
+        a += 1
+    b = k - 1
+    while run[b] - med > limit:
+        b -= 1
+    if a == 0 and b == k - 1:
+        return total / k
+    acc = 0.0
+    for q in range(a, b + 1):
+        acc += run[q]
+    return acc / (b - a + 1)
+
+
+@numba.njit(cache=True, nogil=True)
 def _cell_stats(s, t, group, layout, z, inten, red, green, blue):
     # Counting sort of z (and the attributes) by cell, then each cell's statistics from its
     # contiguous run. The cell index is computed in both passes rather than stored.
@@ -203,12 +241,12 @@ def _cell_stats(s, t, group, layout, z, inten, red, green, blue):
                 asort[a + 1, q] = green[p]
                 asort[a + 2, q] = blue[p]
             start[c + 1] += 1
-    zs = np.empty((5, n_groups))
+    zs = np.empty((6, n_groups))
     am = np.empty((na, n_groups))
     for g in range(n_groups):
         k = count[g]
         if k == 0:
-            for r in range(5):
+            for r in range(6):
                 zs[r, g] = np.nan
             for a in range(na):
                 am[a, g] = np.nan
@@ -221,6 +259,7 @@ def _cell_stats(s, t, group, layout, z, inten, red, green, blue):
             zs[2, g] = 0.0
             zs[3, g] = v
             zs[4, g] = v
+            zs[5, g] = v
             for a in range(na):
                 am[a, g] = asort[a, b]
             continue
@@ -242,11 +281,13 @@ def _cell_stats(s, t, group, layout, z, inten, red, green, blue):
             _sort_small(run, k)
         else:
             run.sort()
+        med = run[k // 2] if k % 2 == 1 else 0.5 * (run[k // 2 - 1] + run[k // 2])
         zs[0, g] = mean
-        zs[1, g] = run[k // 2] if k % 2 == 1 else 0.5 * (run[k // 2 - 1] + run[k // 2])
+        zs[1, g] = med
         zs[2, g] = np.sqrt(var / k)
         zs[3, g] = lo
         zs[4, g] = hi
+        zs[5, g] = _robust_mean(run, k, med, total)
         for a in range(na):
             acc = 0.0
             for q in range(k):
