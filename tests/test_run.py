@@ -100,8 +100,16 @@ def test_iri_per_100_m_within_10_percent_and_the_erd_gives_it_again(demo):
             _f(r["iri_right_m_per_km"]), rel=1e-3)
 
 
-def test_transverse_heights_correlate_with_truth(demo):
-    sc, _, out = demo
+def _rerun(sim, out, setting):
+    """The demo's survey run again into ``out`` with one ``--set`` setting."""
+    result = runner.invoke(app, ["run", str(sim / "cloud.laz"), "--path",
+                                 str(sim / "centreline.csv"), "-o", str(out), "--set", setting])
+    assert result.exit_code == 0, result.output
+    return out
+
+
+def _transverse_error(sc, out):
+    """Pearson r and RMS difference (mm) of lane 1's station profiles against the truth."""
     rows = np.genfromtxt(out / "transverse_profiles.csv", delimiter=",", names=True)
     keep = rows["lane"] == 1
     s, t, h = rows["s_m"][keep], rows["t_m"][keep], rows["height_mm"][keep]
@@ -110,8 +118,23 @@ def test_transverse_heights_correlate_with_truth(demo):
     lo, hi = sc.surface.lanes[0]
     edge = lambda e: sc.surface.height(s, np.full_like(s, e))  # noqa: E731
     true_rel = 1000 * (z - (edge(lo) + (edge(hi) - edge(lo)) * (t - lo) / (hi - lo)))
-    r = np.corrcoef(h, true_rel)[0, 1]
-    assert r >= 0.95
+    return np.corrcoef(h, true_rel)[0, 1], float(np.sqrt(np.mean((h - true_rel) ** 2)))
+
+
+def test_transverse_heights_correlate_with_truth(demo):
+    sc, _, out = demo
+    assert _transverse_error(sc, out)[0] >= 0.95
+
+
+def test_transverse_profiles_from_robust_means_are_less_noisy_than_from_medians(demo,
+                                                                                tmp_path):
+    # on Gaussian noise the median's standard error is 1.25 times the mean's; here (3 mm
+    # noise, 3 cm spacing) the profiles' RMS error is 0.75 mm against 0.89 mm
+    sc, sim, out = demo
+    med = _rerun(sim, tmp_path / "median", "profiles.cell_height=median")
+    (r_rob, e_rob), (r_med, e_med) = _transverse_error(sc, out), _transverse_error(sc, med)
+    assert r_rob > r_med >= 0.95
+    assert e_rob < e_med / 1.1
 
 
 def test_settlement_and_pothole_found_no_false_regions(demo):
@@ -219,11 +242,7 @@ def test_deviation_per_point(demo, tmp_path):
     import laspy
 
     sc, sim, _ = demo
-    out = tmp_path / "pts"
-    result = runner.invoke(app, ["run", str(sim / "cloud.laz"), "--path",
-                                 str(sim / "centreline.csv"), "-o", str(out),
-                                 "--set", "run.point_deviation=true"])
-    assert result.exit_code == 0, result.output
+    out = _rerun(sim, tmp_path / "pts", "run.point_deviation=true")
     las = laspy.read(out / "points.laz")
     dev = np.asarray(las.deviation_m)
     s, t = np.asarray(las.station_m), np.asarray(las.offset_m)

@@ -109,6 +109,8 @@ def align_grids(grids: Grids, config: RoadmetryConfig) -> Grids:
     for p in ids:
         st = dict(grids.passes[p])
         st["z_median_m"] = align.apply(corr[p], zs[p], s, t)
+        if "z_robust_m" in st:
+            st["z_robust_m"] = align.apply(corr[p], st["z_robust_m"], s, t)
         st["count"] = align.apply_counts(corr[p], counts[p], s, t)
         if "intensity_mean" in st:
             st["intensity_mean"] = align.apply(corr[p], st["intensity_mean"], s, t,
@@ -119,9 +121,16 @@ def align_grids(grids: Grids, config: RoadmetryConfig) -> Grids:
                                   [passes[p]["count"] for p in ids], outlier_m=ac.outlier_m,
                                   masks=True)
     for p, k in zip(ids, kept):  # what the others do not see (a vehicle) leaves the pass
-        passes[p]["z_median_m"] = np.where(k, passes[p]["z_median_m"], np.nan)
+        for name in ("z_median_m", "z_robust_m"):
+            if name in passes[p]:
+                passes[p][name] = np.where(k, passes[p][name], np.nan)
     # a cell no aligned pass covers has no height (the combined one would be misaligned)
     stats["z_median_m"] = z_new
+    if all("z_robust_m" in passes[p] for p in ids):
+        stats["z_robust_m"] = align.consensus([passes[p]["z_robust_m"] for p in ids],
+                                              [passes[p]["count"] for p in ids])
+    else:
+        stats.pop("z_robust_m", None)
     if "intensity_mean" in stats and all("intensity_mean" in passes[p] for p in ids):
         i_new = align.consensus([passes[p]["intensity_mean"] for p in ids],
                                 [passes[p]["count"] for p in ids])
@@ -236,8 +245,13 @@ def analyse(grids: Grids, config: RoadmetryConfig, *, survey_passes: int = 1,
     timers["deformation"] = time.perf_counter() - tick
 
     tick = time.perf_counter()
-    rel = [relative_rows(z_clean, t, *lanes.lane(k)) for k in range(lanes.n_lanes)]
-    rel_pass = {p: [relative_rows(np.where(objects, np.nan, st["z_median_m"]), t,
+    # the profiles' cell heights: the robust mean by default, where the grids have it (as
+    # efficient as the mean on the sensor's noise; the median's noise is 1.25 times larger)
+    key = "z_robust_m" if config.profiles.cell_height == "robust_mean" \
+        and "z_robust_m" in grids.stats else "z_median_m"
+    z_prof = np.where(np.isfinite(z_clean), grids.stats[key], np.nan)
+    rel = [relative_rows(z_prof, t, *lanes.lane(k)) for k in range(lanes.n_lanes)]
+    rel_pass = {p: [relative_rows(np.where(objects, np.nan, st.get(key, st["z_median_m"])), t,
                                   *lanes.lane(k)) for k in range(lanes.n_lanes)]
                 for p, st in grids.passes.items()}
     longi, noise = {}, {}
