@@ -174,7 +174,7 @@ def find_regions(dev, stations, t_centres, *, threshold_m: float = 0.010,
         potholes: list = []
         if sign < 0 and not along_road:
             pits = pit_depth(dev, stations, t_centres)
-            split = [_split_pits(idx, ii, jj, pits, dev.shape, threshold_m, ds * dt)
+            split = [_split_pits(idx, ii, jj, pits, threshold_m, ds * dt)
                      for idx in parts]
             parts = [q for rest, _ in split for q in rest]
             potholes = [q for _, holes in split for q in holes]
@@ -228,7 +228,7 @@ def pit_depth(dev, stations, t_centres, *, size_m: float = POTHOLE_SIZE_M):
         return np.where(ok & np.isfinite(closed), closed - dev, 0.0)
 
 
-def _split_pits(idx, ii, jj, pits, shape, threshold_m, cell_m2):
+def _split_pits(idx, ii, jj, pits, threshold_m, cell_m2):
     """(parts, potholes): ``idx`` (indices into the cells ``ii``, ``jj``) without its
     potholes, in connected parts, and the potholes (stage 3); ``[idx]`` and none where it
     has none or is no larger than one. A pothole's walls are steep: the cells two
@@ -240,12 +240,15 @@ def _split_pits(idx, ii, jj, pits, shape, threshold_m, cell_m2):
         return [idx], []
     a, b = ii[idx], jj[idx]
     depth = pits[a, b]
-    mask = np.zeros(shape, dtype=bool)
-    mask[a, b] = depth >= threshold_m
+    # the part's cells within its own bounding box (labelled there, not over the grid)
+    la, lb = a - a.min(), b - b.min()
+    box = (int(la.max()) + 1, int(lb.max()) + 1)
+    mask = np.zeros(box, dtype=bool)
+    mask[la, lb] = depth >= threshold_m
     comp, n = ndimage.label(mask)
     if n == 0:
         return [idx], []
-    which = comp[a, b]
+    which = comp[la, lb]
     size = np.bincount(which, minlength=n + 1) * cell_m2
     core = np.bincount(which, weights=depth >= POTHOLE_DEPTH_M, minlength=n + 1) * cell_m2
     pit = (size <= POTHOLE_AREA_M2) & (core >= SMALL_AREA_M2)
@@ -260,10 +263,10 @@ def _split_pits(idx, ii, jj, pits, shape, threshold_m, cell_m2):
     rest = ~pit[which]
     parts = []
     if rest.any():
-        left = np.zeros(shape, dtype=bool)
-        left[a[rest], b[rest]] = True
+        left = np.zeros(box, dtype=bool)
+        left[la[rest], lb[rest]] = True
         labels, m = ndimage.label(left)
-        where = labels[a, b]
+        where = labels[la, lb]
         parts = [idx[where == q] for q in range(1, m + 1)]
     return parts, potholes
 
