@@ -5,7 +5,7 @@
 No sensor, no gridding noise, the true lane edges: the preset's surface averaged over
 each cell of the fine deviation grid (25 cm x 5 cm; five heights along each cell) goes
 through the same reference, deviation and region stages as ``roadmetry run``
-(``analysis._deviation``, ``deformation.deformation_regions``, default configuration),
+(``analysis._deviation``, ``analysis.regions_of``, default configuration),
 and every settlement and pothole is scored as ``roadmetry.simulate.score`` scores a run
 (IoU >= 0.5 against its own truly-deeper-than-10-mm area), here in the road frame. Run
 twice: the whole surface, and the surface without its roughness. What the first misses
@@ -23,8 +23,7 @@ import numpy as np
 
 
 def regions_on_truth(scenario, config, *, roughness: bool = True):
-    from roadmetry.analysis import _deviation
-    from roadmetry.deformation import deformation_regions
+    from roadmetry.analysis import _deviation, regions_of
 
     surf = scenario.surface
     if not roughness:
@@ -35,11 +34,8 @@ def regions_on_truth(scenario, config, *, roughness: bool = True):
     ss, tt = np.meshgrid(s, t, indexing="ij")
     z = np.mean([surf.height(ss + d, tt) for d in (-0.1, -0.05, 0.0, 0.05, 0.1)], axis=0)
     edges = np.tile(np.asarray(surf.lane_edges_m, dtype=float), (len(s), 1))
-    dc = config.deformation
     _, dev, _, _ = _deviation(z, s, t, edges, config, config.sections.object_height_m)
-    return deformation_regions(dev, s, t, rut_window_m=dc.rut_window_m,
-                               threshold_m=dc.threshold_mm / 1000.0, eps_m=dc.eps_m,
-                               min_samples=dc.min_samples, min_area_m2=dc.min_area_m2)
+    return regions_of(dev, s, t, config)
 
 
 def main(argv=None):

@@ -165,6 +165,16 @@ def _object_mask(dev, height_m, grow_cells):
     return grow(m, grow_cells) if m.any() else m
 
 
+def regions_of(dev, s, t, config: RoadmetryConfig, *, wheel_paths=None):
+    """The deformation regions of deviation grid ``dev`` (stations ``s``, offsets ``t``)
+    with the configured clustering."""
+    dc = config.deformation
+    return deformation_regions(dev, s, t, rut_window_m=dc.rut_window_m,
+                               threshold_m=dc.threshold_mm / 1000.0, eps_m=dc.eps_m,
+                               min_samples=dc.min_samples, min_area_m2=dc.min_area_m2,
+                               wheel_paths=wheel_paths)
+
+
 def reference_surface(z, s, t, edges, config: RoadmetryConfig, *, exclude=None, fits=None):
     """The configured reference surface over the lanes of grid ``z`` (stations ``s``);
     ``exclude``: cells the road reference leaves out (depressions found in a first
@@ -237,11 +247,7 @@ def analyse(grids: Grids, config: RoadmetryConfig, *, survey_passes: int = 1,
     tick = time.perf_counter()
     wheel = lanes.wheel_paths(lc.wheel_paths)
     wheel_f = np.stack([np.interp(fs, s, w) for w in wheel.reshape(len(s), -1).T], axis=1)
-    dc = config.deformation
-    regions = deformation_regions(dev_f, fs, t, rut_window_m=dc.rut_window_m,
-                                  threshold_m=dc.threshold_mm / 1000.0, eps_m=dc.eps_m,
-                                  min_samples=dc.min_samples, min_area_m2=dc.min_area_m2,
-                                  wheel_paths=wheel_f)
+    regions = regions_of(dev_f, fs, t, config, wheel_paths=wheel_f)
     timers["deformation"] = time.perf_counter() - tick
 
     tick = time.perf_counter()
