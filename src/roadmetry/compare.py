@@ -285,7 +285,7 @@ def write_comparison(out_dir, ds, pairs, overall, per, *, longitudinal=None) -> 
     ax.set_ylabel("ours, mm")
     ax.set_title(f"r = {overall['pearson_r']:.3f}, RMSE {overall['rmse_mm']:.2f} mm, "
                  f"bias {overall['bias_mm']:+.2f} mm", fontsize=9)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left")
     fig.savefig(out_dir / "scatter.png", dpi=110, bbox_inches="tight")
     plt.close(fig)
     written.append("scatter.png")

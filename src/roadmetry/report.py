@@ -93,7 +93,9 @@ def figure_map(run: RunFolder, sections, path: Path) -> bytes:
     ax.set_xlabel("x (CRS units)")
     ax.set_ylabel("y (CRS units)")
     ax.ticklabel_format(useOffset=False, style="plain")
-    ax.legend(loc="best", fontsize=8)
+    # a fixed place beside the map: "best" searches every vertex drawn (minutes on a long
+    # road's regions)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8)
     label = run.summary.get("crs")
     ax.set_title(f"{label if label not in (None, 'none') else 'local CRS'}: "
                  f"{f.length_m:.0f} m")
@@ -120,7 +122,7 @@ def figure_along(sections, path: Path) -> bytes:
     axes[1].set_xlabel("station, m")
     for a in axes:
         a.grid(alpha=0.3)
-        a.legend(fontsize=7, ncol=4)
+        a.legend(fontsize=7, ncol=4, loc="upper right")
     return _save(fig, path)
 
 
@@ -161,7 +163,7 @@ def figure_transverse(run: RunFolder, sections, path: Path) -> bytes:
                      f"{_f(r['rut_max_mm']):.1f} mm", fontsize=9)
         ax.set_xlabel("offset t, m")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, loc="lower right")
     axes[0][0].set_ylabel("height relative to the markings, mm")
     return _save(fig, path)
 
@@ -224,7 +226,7 @@ def figure_compare(run: RunFolder, path: Path) -> bytes | None:
     ax.plot([-lim, lim], [-lim, lim], color="k", lw=0.8, label="y = x")
     ax.set_xlabel("reference, mm")
     ax.set_ylabel("ours, mm")
-    ax.legend()
+    ax.legend(loc="upper left")
     return _save(fig, path)
 
 
