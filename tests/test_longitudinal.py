@@ -6,7 +6,7 @@ import pytest
 
 from roadmetry.analysis import _less_noise
 from roadmetry.iri import iri
-from roadmetry.profiles import longitudinal, longitudinal_noise
+from roadmetry.profiles import longitudinal, longitudinal_noise, point_values
 
 T = np.arange(-0.5, 0.5, 0.05) + 0.025  # 20 cells of 5 cm across
 
@@ -54,3 +54,56 @@ def test_noise_iri_comes_out_in_quadrature():
     # and no segment further off than it was
     assert np.abs(corrected / true - 1).max() < np.abs(measured / true - 1).max()
     assert _less_noise(2.0, np.nan) == 2.0 and _less_noise(1.0, 2.0) == 0.0
+
+
+def test_band_mean_weighs_cells_by_their_points_and_leaves_out_a_stray_cell():
+    t = np.arange(-0.225, 0.25, 0.05)  # 10 cells across
+    z = np.array([[1.0, 2.0, 1.0, 2.0, 1.0, 2.0, 1.0, 2.0, 1.0, 2.0]]) * 1e-3
+    counts = np.array([[3, 1, 3, 1, 3, 1, 3, 1, 3, 1]])
+    # the points' mean: (15 x 1 + 5 x 2) / 20 mm; the median of the cells would say 1.5
+    got = longitudinal(z, t, np.zeros(1), band_m=0.25, counts=counts)
+    assert got[0] == pytest.approx(1.25e-3, abs=1e-15)
+    assert longitudinal(z, t, np.zeros(1), band_m=0.25)[0] == pytest.approx(1.5e-3)
+    # a cell 50 mm off (a stone, a cell at a pothole's rim) is left out of the mean
+    z2 = np.array([[1.0, 1.2, 0.8, 1.1, 0.9, 1.0, 51.0, 1.0, 1.05, 0.95]]) * 1e-3
+    c2 = np.full((1, 10), 2)
+    kept = np.delete(z2[0], 6)
+    assert longitudinal(z2, t, np.zeros(1), band_m=0.25, counts=c2)[0] == \
+        pytest.approx(kept.mean(), abs=1e-15)
+    # the split band of the same weighted means: even cells 1 mm, odd 2 mm
+    assert longitudinal_noise(z, t, np.zeros(1), band_m=0.25, counts=counts)[0] == \
+        pytest.approx(-0.5e-3, abs=1e-15)
+
+
+def test_point_values_are_exact_for_cubics_from_their_cell_means():
+    dx = 0.25
+    edges = np.arange(0.0, 10.0 + 1e-9, dx)
+    prim = lambda x: 0.1 * x ** 2 / 2 - 0.02 * x ** 3 / 3 + 0.003 * x ** 4 / 4 + 0.5 * x  # noqa: E731
+    means = np.diff(prim(edges)) / dx  # exact cell means of 0.5 + 0.1 x - 0.02 x^2 + 0.003 x^3
+    centre = edges[:-1] + dx / 2
+    exact = 0.5 + 0.1 * centre - 0.02 * centre ** 2 + 0.003 * centre ** 3
+    got = point_values(means)
+    assert np.abs(got[1:-1] - exact[1:-1]).max() < 1e-12
+    assert np.abs(means[1:-1] - exact[1:-1]).max() > 1e-4  # the means themselves are not
+    # at the ends and next to a gap, the cell's own mean
+    means[10] = np.nan
+    got = point_values(means)
+    assert got[0] == means[0] and got[9] == means[9] and got[11] == means[11]
+    assert np.isnan(got[10])
+
+
+def test_point_values_give_the_iri_of_the_profile_not_of_its_cell_means():
+    rng = np.random.default_rng(7)
+    fine = 0.01
+    n = 200_000  # 2 km at 1 cm
+    road = _road(n, rng, dx=fine)
+    per = 25  # 25 cm cells
+    means = road[: n // per * per].reshape(-1, per).mean(axis=1)
+    points = road[per // 2::per][: len(means)]  # the profile at the cells' centres
+    truth = iri(points, 0.25).iri_m_per_km
+    of_means = iri(means, 0.25).iri_m_per_km
+    of_points = iri(point_values(means), 0.25).iri_m_per_km
+    # on an ISO 8608 road of wavelengths 0.5-100 m (none shorter, so 25 cm samples
+    # alias nothing) the cell means lose 1.8 % of the IRI; their point values, 0.2 %
+    assert np.median(of_means / truth) < 0.99
+    assert np.median(of_points / truth) == pytest.approx(1.0, abs=0.005)

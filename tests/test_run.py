@@ -126,8 +126,7 @@ def test_transverse_heights_correlate_with_truth(demo):
     assert _transverse_error(sc, out)[0] >= 0.95
 
 
-def test_transverse_profiles_from_robust_means_are_less_noisy_than_from_medians(demo,
-                                                                                tmp_path):
+def test_profiles_from_robust_means_are_less_noisy_than_from_medians(demo, tmp_path):
     # on Gaussian noise the median's standard error is 1.25 times the mean's; here (3 mm
     # noise, 3 cm spacing) the profiles' RMS error is 0.75 mm against 0.89 mm
     sc, sim, out = demo
@@ -135,6 +134,25 @@ def test_transverse_profiles_from_robust_means_are_less_noisy_than_from_medians(
     (r_rob, e_rob), (r_med, e_med) = _transverse_error(sc, out), _transverse_error(sc, med)
     assert r_rob > r_med >= 0.95
     assert e_rob < e_med / 1.1
+    # the longitudinal profiles too: a sample the mean of its band's points, robustly,
+    # against the median of its cells' medians (0.72 mm of noise against 0.85 mm)
+    n_rob, n_med = _longitudinal_noise_mm(sc, out), _longitudinal_noise_mm(sc, med)
+    assert n_rob < n_med / 1.1
+
+
+def _longitudinal_noise_mm(sc, out):
+    """RMS of the longitudinal profiles' error against the truth at their own stations
+    and offsets, less its running mean over 5 m (the frame's long-wave offset)."""
+    lp = np.genfromtxt(out / "longitudinal_profiles.csv", delimiter=",", names=True)
+    errors = []
+    for lane in np.unique(lp["lane"]):
+        k = lp["lane"] == lane
+        for side in ("right", "left"):
+            e = lp[f"{side}_z_m"][k] - sc.surface.height(lp["s_m"][k], lp[f"{side}_t_m"][k])
+            e = e[np.isfinite(e)]
+            errors.append(e - np.convolve(e, np.ones(21) / 21, mode="same"))
+    e = np.concatenate([x[10:-10] for x in errors])
+    return 1000 * float(np.sqrt(np.mean(e ** 2)))
 
 
 def test_settlement_and_pothole_found_no_false_regions(demo):

@@ -23,8 +23,8 @@ from roadmetry.deformation import deformation_regions, grow
 from roadmetry.iri import iri
 from roadmetry.lanes import LaneLayout, find_lanes
 from roadmetry.mci import mci
-from roadmetry.profiles import (longitudinal, longitudinal_noise, quiet, relative_rows,
-                                section_profile, smooth)
+from roadmetry.profiles import (longitudinal, longitudinal_noise, point_values, quiet,
+                                relative_rows, section_profile, smooth)
 from roadmetry.reference import (quadric_fit, quadric_height, ransac_plane, road_reference,
                                  sunken_cells, tall_cells)
 from roadmetry.ride import flatness_sigma_mm
@@ -52,8 +52,11 @@ class Grids:
     passes: dict = field(default_factory=dict)  # pass id -> stats
     fine_z: np.ndarray | None = None
     fine_stations_m: np.ndarray | None = None
-    fine_passes: dict = field(default_factory=dict)  # pass id -> (count, z) on the fine grid
+    # pass id -> (count, median, robust mean or None) on the fine grid
+    fine_passes: dict = field(default_factory=dict)
     alignment: dict = field(default_factory=dict)  # pass id -> align.PassCorrection
+    fine_robust: np.ndarray | None = None  # the fine cells' robust means (None: not kept)
+    fine_count: np.ndarray | None = None  # points per fine cell
 
 
 def centres(spec):
@@ -81,12 +84,15 @@ def read_grids(folder: Path, pass_ids=()) -> Grids:
     if fine.exists():
         f = read_grid_tiff(fine)
         out.fine_z = f["z_median_m"]
+        out.fine_robust = f.stats.get("z_robust_m")
+        out.fine_count = f["count"]
         out.fine_stations_m = centres(f.spec)[0]
         for p in pass_ids:
             fp = folder / f"profile_grid_pass_{p}.tif"
             if fp.exists():
                 g_p = read_grid_tiff(fp)
-                out.fine_passes[p] = (g_p["count"], g_p["z_median_m"])
+                out.fine_passes[p] = (g_p["count"], g_p["z_median_m"],
+                                      g_p.stats.get("z_robust_m"))
     return out
 
 
@@ -137,6 +143,7 @@ def align_grids(grids: Grids, config: RoadmetryConfig) -> Grids:
         stats["intensity_mean"] = np.where(np.isfinite(i_new), i_new,
                                            stats["intensity_mean"])
     fine_z, fine_passes = grids.fine_z, {}
+    fine_robust, fine_count = grids.fine_robust, grids.fine_count
     if grids.fine_z is not None and set(grids.fine_passes) >= set(ids):
         fs = grids.fine_stations_m
         # which pass a fine cell may use is decided on its 1 m cell (a fine cell holds a
@@ -144,12 +151,18 @@ def align_grids(grids: Grids, config: RoadmetryConfig) -> Grids:
         ds = float(s[1] - s[0]) if len(s) > 1 else 1.0
         parent = np.clip(np.floor((fs - (s[0] - ds / 2)) / ds).astype(int), 0, len(s) - 1)
         for p, k in zip(ids, kept):
-            c_p, z_p = grids.fine_passes[p]
+            c_p, z_p, r_p = grids.fine_passes[p]
             fine_passes[p] = (align.apply_counts(corr[p], c_p, fs, t),
-                              np.where(k[parent], align.apply(corr[p], z_p, fs, t), np.nan))
-        fine_z = align.consensus([fine_passes[p][1] for p in ids],
-                                 [fine_passes[p][0] for p in ids])
-    return Grids(stats, s, t, passes, fine_z, grids.fine_stations_m, fine_passes, corr)
+                              *(None if z is None else
+                                np.where(k[parent], align.apply(corr[p], z, fs, t), np.nan)
+                                for z in (z_p, r_p)))
+        counts = [fine_passes[p][0] for p in ids]
+        fine_z = align.consensus([fine_passes[p][1] for p in ids], counts)
+        fine_robust = align.consensus([fine_passes[p][2] for p in ids], counts) \
+            if all(fine_passes[p][2] is not None for p in ids) else None
+        fine_count = np.sum(counts, axis=0)
+    return Grids(stats, s, t, passes, fine_z, grids.fine_stations_m, fine_passes, corr,
+                 fine_robust, fine_count)
 
 
 def _rut(method, t, z, lane, straightedge_m):
@@ -264,11 +277,21 @@ def analyse(grids: Grids, config: RoadmetryConfig, *, survey_passes: int = 1,
     if grids.fine_z is not None:
         fs = grids.fine_stations_m
         band = config.profiles.longitudinal_band_m
+        # robust means: each sample the band's cells' robust means weighted by their points
+        # (its points' mean, robustly); medians: the band's median of the cells' medians.
+        # The deviation map keeps the medians (a pothole's wall stays as steep), and the
+        # objects it found are left out of either.
+        z_long, counts = fine_clean, None
+        if config.profiles.cell_height == "robust_mean" and grids.fine_robust is not None:
+            z_long = np.where(np.isfinite(fine_clean), grids.fine_robust, np.nan)
+            counts = grids.fine_count
         for k in range(lanes.n_lanes):
             for side, f in (("right", 0), ("left", 1)):
                 offsets = np.interp(fs, s, wheel[:, k, f])
-                longi[(k, side)] = (offsets, longitudinal(fine_clean, t, offsets, band_m=band))
-                noise[(k, side)] = longitudinal_noise(fine_clean, t, offsets, band_m=band)
+                longi[(k, side)] = (offsets, point_values(
+                    longitudinal(z_long, t, offsets, band_m=band, counts=counts)))
+                noise[(k, side)] = point_values(
+                    longitudinal_noise(z_long, t, offsets, band_m=band, counts=counts))
     timers["profiles"] = time.perf_counter() - tick
 
     tick = time.perf_counter()

@@ -115,9 +115,11 @@ class ProfilesConfig(_Section):
                             "that smooths a section's transverse profile before the rut "
                             "method (0: none)")
     cell_height: Literal["robust_mean", "median"] = Field(
-        "robust_mean", description="the height of a 1 m cell the transverse profiles take: "
-        "the mean of its heights within 5 robust standard deviations of their median "
-        "(robust_mean), or their median")
+        "robust_mean", description="the height of a cell the profiles take (the transverse "
+        "ones of the 1 m cells, the longitudinal ones of the fine cells): the mean of its "
+        "heights within 5 robust standard deviations of their median (robust_mean; a "
+        "longitudinal sample then takes its band's cells likewise, weighted by their "
+        "points), or their median (and a sample its band's median)")
     edge_band_m: float = Field(0.075, ge=0, description="cells this close to a lane edge (the "
                                "inner half of its marking) keep their mean height, unsmoothed")
     longitudinal_dx_m: float = Field(0.25, gt=0, description="drone study: longitudinal "

@@ -244,8 +244,9 @@ def bucket_survey(survey: Survey, store: WindowStore, config: RoadmetryConfig, p
     return kept
 
 
-#: The fine grid the longitudinal profiles are sampled from: cells along the road, m.
-PROFILE_STATS = ("count", "z_median_m")
+#: What the fine grid keeps of each cell: the deviation map takes its medians, the
+#: longitudinal profiles its robust means (or medians, ``profiles.cell_height``).
+PROFILE_STATS = ("count", "z_median_m", "z_robust_m")
 
 
 def grid_window(cols: dict, spec: GridSpec, *, has_rgb: bool, has_intensity: bool,

@@ -12,14 +12,17 @@ highest samples, so noise left in the profile lifts it and biases the depth upwa
 the median over stations and the smoothing take that noise out first.
 
 Longitudinal: sampled every ``dx`` (25 cm) along each wheel path from the fine
-profile grid (median heights of 25 cm x 5 cm cells, i.e. of the points themselves,
-not of the 1 m cells): each sample is the median of the cells within ``band_m`` of the
-wheel path's offset at that station; a sample with no valid cell is NaN (a gap, which
-the IRI never bridges).
+profile grid (the heights of 25 cm x 5 cm cells, i.e. of the points themselves, not of
+the 1 m cells): each sample is the robust mean of the cells within ``band_m`` of the
+wheel path's offset at that station, weighted by their points (with the cells'
+medians: their median); a sample with no valid cell is NaN (a gap, which the IRI
+never bridges). The samples are cell averages along the road; ``point_values`` turns
+them into the profile's heights at the cells' centres, as the IRI takes its samples.
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 #: Half-width of the band at a lane edge whose heights define the edge (half a 0.15 m
@@ -128,36 +131,111 @@ def section_profile(rel_rows, *, min_share: float = 0.5):
     return np.where(count >= max(1.0, min_share * stations), prof, np.nan), count
 
 
-def longitudinal_noise(z_fine, t_centres, offsets, *, band_m: float = 0.1):
-    """The noise of :func:`longitudinal`'s heights, seen by splitting its band in two: per
-    fine station, half the difference between the median of the band's even cells and that
-    of its odd ones (cells 5 cm apart see the same pavement; what differs between the
-    halves is the sensor's noise, and half their difference has the variance of the noise
-    of their mean). NaN where either half is empty."""
-    n = z_fine.shape[0]
+#: Cells of a longitudinal sample's band further from the band's median than this many
+#: robust standard deviations (1.4826 x MAD) are left out of its mean.
+BAND_CLIP = 5.0
+
+
+@numba.njit(cache=True)
+def _band_mean(values, weights):
+    # The weights' mean of the values within BAND_CLIP robust standard deviations of their
+    # median.
+    k = values.shape[0]
+    order = np.sort(values)
+    med = order[k // 2] if k % 2 == 1 else 0.5 * (order[k // 2 - 1] + order[k // 2])
+    mad = np.median(np.abs(values - med))
+    limit = BAND_CLIP * 1.4826 * mad
+    acc = 0.0
+    total = 0.0
+    for q in range(k):
+        if abs(values[q] - med) <= limit:
+            acc += weights[q] * values[q]
+            total += weights[q]
+    return acc / total if total > 0 else med
+
+
+@numba.njit(cache=True)
+def _band(z_fine, counts, t_centres, offsets, band_m, min_cells, split):
+    # Per fine station: the band's height (split False), or half the difference between the
+    # heights of its even cells and of its odd ones (split True); counts empty: medians.
+    n, m = z_fine.shape
     out = np.full(n, np.nan)
-    parity = np.arange(len(t_centres)) % 2
+    weighted = counts.shape[0] > 0
+    vals = np.empty((2, m))
+    wts = np.empty((2, m))
     for i in range(n):
         o = offsets[i]
         if not np.isfinite(o):
             continue
-        near = (np.abs(t_centres - o) <= band_m + 1e-9) & np.isfinite(z_fine[i])
-        a, b = near & (parity == 0), near & (parity == 1)
-        if a.any() and b.any():
-            out[i] = 0.5 * (np.median(z_fine[i, a]) - np.median(z_fine[i, b]))
+        k = np.zeros(2, dtype=np.int64)
+        for j in range(m):
+            v = z_fine[i, j]
+            if v == v and abs(t_centres[j] - o) <= band_m + 1e-9:
+                h = j % 2 if split else 0
+                vals[h, k[h]] = v
+                wts[h, k[h]] = max(counts[i, j], 1) if weighted else 1.0
+                k[h] += 1
+        if split:
+            if k[0] == 0 or k[1] == 0:
+                continue
+            if weighted:
+                a = _band_mean(vals[0, :k[0]], wts[0, :k[0]])
+                b = _band_mean(vals[1, :k[1]], wts[1, :k[1]])
+            else:
+                a, b = np.median(vals[0, :k[0]]), np.median(vals[1, :k[1]])
+            out[i] = 0.5 * (a - b)
+        elif k[0] >= max(min_cells, 1):
+            out[i] = _band_mean(vals[0, :k[0]], wts[0, :k[0]]) if weighted \
+                else np.median(vals[0, :k[0]])
     return out
 
 
-def longitudinal(z_fine, t_centres, offsets, *, band_m: float = 0.1, min_cells: int = 1):
-    """Heights along a wheel path: per fine station i, the median of ``z_fine[i]`` within
-    ``band_m`` of ``offsets[i]``; NaN where fewer than ``min_cells`` cells are valid."""
-    n = z_fine.shape[0]
-    out = np.full(n, np.nan)
-    for i in range(n):
-        o = offsets[i]
-        if not np.isfinite(o):
-            continue
-        near = (np.abs(t_centres - o) <= band_m + 1e-9) & np.isfinite(z_fine[i])
-        if near.sum() >= min_cells:
-            out[i] = np.median(z_fine[i, near])
+def _counts_of(counts, z_fine):
+    if counts is None:
+        return np.zeros((0, 0))
+    return np.ascontiguousarray(np.broadcast_to(counts, z_fine.shape), dtype=np.float64)
+
+
+def longitudinal_noise(z_fine, t_centres, offsets, *, band_m: float = 0.1, counts=None):
+    """The noise of :func:`longitudinal`'s heights (with the same ``counts``), seen by
+    splitting its band in two: per fine station, half the difference between the height
+    of the band's even cells and that of its odd ones (cells 5 cm apart see the same
+    pavement; what differs between the halves is the sensor's noise, and half their
+    difference has the variance of the noise of their mean). NaN where either half is
+    empty."""
+    z = np.ascontiguousarray(z_fine, dtype=np.float64)
+    return _band(z, _counts_of(counts, z), np.ascontiguousarray(t_centres, dtype=np.float64),
+                 np.ascontiguousarray(offsets, dtype=np.float64), float(band_m), 1, True)
+
+
+def longitudinal(z_fine, t_centres, offsets, *, band_m: float = 0.1, min_cells: int = 1,
+                 counts=None):
+    """Heights along a wheel path: per fine station i, from the cells of ``z_fine[i]``
+    within ``band_m`` of ``offsets[i]``: their median, or with ``counts`` (points per cell)
+    the mean of those within ``BAND_CLIP`` robust standard deviations of their median,
+    weighted by their counts (the mean of the band's points where each cell gives its
+    points' mean); NaN where fewer than ``min_cells`` cells are valid."""
+    z = np.ascontiguousarray(z_fine, dtype=np.float64)
+    return _band(z, _counts_of(counts, z), np.ascontiguousarray(t_centres, dtype=np.float64),
+                 np.ascontiguousarray(offsets, dtype=np.float64), float(band_m),
+                 int(min_cells), False)
+
+
+def point_values(h):
+    """The heights at the centres of consecutive cells along a profile from the cells'
+    averages ``h``: h_i - (h_(i-1) - 2 h_i + h_(i+1)) / 24, the value at the middle cell's
+    centre of the parabola whose averages over three neighbouring cells are theirs (exact
+    for a profile of degree three or less); ``h_i`` itself where a neighbour is missing.
+
+    A 25 cm cell's mean is the profile smoothed by a 25 cm moving average; the IRI takes
+    its samples as points and joins them by straight lines, which smooths once more: the
+    IRI of 25 cm cell means is 1.8 % under that of the profile's points on an ISO 8608
+    road of wavelengths 0.5 m and longer, 3-4 % on the simulator's roads (down to 10 cm).
+    The point values undo the first smoothing to the second order in the wavenumber."""
+    h = np.asarray(h, dtype=float)
+    out = h.copy()
+    if h.shape[0] >= 3:
+        lap = h[:-2] - 2 * h[1:-1] + h[2:]
+        ok = np.isfinite(lap)
+        out[1:-1][ok] = h[1:-1][ok] - lap[ok] / 24.0
     return out
