@@ -209,13 +209,16 @@ def _robust_mean(run, k, med, total):
 @numba.njit(cache=True, nogil=True)
 def _cell_stats(s, t, group, layout, z, inten, red, green, blue):
     # Counting sort of z (and the attributes) by cell, then each cell's statistics from its
-    # contiguous run. The cell index is computed in both passes rather than stored.
+    # contiguous run. The cell index is computed once and kept for the second pass (8 bytes
+    # a point; the divisions cost more than reading it back).
     n = s.shape[0]
     n_groups = layout[2] * layout[5] * layout[6]
     na = (1 if inten.shape[0] > 0 else 0) + (3 if red.shape[0] > 0 else 0)
     count = np.zeros(n_groups, dtype=np.int32)
+    cell = np.empty(n, dtype=np.int64)
     for p in range(n):
         c = _cell_of(p, s, t, group, layout)
+        cell[p] = c
         if c >= 0:
             count[c] += 1
     start = np.zeros(n_groups + 1, dtype=np.int64)
@@ -228,7 +231,7 @@ def _cell_stats(s, t, group, layout, z, inten, red, green, blue):
     for g in range(n_groups, 0, -1):
         start[g] = start[g - 1]
     for p in range(n):
-        c = _cell_of(p, s, t, group, layout)
+        c = cell[p]
         if c >= 0:
             q = start[c + 1]
             zsort[q] = z[p]
@@ -287,7 +290,8 @@ def _cell_stats(s, t, group, layout, z, inten, red, green, blue):
         zs[2, g] = np.sqrt(var / k)
         zs[3, g] = lo
         zs[4, g] = hi
-        zs[5, g] = _robust_mean(run, k, med, total)
+        # two heights are always within the clip of their median: their mean
+        zs[5, g] = mean if k == 2 else _robust_mean(run, k, med, total)
         for a in range(na):
             acc = 0.0
             for q in range(k):
