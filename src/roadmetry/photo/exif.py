@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from roadmetry.errors import InputError
+from roadmetry.errors import ConfigError, InputError
 
 # EXIF tag numbers (CIPA DC-008)
 MAKE, MODEL = 0x010F, 0x0110
@@ -155,6 +155,19 @@ def one_camera(exifs: list[ImageExif], files) -> None:
                              "one camera: put images of other cameras in their own folder")
 
 
+def user_crs(crs):
+    """The pyproj CRS of a ``--crs`` given by the user (EPSG:nnnn, WKT, PROJ); a one-line
+    error naming it otherwise."""
+    from pyproj import CRS
+    from pyproj.exceptions import CRSError
+
+    try:
+        return CRS.from_user_input(crs)
+    except CRSError:
+        raise ConfigError(f"--crs {crs!r}: not a CRS pyproj knows; give e.g. EPSG:28992") \
+            from None
+
+
 def survey_crs(exifs: list[ImageExif], crs=None):
     """The CRS positions go into: ``crs`` if given, else the UTM zone of the images'
     mean position."""
@@ -163,9 +176,7 @@ def survey_crs(exifs: list[ImageExif], crs=None):
     from pyproj.database import query_utm_crs_info
 
     if crs is not None:
-        from roadmetry.photo.job import _crs
-
-        return _crs(crs)
+        return user_crs(crs)
     lat = float(np.mean([e.lat_deg for e in exifs if e.has_gps]))
     lon = float(np.mean([e.lon_deg for e in exifs if e.has_gps]))
     info = query_utm_crs_info(datum_name="WGS 84",

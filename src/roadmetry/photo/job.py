@@ -32,8 +32,9 @@ from pathlib import Path
 import numpy as np
 
 from roadmetry.config import RoadmetryConfig, dump_config
-from roadmetry.errors import ConfigError, InputError
+from roadmetry.errors import InputError
 from roadmetry.export import atomic_dir, check_output
+from roadmetry.photo.exif import user_crs
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
 
@@ -156,7 +157,7 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
     files = list_images(images)
     pc = config.photo
     if crs is not None:
-        _crs(crs)
+        user_crs(crs)
     gcp = read_gcps(gcps) if gcps else {}
     backend = pc.backend or ("torch" if pc.device == "cuda" else "numba")
     if backend == "torch":  # refused now, not after the SfM
@@ -300,7 +301,7 @@ def write_cloud(path: Path, xyz, rgb, count, *, crs=None) -> None:
     header.scales = np.array([1e-4, 1e-4, 1e-4])
     header.offsets = np.floor(xyz.min(axis=0))
     if crs is not None:
-        header.add_crs(_crs(crs))
+        header.add_crs(user_crs(crs))
     las = laspy.LasData(header)
     las.x, las.y, las.z = xyz[:, 0], xyz[:, 1], xyz[:, 2]
     rgb16 = rgb.astype(np.uint16) * 257
@@ -310,14 +311,3 @@ def write_cloud(path: Path, xyz, rgb, count, *, crs=None) -> None:
     las.point_source_id = np.ones(len(xyz), np.uint16)
     las.views = np.minimum(count, 65535).astype(np.uint16)
     las.write(str(path))
-
-
-def _crs(crs):
-    from pyproj import CRS
-    from pyproj.exceptions import CRSError
-
-    try:
-        return CRS.from_user_input(crs)
-    except CRSError:
-        raise ConfigError(f"--crs {crs!r}: not a CRS pyproj knows; give e.g. EPSG:28992") \
-            from None
