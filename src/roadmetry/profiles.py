@@ -25,6 +25,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from roadmetry.grid import ROBUST_CLIP
+
 #: Half-width of the band at a lane edge whose heights define the edge (half a 0.15 m
 #: marking), m.
 EDGE_BAND_M = 0.075
@@ -131,20 +133,15 @@ def section_profile(rel_rows, *, min_share: float = 0.5):
     return np.where(count >= max(1.0, min_share * stations), prof, np.nan), count
 
 
-#: Cells of a longitudinal sample's band further from the band's median than this many
-#: robust standard deviations (1.4826 x MAD) are left out of its mean.
-BAND_CLIP = 5.0
-
-
 @numba.njit(cache=True)
 def _band_mean(values, weights):
-    # The weights' mean of the values within BAND_CLIP robust standard deviations of their
-    # median.
+    # The weights' mean of the values within ROBUST_CLIP robust standard deviations of their
+    # median (the clip of a cell's robust mean).
     k = values.shape[0]
     order = np.sort(values)
     med = order[k // 2] if k % 2 == 1 else 0.5 * (order[k // 2 - 1] + order[k // 2])
     mad = np.median(np.abs(values - med))
-    limit = BAND_CLIP * 1.4826 * mad
+    limit = ROBUST_CLIP * 1.4826 * mad
     acc = 0.0
     total = 0.0
     for q in range(k):
@@ -212,7 +209,7 @@ def longitudinal(z_fine, t_centres, offsets, *, band_m: float = 0.1, min_cells: 
                  counts=None):
     """Heights along a wheel path: per fine station i, from the cells of ``z_fine[i]``
     within ``band_m`` of ``offsets[i]``: their median, or with ``counts`` (points per cell)
-    the mean of those within ``BAND_CLIP`` robust standard deviations of their median,
+    the mean of those within ``ROBUST_CLIP`` robust standard deviations of their median,
     weighted by their counts (the mean of the band's points where each cell gives its
     points' mean); NaN where fewer than ``min_cells`` cells are valid."""
     z = np.ascontiguousarray(z_fine, dtype=np.float64)
