@@ -182,12 +182,10 @@ def _small(preset, seed, width, folder):
 
 
 def detector(epochs: int):
-    from dataclasses import replace
-
     from roadmetry.config import RoadmetryConfig
     from roadmetry.photo.detect import yolo_masks
     from roadmetry.photo.train import survey_mask_scores
-    from roadmetry.simulate.presets import photo_street
+    from roadmetry.simulate.presets import photo_street_short
     from roadmetry.simulate.run import write_survey
 
     base = HERE / "data" / "photo" / "detector"
@@ -199,8 +197,7 @@ def detector(epochs: int):
     _small("photo-street", 1, 480, val)
     test = base / "test-street-0"  # the survey of tests/test_photo.py
     if not (test / "truth" / "truth.json").exists():
-        sc = photo_street(0)
-        sc.flight = replace(sc.flight, start_m=12.0, end_m=17.0, gcp_every_m=1.5)
+        sc = photo_street_short(0)
         test.mkdir(parents=True, exist_ok=True)
         write_survey(sc, test, seed=0)
     render = time.perf_counter() - t0

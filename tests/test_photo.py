@@ -3,14 +3,13 @@
 with the true poses against the noise-free surface, and the chain images -> photo -> run
 against the same run on the true surface.
 
-The survey: the photo-street preset flown over stations 12-17 m only (3 strips of 5
-nadir images, 1400 x 933 px from 15 m, 5 mm GSD, 75 % forward / 60 % side overlap), a
-parked car on the right edge and two driving ones, painted targets every 1.5 m. With the
-true poses the vehicles are masked by the YOLOv8n of tests/data/detector (trained on
-other rendered surveys, see its PROVENANCE.txt); the SfM route has no masks (fusion's
-checks alone)."""
+The survey: the photo-street-short preset (photo-street flown over stations 12-17 m: 3
+strips of 5 nadir images, 1400 x 933 px from 15 m, 5 mm GSD, 75 % forward / 60 % side
+overlap), a parked car on the right edge and two driving ones, painted targets every
+1.5 m. With the true poses the vehicles are masked by the YOLOv8n of tests/data/detector
+(trained on other rendered surveys, see its PROVENANCE.txt); the SfM route has no masks
+(fusion's checks alone)."""
 
-from dataclasses import replace
 from pathlib import Path
 
 import json
@@ -23,7 +22,7 @@ from typer.testing import CliRunner
 from roadmetry.cli import app
 from roadmetry.photo.camera import read_cameras
 from roadmetry.simulate.imagery import world_to_frame
-from roadmetry.simulate.presets import photo_street
+from roadmetry.simulate.presets import photo_street_short
 from roadmetry.simulate.run import write_survey
 from roadmetry.simulate.score import photo_cloud
 
@@ -32,9 +31,7 @@ DETECTOR = Path(__file__).parent / "data" / "detector" / "vehicles-yolov8n.pt"
 
 
 def scenario():
-    sc = photo_street(0)
-    sc.flight = replace(sc.flight, start_m=12.0, end_m=17.0, gcp_every_m=1.5)
-    return sc
+    return photo_street_short(0)
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,8 @@ from roadmetry.cli.options import Overwrite, reported_errors
 def simulate(preset: Annotated[str, typer.Argument(help="preset name (demo, "
                                                    "two-lane-shallow-ruts, two-lane-deep-ruts, "
                                                    "six-lane-uav-settlement, rural-1km-uav, "
-                                                   "photo-street, drone-study-178) or a "
+                                                   "photo-street, photo-street-short, "
+                                                   "drone-study-178) or a "
                                                    "scenario .yaml")],
              output: Annotated[Path, typer.Option("--output", "-o", help="output folder")],
              seed: Annotated[int, typer.Option("--seed", help="random seed")] = 0,

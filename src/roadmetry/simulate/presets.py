@@ -272,6 +272,19 @@ def photo_street(seed: int = 0) -> Scenario:
                     flight=flight)
 
 
+def photo_street_short(seed: int = 0) -> Scenario:
+    """``photo-street`` flown over stations 12-17 m only: 15 images (three strips of
+    five) over the settlement and the parked car, a painted target every 1.5 m; small
+    enough to render, reconstruct and measure in a few minutes (the survey of the
+    tests)."""
+    from dataclasses import replace
+
+    sc = photo_street(seed)
+    sc.name = "photo-street-short"
+    sc.flight = replace(sc.flight, start_m=12.0, end_m=17.0, gcp_every_m=1.5)
+    return sc
+
+
 def drone_study_178(seed: int = 0) -> Scenario:
     """The drone study's survey, shaped for rendering (sensor ``images``): 178 nadir
     images of 1280 x 860 px (1.1 MP) from 15 m, 75 % forward and 75 % side overlap (its
@@ -296,7 +309,8 @@ def drone_study_178(seed: int = 0) -> Scenario:
 PRESETS = {"demo": demo, "two-lane-shallow-ruts": two_lane_shallow_ruts,
            "two-lane-deep-ruts": two_lane_deep_ruts,
            "six-lane-uav-settlement": six_lane_uav_settlement, "rural-1km-uav": rural_1km_uav,
-           "photo-street": photo_street, "drone-study-178": drone_study_178}
+           "photo-street": photo_street, "photo-street-short": photo_street_short,
+           "drone-study-178": drone_study_178}
 
 
 def preset(name: str, seed: int = 0) -> Scenario:

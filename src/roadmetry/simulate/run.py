@@ -93,7 +93,7 @@ def write_survey(scenario: Scenario, folder: Path, *, seed: int, sensor: str | N
         raise ConfigError(f"sensor {sensor!r}: use mms, vlp16, drone or images")
     if sensor == "images" and sc.flight is None:
         raise ConfigError(f"sensor images: preset {sc.name} has no flight; use photo-street, "
-                          "drone-study-178 or a scenario with a flight")
+                          "photo-street-short, drone-study-178 or a scenario with a flight")
     truth_dir = folder / "truth"
     truth_dir.mkdir()
     world = place(sc.obstacles, sc.surface, sc.alignment)
