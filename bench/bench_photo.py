@@ -157,6 +157,7 @@ def end_to_end(name):
     summary = json.loads((out / "photo_summary.json").read_text())
     result = {"what": "end to end", "preset": name, "images": summary["images"],
               "seconds": round(seconds, 1), "seconds_by_stage": summary["seconds"],
+              "sfm_seconds": (summary["sfm"] or {}).get("seconds"),
               "poses": summary["poses"], "targets": (summary["sfm"] or {}).get("targets"),
               "points": summary["points"], "points_per_cm2": summary["points_per_cm2"],
               "machine": platform.machine(), "cpus": _cpus()}

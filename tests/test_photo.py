@@ -276,6 +276,9 @@ def test_sfm_poses_georeferenced_by_ground_control(survey, photo_sfm):
     assert summary["sfm"]["focal_from"] == "EXIF"
     assert summary["sfm"]["focal_px"] == pytest.approx(3000.0, rel=1e-6)
     assert summary["sfm"]["pairing"] == "exhaustive"  # 15 images: under 50
+    sfm_seconds = summary["sfm"]["seconds"]  # the SfM's stages, within the job's poses
+    assert set(sfm_seconds) == {"features", "matching", "mapping"}
+    assert 0 < sum(sfm_seconds.values()) <= summary["seconds"]["poses"]
     score = photo_cloud(sc, photo_sfm / "cloud.laz")
     assert score["height_rmse_mm"] <= 3.0, score
     assert abs(score["height_mean_mm"]) <= 1.0, score

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import csv
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -180,6 +181,7 @@ def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=N
         if masks is not None and any(m is not None for m in masks):
             _write_masks(tmp / "masks", names, masks)
             reader.mask_path = str(tmp / "masks")
+        tick = time.perf_counter()
         ext = pycolmap.FeatureExtractionOptions()
         ext.num_threads = 2
         ext.use_gpu = False
@@ -188,6 +190,8 @@ def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=N
                                   camera_mode=pycolmap.CameraMode.SINGLE,
                                   reader_options=reader, extraction_options=ext,
                                   device=pycolmap.Device.cpu)
+        seconds = {"features": time.perf_counter() - tick}
+        tick = time.perf_counter()
         if positions:
             _write_priors(pycolmap, db, positions)
         match = pycolmap.FeatureMatchingOptions()
@@ -208,6 +212,8 @@ def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=N
                 pycolmap.match_spatial(db, matching_options=match, pairing_options=sp,
                                        device=pycolmap.Device.cpu)
                 pairing = "sequential + spatial (GPS)"
+        seconds["matching"] = time.perf_counter() - tick
+        tick = time.perf_counter()
         opts = pycolmap.IncrementalPipelineOptions()
         opts.num_threads = 2
         opts.random_seed = 0
@@ -218,6 +224,7 @@ def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=N
             opts.ba_refine_extra_params = False
         (tmp / "sparse").mkdir()
         recs = pycolmap.incremental_mapping(db, folder, tmp / "sparse", opts)
+        seconds["mapping"] = time.perf_counter() - tick
     if not recs:
         raise InputError(f"{folder}: no two images could be matched; the images need "
                          "overlap (75 % forward, 60 % side) and texture")
@@ -244,6 +251,7 @@ def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=N
                          "breaks)")
     # georeferencing
     info = {"registered": registered, "images": len(files), "pairing": pairing,
+            "seconds": {k: round(v, 1) for k, v in seconds.items()},
             "points3D": int(rec.num_points3D()), "focal_px": float(next(iter(cams.values())).fx),
             "focal_from": focal_src if focal else "self-calibrated",
             "focal_refined": bool(pc.refine_focal or not focal),
