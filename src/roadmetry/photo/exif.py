@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from roadmetry.errors import ConfigError, InputError
+from roadmetry.errors import ConfigError, CRSError, InputError
 
 # EXIF tag numbers (CIPA DC-008)
 MAKE, MODEL = 0x010F, 0x0110
@@ -156,13 +156,12 @@ def one_camera(exifs: list[ImageExif], files) -> None:
 
 
 def user_crs(crs):
-    """The pyproj CRS of a ``--crs`` given by the user (EPSG:nnnn, WKT, PROJ); a one-line
-    error naming it otherwise."""
-    from pyproj import CRS
-    from pyproj.exceptions import CRSError
+    """The pyproj CRS of a ``--crs`` given by the user (EPSG:nnnn, WKT, PROJ;
+    :func:`roadmetry.io.crs.parse_crs`); a one-line error naming the option otherwise."""
+    from roadmetry.io.crs import parse_crs
 
     try:
-        return CRS.from_user_input(crs)
+        return parse_crs(crs)
     except CRSError:
         raise ConfigError(f"--crs {crs!r}: not a CRS pyproj knows; give e.g. EPSG:28992") \
             from None
