@@ -33,6 +33,13 @@ import json
 import numpy as np
 
 
+def cell_heights(surface, ss, tt):
+    """``surface`` averaged over the fine deviation grid's cells centred at (``ss``,
+    ``tt``): five heights 5 cm apart along each 25 cm cell."""
+    return np.mean([surface.height(ss + d, tt) for d in (-0.1, -0.05, 0.0, 0.05, 0.1)],
+                   axis=0)
+
+
 def regions_on_truth(scenario, config, *, roughness: bool = True):
     from roadmetry.analysis import _deviation, regions_of
 
@@ -43,7 +50,7 @@ def regions_on_truth(scenario, config, *, roughness: bool = True):
     s = np.arange(0.125, scenario.length_m, 0.25)
     t = np.round(np.arange(lo - 1.0 + 0.025, hi + 1.0, 0.05), 3)
     ss, tt = np.meshgrid(s, t, indexing="ij")
-    z = np.mean([surf.height(ss + d, tt) for d in (-0.1, -0.05, 0.0, 0.05, 0.1)], axis=0)
+    z = cell_heights(surf, ss, tt)
     edges = np.tile(np.asarray(surf.lane_edges_m, dtype=float), (len(s), 1))
     _, dev, _, _ = _deviation(z, s, t, edges, config, config.sections.object_height_m)
     return regions_of(dev, s, t, config)
@@ -63,13 +70,8 @@ def oracle_iou(surface, dep, poly, threshold_m, *, window: float, quadric: bool,
     s = np.arange(dep.station_m - reach, dep.station_m + reach, ds)
     t = np.arange(dep.offset_m - reach, dep.offset_m + reach, dt)
     ss, tt = np.meshgrid(s, t, indexing="ij")
-
-    def cells(surf):  # the fine grid's cell averages (five heights along each cell)
-        return np.mean([surf.height(ss + d, tt) for d in (-0.1, -0.05, 0.0, 0.05, 0.1)],
-                       axis=0)
-
-    z, zd = cells(surface), cells(design)
-    rough = cells(dataclasses.replace(surface, depressions=())) - zd
+    z, zd = cell_heights(surface, ss, tt), cell_heights(design, ss, tt)
+    rough = cell_heights(dataclasses.replace(surface, depressions=()), ss, tt) - zd
     u, v = (ss - dep.station_m).ravel(), (tt - dep.offset_m).ravel()
     A = np.column_stack([np.ones(u.size), u, v] + ([u * u, u * v, v * v] if quadric else []))
     use = np.ones(u.size, dtype=bool) if under else (dep.height(ss, tt) == 0).ravel()
