@@ -51,3 +51,29 @@ def test_target_centre_to_hundredths_of_a_pixel(centre, angle):
 def test_no_target_no_candidate():
     img = _scene((1000.0, 1000.0), 80, 0.0)  # the target outside the image
     assert len(candidates(img, 80)) == 0
+
+
+def test_an_observation_off_by_pixels_is_dropped_before_it_moves_the_point():
+    # four nadir views 15 m up (f 3000 px: 5 mm a pixel, the drone-study-178 survey's
+    # geometry) of one target, one of them found 4.7 px off (a target half hidden): the
+    # point from all four moves by centimetres in height, yet reprojects within 3 px of
+    # each; judged against the other three, the bad one is 4.7 px off and goes
+    from roadmetry.photo.camera import Camera, look_down
+    from roadmetry.photo.sfm import triangulate
+    from roadmetry.photo.targets import _consistent
+
+    base = Camera(1280, 860, 3000.0, 3000.0, 640.0, 430.0)
+    cams = [base.with_pose(look_down(0.0), [x, y, 15.0]) for x, y in
+            ((0.0, 0.0), (1.07, 0.0), (2.14, 0.0), (1.07, 1.6))]
+    X = np.array([1.2, 0.5, 0.0])
+    obs = [(k, "GCP03", *c.project(X[None])[0][0]) for k, c in enumerate(cams)]
+    obs[3] = (3, "GCP03", obs[3][2] + 3.3, obs[3][3] - 3.35)  # 4.7 px off
+    P = triangulate(cams, [(o[2], o[3]) for o in obs])
+    assert abs(P[2] - X[2]) > 0.01  # m: what the bad observation does to the point
+    assert max(np.hypot(*(cams[o[0]].project(P[None])[0][0] - (o[2], o[3]))) for o in obs) < 3
+    got, kept = _consistent(cams, obs)
+    assert [o[0] for o in kept] == [0, 1, 2]
+    np.testing.assert_allclose(got, X, atol=1e-6)
+    # four good ones stay
+    good = [(k, "GCP03", *c.project(X[None])[0][0]) for k, c in enumerate(cams)]
+    assert len(_consistent(cams, good)[1]) == 4

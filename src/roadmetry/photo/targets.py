@@ -19,7 +19,8 @@ Identification (:func:`observe`): the ground control points are projected into e
 image through poses that are roughly placed (the SfM model put on the images' GPS), the
 nearest candidate within ``search_m`` of each projection taken (a candidate serving two
 points in one image serves neither), each point triangulated from its observations (the
-farthest dropped until all lie within 3 pixels of it), the model fitted onto the points
+worst dropped until each lies within 1 pixel of the point the others give, or, with two,
+both within 3 pixels of theirs), the model fitted onto the points
 (a similarity), and the association repeated twice with the tightened projection (within
 12 pixels).
 """
@@ -229,19 +230,35 @@ def observe(cams, greys, gcps: dict, *, size_m: float, search_m: float = 2.0,
     return [(cams[o[0]].name, o[1], o[2], o[3]) for o in obs], total
 
 
-def _consistent(cams, mine, max_px: float = 3.0):
+def _consistent(cams, mine, max_px: float = 3.0, loo_px: float = 1.0):
     """(point, observations): the point triangulated from the observations ``mine`` of
-    one GCP, the one farthest from it dropped until all reproject within ``max_px``
-    (a candidate taken for the wrong target, or a marking); (None, []) under two."""
+    one GCP, the worst dropped one by one (a candidate taken for the wrong target, a
+    marking, a target half hidden) until every one lies within ``loo_px`` of the point
+    triangulated from the others (three or more observations), or within ``max_px`` of
+    the point from both (two); (None, []) under two. Judged against the others alone, a
+    bad observation cannot pull the point towards itself: one 4.7 px off among four
+    reprojects within 3 px of their common point, and moves it 10 cm in height. The
+    errors do not depend on where the cameras are placed (a similarity of all of them
+    moves the point with them)."""
     from roadmetry.photo.sfm import triangulate
+
+    def err(X, o):
+        return float(np.hypot(*(cams[o[0]].project(X[None])[0][0] - (o[2], o[3]))))
+
+    def point(obs):
+        return triangulate([cams[o[0]] for o in obs], [(o[2], o[3]) for o in obs])
 
     mine = list(mine)
     while len(mine) >= 2:
-        X = triangulate([cams[o[0]] for o in mine], [(o[2], o[3]) for o in mine])
-        err = [float(np.hypot(*(cams[o[0]].project(X[None])[0][0] - (o[2], o[3]))))
-               for o in mine]
-        worst = int(np.argmax(err))
-        if err[worst] <= max_px:
+        X = point(mine)
+        if len(mine) >= 3:
+            e = [err(point(mine[:k] + mine[k + 1:]), o) for k, o in enumerate(mine)]
+            limit = loo_px
+        else:
+            e = [err(X, o) for o in mine]
+            limit = max_px
+        worst = int(np.argmax(e))
+        if e[worst] <= limit:
             return X, mine
         mine.pop(worst)
     return None, []
