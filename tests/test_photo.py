@@ -276,6 +276,11 @@ def test_sfm_poses_georeferenced_by_ground_control(survey, photo_sfm):
     assert summary["sfm"]["focal_from"] == "EXIF"
     assert summary["sfm"]["focal_px"] == pytest.approx(3000.0, rel=1e-6)
     assert summary["sfm"]["pairing"] == "exhaustive"  # 15 images: under 50
+    # then adjusted with the three GCPs held fixed (a similarity fits three exactly: the
+    # adjustment moves little here; tests/test_sfm_gcp.py shows it moving a model)
+    assert summary["sfm"]["gcp_bundle"]["points"] == 3
+    assert summary["sfm"]["gcp_bundle"]["termination"] == "CONVERGENCE"
+    assert summary["sfm"]["gcp_bundle"]["gcp_rmse_m"] < 0.002
     sfm_seconds = summary["sfm"]["seconds"]  # the SfM's stages, within the job's poses
     assert set(sfm_seconds) == {"features", "matching", "mapping"}
     assert 0 < sum(sfm_seconds.values()) <= summary["seconds"]["poses"]
@@ -347,6 +352,51 @@ def test_chain_images_to_rut_and_settlement_depth(survey, photo):
     assert float(a["area_m2"]) == pytest.approx(float(b["area_m2"]), rel=0.2)
     # no vehicle stands in our cloud as a deformation: no heave region
     assert not [r for r in our_regions if r["kind"] == "heave"]
+
+
+def _true_heights(cam, depth):
+    """World heights of every pixel of ``cam`` from its rendered depth (along the axis)."""
+    vv, uu = np.mgrid[0:cam.height, 0:cam.width]
+    d = cam.rays(np.column_stack([uu.ravel() + 0.5, vv.ravel() + 0.5]))
+    return (cam.C[2] + depth.ravel() / (d @ cam.R[2]) * d[:, 2]).reshape(depth.shape)
+
+
+def test_guided_sweep_keeps_the_full_sweeps_heights(survey):
+    """Coarse to fine (the default: the band at half size, then +-1.5 cm at full size)
+    gives the heights of the sweep over all 64 surfaces at full size; depth maps on the
+    images shrunk twice (--depth-scale 2) are coarser: noisier per pixel."""
+    from roadmetry.photo import mvs
+    from roadmetry.photo.job import read_image
+
+    sc, sim = survey
+    cams = read_cameras(sim / "cameras_true.csv")
+    ref = 7
+    nb = mvs.neighbours(cams, ref, count=4)
+    imgs = {k: read_image(sim / "images" / f"{cams[k].name}.png") for k in [ref] + nb}
+    truth = _true_heights(cams[ref], np.load(sim / "truth" / "depth" /
+                                             f"{cams[ref].name}.npy"))
+    road = np.asarray(PIL.open(sim / "truth" / "masks" / f"{cams[ref].name}.png")) == 0
+    z_guess = cams[ref].C[2] - 15.0
+    maps = {g: mvs.sweep(cams[ref], imgs[ref], [cams[k] for k in nb], [imgs[k] for k in nb],
+                         z_guess=z_guess, guide=g) for g in (2, 1)}
+    assert [len(maps[g].deltas_m) for g in (2, 1)] == [17, 64]
+    err = {g: np.abs(maps[g].z - truth)[np.isfinite(maps[g].z) & road] for g in (2, 1)}
+    kept = {g: np.mean(np.isfinite(maps[g].z)[road]) for g in (2, 1)}
+    assert kept[1] > 0.8 and kept[2] >= kept[1] - 0.02, kept
+    assert np.median(err[2]) <= 1.05 * np.median(err[1]) + 1e-5, (np.median(err[2]),
+                                                                   np.median(err[1]))
+    both = np.isfinite(maps[2].z) & np.isfinite(maps[1].z) & road
+    assert np.median(np.abs(maps[2].z - maps[1].z)[both]) < 2e-4  # m
+    # shrunk twice: each pixel the mean of a 2 x 2 block, heights against the blocks' truth
+    small = mvs.scaled(cams[ref], 2)
+    half = mvs.sweep(small, mvs.shrink_image(imgs[ref], 2), [mvs.scaled(cams[k], 2) for k in nb],
+                     [mvs.shrink_image(imgs[k], 2) for k in nb], z_guess=z_guess)
+    h, w = half.z.shape
+    t2 = truth[:2 * h, :2 * w].reshape(h, 2, w, 2).mean(axis=(1, 3))
+    r2 = road[:2 * h, :2 * w].reshape(h, 2, w, 2).all(axis=(1, 3))
+    e2 = np.abs(half.z - t2)[np.isfinite(half.z) & r2]
+    assert np.mean(np.isfinite(half.z)[r2]) > 0.8
+    assert 1.3 * np.median(err[1]) < np.median(e2) < 3.0 * np.median(err[1])
 
 
 def test_torch_sweep_is_the_numba_sweep(survey):

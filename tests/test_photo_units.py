@@ -113,6 +113,25 @@ def test_window_sums_and_best_of_are_exact(rng):
     np.testing.assert_allclose(best, np.sort(s, axis=0)[-2:].mean(axis=0), atol=1e-6)
 
 
+def test_shrunk_image_mask_and_camera_agree():
+    # 5 x 7 px shrunk twice: the last row and column dropped, each pixel its block's mean
+    img = np.arange(35, dtype=np.uint8).reshape(5, 7)
+    small = mvs.shrink_image(img, 2)
+    assert small.shape == (2, 3) and small.dtype == np.uint8
+    assert small[1, 2] == round(np.mean([18, 19, 25, 26]))  # rows 2-3, columns 4-5
+    rgb = np.stack([img, 2 * img, img], axis=-1).astype(np.float32)
+    assert mvs.shrink_image(rgb, 2)[0, 1, 1] == pytest.approx(2 * np.mean([2, 3, 9, 10]))
+    mask = np.zeros((5, 7), bool)
+    mask[3, 5] = True  # one pixel of the block at row 1, column 2
+    assert mvs.shrink_mask(mask, 2).tolist() == [[False] * 3, [False, False, True]]
+    # a ground point seen by the camera at pixel (u, v) is at (u / 2, v / 2) in its shrunk
+    # image's camera (pixel centres at .5 both)
+    cam = _strip(1, 1.0)[0]
+    X = cam.ground_points(np.array([[123.5, 456.5], [0.5, 0.5]]), 0.0)
+    uv, _ = mvs.scaled(cam, 2).project(X)
+    np.testing.assert_allclose(uv, [[61.75, 228.25], [0.25, 0.25]], atol=1e-9)
+
+
 def test_sweep_finds_a_textured_plane_exactly(rng):
     # two cameras over a textured level plane at z = 0.037 m: images made by projecting
     # the same texture (2 x 2 samples a pixel, as the renderer does), the sweep must put
@@ -127,12 +146,15 @@ def test_sweep_finds_a_textured_plane_exactly(rng):
         X = c.ground_points(np.column_stack([uu.ravel(), vv.ravel()]), z0)
         g = grain(X[:, 0], X[:, 1], 0.005, 3) * 100
         imgs.append(g.reshape(750, 2, 1000, 2).mean(axis=(1, 3)).astype(np.float32))
-    dm = mvs.sweep(cams[0], imgs[0], [cams[1]], [imgs[1]], base=(0.0, 0.0, 0.0),
-                   band_m=0.1, planes=41, best_of=1)
-    ok = np.isfinite(dm.z)
-    assert ok.mean() > 0.5  # the share of the image the neighbour sees
-    assert np.median(np.abs(dm.z[ok] - z0)) < 0.0015  # steps are 5 mm
-    assert abs(np.mean(dm.z[ok]) - z0) < 0.001
+    for guide in (2, 1):  # coarse to fine (the default), then all 41 surfaces at full size
+        dm = mvs.sweep(cams[0], imgs[0], [cams[1]], [imgs[1]], base=(0.0, 0.0, 0.0),
+                       band_m=0.1, planes=41, best_of=1, guide=guide)
+        ok = np.isfinite(dm.z)
+        assert ok.mean() > 0.5  # the share of the image the neighbour sees
+        assert np.median(np.abs(dm.z[ok] - z0)) < 0.0015  # steps are 5 mm
+        assert abs(np.mean(dm.z[ok]) - z0) < 0.001
+        # guided: the full-size band is +-15 mm around the half-size heights, 5 mm apart
+        assert len(dm.deltas_m) == (7 if guide == 2 else 41)
 
 
 def test_plan_flight_cli():

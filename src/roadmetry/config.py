@@ -297,6 +297,18 @@ class PhotoConfig(_Section):
                           "pavement's level from the coarse sweep (what the pavement does "
                           "within half a metre: ruts, a settlement's wall, the crown)")
     planes: int = Field(64, ge=3, description="surfaces swept across the band")
+    guide: int = Field(2, ge=1, le=4, description="2: the band is first swept on the images "
+                       "shrunk twice each way (half the surfaces), and the full-size sweep "
+                       "spans only +-guide_band_m around those heights at the same step "
+                       "(17 surfaces instead of 64: 2.2x faster, the same accuracy on "
+                       "rendered surveys); 1: the whole band at full size")
+    guide_band_m: float = Field(0.015, gt=0, description="with guide > 1: the full-size "
+                                "sweep's band around the guiding heights")
+    depth_scale: int = Field(1, ge=1, le=8, description="depth maps on the images shrunk "
+                             "this many times each way (block means; window and aggregate "
+                             "stay in its pixels): 2 makes them about 4x faster with a depth "
+                             "pixel of twice the GSD, still finer than a 1.5 cm cloud at 5 mm "
+                             "GSD (MVSNet's depth maps are a quarter of its images' size)")
     window: int = Field(7, ge=3, description="NCC window, pixels (odd)")
     aggregate: int = Field(9, ge=1, description="cost aggregation window, pixels (odd; "
                            "measured on rendered surveys: 9 brings 2.2 mm per pixel to 1.7)")
@@ -320,6 +332,10 @@ class PhotoConfig(_Section):
     refine_focal: bool = Field(False, description="SfM: refine the focal length (and a radial "
                                "distortion) in the bundle adjustment, from the EXIF's or the "
                                "image size; only with oblique strips")
+    gcp_bundle: bool = Field(True, description="SfM with three or more ground control "
+                             "points seen in two images each: after the similarity onto "
+                             "them, a bundle adjustment with the GCPs held fixed (takes out "
+                             "the bend a similarity leaves on a long survey)")
     detect_targets: bool = Field(True, description="SfM with --gcp and no "
                                  "gcp_observations.csv: find the quartered targets in the "
                                  "images (told apart by the image GPS)")

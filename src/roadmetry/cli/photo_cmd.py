@@ -30,6 +30,10 @@ def photo(images: Annotated[Path, typer.Argument(help="folder of the survey's im
           resolution_cm: Annotated[Optional[float], typer.Option(
               "--resolution-cm", help="cloud resolution, cm (default 1.5)",
               show_default=False)] = None,
+          depth_scale: Annotated[Optional[int], typer.Option(
+              "--depth-scale", min=1, max=8, help="depth maps on the images shrunk this many "
+              "times each way (default 1; 2: about 4x faster, depth pixels of twice the GSD)",
+              show_default=False)] = None,
           device: Annotated[Optional[str], typer.Option(
               "--device", help="where the depth maps are computed: cpu (numba) or cuda "
               "(torch on the GPU; pip install 'roadmetry[gpu]')", show_default=False)] = None,
@@ -51,7 +55,8 @@ def photo(images: Annotated[Path, typer.Argument(help="folder of the survey's im
     with reported_errors():
         cfg = build_config(config, set_, **{
             "photo.resolution_m": None if resolution_cm is None else resolution_cm / 100.0,
-            "photo.focal_px": focal_px, "photo.device": device})
+            "photo.focal_px": focal_px, "photo.device": device,
+            "photo.depth_scale": depth_scale})
         with Progress(transient=True) as bar:
             task = bar.add_task("depth maps", total=None)
             summary = run_photo(images, output, cfg, poses=poses, gcps=gcp, masks=masks,

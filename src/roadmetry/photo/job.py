@@ -6,7 +6,8 @@ Stages (each timed in ``photo_summary.json``): masks (the user's, or a YOLO dete
 height; with or without, fusion drops vehicles: they stand outside the sweep's band and
 do not agree across views), poses (a camera file, or SfM with
 :mod:`roadmetry.photo.sfm`), depth maps
-(:func:`roadmetry.photo.mvs.sweep` per image against its best neighbours; the pavement's
+(:func:`roadmetry.photo.mvs.sweep` per image against its best neighbours, on the images
+shrunk ``photo.depth_scale`` times each way; the pavement's
 base plane from the ground control points under the image where three or more are,
 else from a coarse sweep), fusion (:mod:`roadmetry.photo.fusion`).
 
@@ -202,10 +203,14 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
     z_ground = float(np.median(gcp_pts[:, 2])) if len(gcp_pts) else None
 
     tick = time.perf_counter()
+    f = pc.depth_scale  # depth maps on images shrunk f times each way, their cameras scaled
+    dcams = [mvs.scaled(c, f) for c in cams] if f > 1 else cams
+    dimgs = [mvs.shrink_image(im, f) for im in imgs] if f > 1 else imgs
+    dveh = [None if m is None else mvs.shrink_mask(m, f) for m in vehicle]
     maps, rows = [], []
-    for i, (cam, im) in enumerate(zip(cams, imgs)):
+    for i, (cam, im) in enumerate(zip(dcams, dimgs)):
         guess = z_ground if z_ground is not None else cam.C[2] - pc.height_m
-        nb = mvs.neighbours(cams, i, count=pc.neighbours, ground_z=guess,
+        nb = mvs.neighbours(dcams, i, count=pc.neighbours, ground_z=guess,
                             min_overlap=pc.min_overlap)
         if not nb:
             raise InputError(f"{files[i]}: no other image overlaps it by "
@@ -222,13 +227,14 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
             if len(under) >= 3:
                 base, base_src = mvs.base_plane(np.array(under)), "ground control"
         estimate = mvs.ESTIMATORS[pc.estimator]
-        dm = estimate(cam, im, [cams[k] for k in nb], [imgs[k] for k in nb], base=base,
+        dm = estimate(cam, im, [dcams[k] for k in nb], [dimgs[k] for k in nb], base=base,
                       z_guess=guess, band_m=pc.band_m, planes=pc.planes, window=pc.window,
                       aggregate=pc.aggregate, best_of=pc.best_of,
                       min_confidence=pc.min_confidence, min_texture=pc.min_texture,
-                      backend=backend, device=pc.device)
-        if vehicle[i] is not None:
-            dm.z[vehicle[i]] = np.nan
+                      guide=pc.guide, guide_band_m=pc.guide_band_m, backend=backend,
+                      device=pc.device)
+        if dveh[i] is not None:
+            dm.z[dveh[i]] = np.nan
         maps.append((dm, nb))
         good = np.isfinite(dm.z)
         rows.append({"image": files[i].name, "strip": int(strips[i]),
@@ -245,7 +251,7 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
     pool = fusion.CellPool(pc.resolution_m)
     kept = total = 0
     for i, (dm, nb) in enumerate(maps):
-        X, _, rgb, weight = fusion.map_points(dm, imgs[i])
+        X, _, rgb, weight = fusion.map_points(dm, dimgs[i])
         cnt, seen = fusion.consistent(X, [maps[k][0] for k in nb],
                                       tolerance_m=pc.tolerance_m)
         ok = (cnt >= np.minimum(pc.min_views, seen)) & (cnt >= 1)

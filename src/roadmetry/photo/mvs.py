@@ -25,6 +25,13 @@ about 0.5 m (a vehicle's left out), so that the fine band need only hold what th
 pavement does within half a metre (ruts, a settlement's wall, the crown), not the
 crown and grade of the whole image.
 
+That band is itself swept coarse to fine (``guide=2``, the default; the cascade of the
+learned MVS networks after MVSNet): every second surface on the images shrunk twice each
+way, then at full size only the surfaces within ``+-guide_band_m`` (1.5 cm) of those
+heights, at the full sweep's step. On the rendered surveys it keeps the heights of the
+sweep over every surface at full size in less than half the time (tests/test_photo.py,
+bench/RESULTS.md).
+
 The estimator is pluggable: :data:`ESTIMATORS` maps a name to a function with
 :func:`sweep`'s signature returning a :class:`DepthMap`.
 
@@ -310,11 +317,15 @@ def neighbours(cameras, ref: int, *, count: int = 4, ground_z: float | None = No
 def sweep(ref_cam, ref_img, cams, imgs, *, base=None, z_guess=None, band_m: float = 0.06,
           planes: int = 64, window: int = 7, aggregate: int = 9, best_of: int = 2,
           min_confidence: float = 0.5, min_texture: float = 3.0, coarse_band_m: float = 1.5,
-          coarse_planes: int = 48, backend: str = "numba", device: str = "cpu") -> DepthMap:
+          coarse_planes: int = 48, guide: int = 2, guide_band_m: float = 0.015,
+          backend: str = "numba", device: str = "cpu") -> DepthMap:
     """Depth (height) map of ``ref_img`` seen from ``ref_cam`` against neighbour cameras
     and grey images (see the module docstring). ``base``: (a, b, c) of the pavement's
     plane under the image; None: a coarse sweep over ``+-coarse_band_m`` around
-    ``z_guess`` (required then) finds it. ``backend``: ``numba`` (CPU) or ``torch``
+    ``z_guess`` (required then) finds it. ``guide`` > 1: the band is first swept on the
+    images shrunk ``guide`` times each way (half the surfaces), and the full-size sweep
+    then spans only ``+-guide_band_m`` around those heights, at the same step
+    (:func:`_guided_base`). ``backend``: ``numba`` (CPU) or ``torch``
     (:mod:`roadmetry.photo.mvs_torch`, on ``device``: the same maths batched, for a
     GPU)."""
     if backend == "torch":
@@ -338,10 +349,7 @@ def sweep(ref_cam, ref_img, cams, imgs, *, base=None, z_guess=None, band_m: floa
         raise ConfigError("a sweep needs at least 3 planes")
     ref = grey(ref_img)
     nimg = [grey(im) for im in imgs]
-    h, w = ref.shape
-    uu, vv = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
-    rays = ref_cam.rays(np.column_stack([uu.ravel(), vv.ravel()])).reshape(h, w, 3)
-    rays = np.ascontiguousarray(rays)
+    rays = pixel_rays(ref_cam, *ref.shape)
     if base is None and z_guess is None:
         raise ConfigError(f"image {ref_cam.name}: give a base plane or a height guess")
     # the coarse sweep: around the given plane (+-0.3 m), else around the guess
@@ -350,6 +358,13 @@ def sweep(ref_cam, ref_img, cams, imgs, *, base=None, z_guess=None, band_m: floa
                                    coarse_band_m if base is None else 0.3, coarse_planes,
                                    best_of, min_confidence, sweeper)
     deltas = np.linspace(-band_m, band_m, planes)
+    if guide > 1 and guide_band_m < band_m:
+        coarse = np.linspace(-band_m, band_m, max(3, (planes - 1) // guide + 1))
+        base_map = _guided_base(ref_cam, ref, cams, nimg, base_map, guide, coarse, window,
+                                aggregate, best_of, min_confidence, min_texture, sweeper)
+        step = float(deltas[1] - deltas[0])
+        half = max(1, int(round(guide_band_m / step)))
+        deltas = step * np.arange(-half, half + 1)
     z, conf, sharp, texture = sweeper(ref_cam, ref, rays, cams, nimg, base_map, deltas,
                                       window, aggregate, best_of)
     z = np.where((conf >= min_confidence) & (texture >= min_texture), z, np.nan)
@@ -375,12 +390,8 @@ def _coarse_base(ref_cam, ref, cams, nimg, centre, band_m, planes, best_of, min_
 
     f = COARSE_FACTOR
     small = [scaled(c, f) for c in cams]
-    sref = scaled(ref_cam, f)
-    sr = _shrink(ref, f)
+    sref, sr, srays = _shrunk_view(ref_cam, ref, f)
     hh, ww = sr.shape
-    su, sv = np.meshgrid(np.arange(ww) + 0.5, np.arange(hh) + 0.5)
-    srays = np.ascontiguousarray(sref.rays(np.column_stack([su.ravel(), sv.ravel()]))
-                                 .reshape(hh, ww, 3))
     around = _plane_heights(centre, sref.C, srays)
     z, conf, _, _ = (sweeper or _sweep)(sref, sr, srays, small, [_shrink(im, f) for im in nimg],
                                         around, np.linspace(-band_m, band_m, planes), 5, 3,
@@ -413,6 +424,45 @@ def _coarse_base(ref_cam, ref, cams, nimg, centre, band_m, planes, best_of, min_
     return out, plane
 
 
+def _guided_base(ref_cam, ref, cams, nimg, base_map, g, deltas, window, aggregate, best_of,
+                 min_confidence, min_texture, sweeper):
+    """The base heights per pixel from a sweep of the images shrunk ``g`` times each way
+    over ``deltas`` around ``base_map``: its accepted heights' offsets from the base
+    (none where it rejected a pixel: a vehicle, a blank patch), through a 5 x 5 median
+    (an odd wrong winner does not steer the full-size sweep), interpolated bilinearly
+    to every pixel of the image."""
+    from scipy.ndimage import map_coordinates, median_filter
+
+    sref, sr, srays = _shrunk_view(ref_cam, ref, g)
+    hh, ww = sr.shape
+    h, w = ref.shape
+    sbase = base_map[: hh * g, : ww * g].reshape(hh, g, ww, g).mean(axis=(1, 3))
+    z, conf, _, texture = sweeper(sref, sr, srays, [scaled(c, g) for c in cams],
+                                  [_shrink(im, g) for im in nimg], sbase, deltas, window,
+                                  aggregate, best_of)
+    good = np.isfinite(z) & (conf >= min_confidence) & (texture >= min_texture)
+    if good.sum() < 50:
+        return base_map
+    off = median_filter(np.where(good, z - sbase, 0.0), size=5, mode="nearest")
+    ii, jj = np.meshgrid((np.arange(h) + 0.5) / g - 0.5, (np.arange(w) + 0.5) / g - 0.5,
+                         indexing="ij")
+    return base_map + map_coordinates(off, [ii, jj], order=1, mode="nearest")
+
+
+def pixel_rays(cam, h: int, w: int) -> np.ndarray:
+    """(h, w, 3) unit rays in the world through the centres of an image's pixels."""
+    uu, vv = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+    return np.ascontiguousarray(cam.rays(np.column_stack([uu.ravel(), vv.ravel()]))
+                                .reshape(h, w, 3))
+
+
+def _shrunk_view(cam, img, f: int):
+    """(camera, grey image, pixel rays) of ``img`` shrunk ``f`` times each way."""
+    small = _shrink(img, f)
+    sc = scaled(cam, f)
+    return sc, small, pixel_rays(sc, *small.shape)
+
+
 #: The coarse sweep runs on images shrunk by this factor each way.
 COARSE_FACTOR = 4
 
@@ -429,6 +479,28 @@ def _shrink(img, f: int):
     h, w = img.shape[0] // f * f, img.shape[1] // f * f
     return np.ascontiguousarray(img[:h, :w].reshape(h // f, f, w // f, f).mean(axis=(1, 3)),
                                 dtype=np.float32)
+
+
+def shrink_image(img, f: int) -> np.ndarray:
+    """An image (h, w) or (h, w, c) shrunk ``f`` times each way by block means, the
+    camera of which is :func:`scaled` (the last rows and columns that do not fill a
+    block dropped); uint8 stays uint8 (rounded)."""
+    a = np.asarray(img)
+    if f == 1:
+        return a
+    h, w = a.shape[0] // f * f, a.shape[1] // f * f
+    m = a[:h, :w].reshape(h // f, f, w // f, f, *a.shape[2:]).mean(axis=(1, 3))
+    return np.round(m).astype(np.uint8) if a.dtype == np.uint8 else m.astype(np.float32)
+
+
+def shrink_mask(mask, f: int) -> np.ndarray:
+    """A bool mask shrunk like :func:`shrink_image`: a block is True where any of its
+    pixels is (a vehicle's edge stays masked)."""
+    m = np.asarray(mask, bool)
+    if f == 1:
+        return m
+    h, w = m.shape[0] // f * f, m.shape[1] // f * f
+    return m[:h, :w].reshape(h // f, f, w // f, f).any(axis=(1, 3))
 
 
 def _sweep(ref_cam, ref, rays, cams, nimg, base, deltas, window, aggregate, best_of):

@@ -16,6 +16,9 @@
    (``gcp_observations.csv`` beside ``gcps.csv``: image, name, u, v; without it the
    painted targets are found in the images, :mod:`roadmetry.photo.targets`; each point
    triangulated in the model from its observations), else onto the images' GPS positions.
+5. With the ground control (``photo.gcp_bundle``): a bundle adjustment of the placed
+   model in which the GCPs are fixed points with their image observations, so that
+   they, not the similarity alone, hold a long survey where its model bends.
 
 The poses are returned as :class:`roadmetry.photo.camera.Camera` (COLMAP's convention,
 world = the GCPs' or GPS's CRS).
@@ -150,7 +153,6 @@ def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=N
     order of ``files``) a bool mask, True on vehicles (no feature is taken there), or
     None."""
     pycolmap = require("pycolmap", "photo")
-    from roadmetry.photo.camera import Camera
 
     files = [Path(f) for f in files]
     folder = files[0].parent
@@ -229,21 +231,7 @@ def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=N
         raise InputError(f"{folder}: no two images could be matched; the images need "
                          "overlap (75 % forward, 60 % side) and texture")
     rec = max(recs.values(), key=lambda r: r.num_reg_images())
-    cams = {}
-    for im in rec.images.values():
-        if not im.has_pose:
-            continue
-        cfw = im.cam_from_world() if callable(im.cam_from_world) else im.cam_from_world
-        R = cfw.rotation.matrix()
-        C = -R.T @ np.asarray(cfw.translation)
-        cam = rec.cameras[im.camera_id]
-        p = np.asarray(cam.params)
-        if cam.model_name == "PINHOLE":
-            fx, fy, cx, cy, k1 = p[0], p[1], p[2], p[3], 0.0
-        else:  # SIMPLE_RADIAL: f, cx, cy, k
-            fx = fy = p[0]
-            cx, cy, k1 = p[1], p[2], p[3]
-        cams[im.name] = Camera(cam.width, cam.height, fx, fy, cx, cy, R, C, k1, 0.0, im.name)
+    cams = _cameras(rec)
     registered = len(cams)
     if registered < max(2, 0.5 * len(files)):
         raise InputError(f"{folder}: only {registered} of {len(files)} images registered; "
@@ -284,14 +272,88 @@ def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=N
     res = dst - (s * src @ R.T + t)
     info["georef_rmse_m"] = float(np.sqrt(np.mean(np.sum(res ** 2, axis=1))))
     info["scale"] = float(s)
-    out = []
-    for f in files:
-        c = cams.get(f.name)
-        if c is None:
-            continue
-        out.append(c.with_pose(c.R @ R.T, s * R @ c.C + t))
+    if len(tri) >= 3 and pc.gcp_bundle:
+        world = _adjust_on_gcps(pycolmap, rec, obs, {n: gcps[n] for n in tri}, (s, R, t),
+                                refine=bool(pc.refine_focal or not focal), info=info)
+    else:
+        world = {n: c.with_pose(c.R @ R.T, s * R @ c.C + t) for n, c in cams.items()}
+    out = [world[f.name] for f in files if f.name in world]
     info["unregistered"] = [f.name for f in files if f.name not in cams]
     return out, info
+
+
+def _cameras(rec, offset=(0.0, 0.0, 0.0)):
+    """:class:`Camera` by image name of a pycolmap model's registered images, their
+    centres shifted by ``offset``."""
+    from roadmetry.photo.camera import Camera
+
+    cams = {}
+    for im in rec.images.values():
+        if not im.has_pose:
+            continue
+        cfw = im.cam_from_world() if callable(im.cam_from_world) else im.cam_from_world
+        R = cfw.rotation.matrix()
+        C = -R.T @ np.asarray(cfw.translation) + np.asarray(offset, float)
+        cam = rec.cameras[im.camera_id]
+        p = np.asarray(cam.params)
+        if cam.model_name == "PINHOLE":
+            fx, fy, cx, cy, k1 = p[0], p[1], p[2], p[3], 0.0
+        else:  # SIMPLE_RADIAL: f, cx, cy, k
+            fx = fy = p[0]
+            cx, cy, k1 = p[1], p[2], p[3]
+        cams[im.name] = Camera(cam.width, cam.height, fx, fy, cx, cy, R, C, k1, 0.0, im.name)
+    return cams
+
+
+def _adjust_on_gcps(pycolmap, rec, obs, gcps, sim, *, refine: bool, info: dict):
+    """Cameras in the world (by image name) from a bundle adjustment of the model, placed
+    by the similarity ``sim`` (s, R, t), with the ground control as fixed points observed
+    in the images (``obs``: image, name, u, v): the GCPs hold the model where a similarity
+    alone leaves its bend (a long survey's drift). Computed about the GCPs' mean (the
+    world's large coordinates out of the solver); the GCP points are removed from the
+    model after. ``info`` gets the GCPs' residual (triangulated from the adjusted
+    cameras) and how the solver ended."""
+    s, R, t = sim
+    origin = np.mean(list(gcps.values()), axis=0)
+    rec.transform(pycolmap.Sim3d(float(s), pycolmap.Rotation3d(np.asarray(R, float)),
+                                 np.asarray(t, float) - origin))
+    images = {im.name: im for im in rec.images.values() if im.has_pose}
+    added = []
+    for name, xyz in gcps.items():
+        seen = [(images[i], u, v) for i, n, u, v in obs if n == name and i in images]
+        if len(seen) < 2:
+            continue
+        pid = rec.add_point3D(np.asarray(xyz, float) - origin, pycolmap.Track())
+        for im, u, v in seen:
+            im.points2D.append(pycolmap.Point2D(np.array([u, v], float)))  # in place
+            rec.add_observation(pid, pycolmap.TrackElement(im.image_id,
+                                                           im.num_points2D() - 1))
+        added.append(pid)
+    config = pycolmap.BundleAdjustmentConfig()
+    for im in images.values():
+        config.add_image(im.image_id)
+    for pid in added:
+        config.add_constant_point(pid)
+    opts = pycolmap.BundleAdjustmentOptions()
+    opts.print_summary = False
+    opts.refine_focal_length = opts.refine_extra_params = refine
+    opts.refine_principal_point = False
+    opts.ceres.solver_options.num_threads = 2
+    summary = pycolmap.create_default_bundle_adjuster(opts, config, rec).solve()
+    for pid in added:
+        rec.delete_point3D(pid)
+    world = _cameras(rec, origin)
+    tri = {}
+    for name in gcps:
+        seen = [(world[i], (u, v)) for i, n, u, v in obs if n == name and i in world]
+        if len(seen) >= 2:
+            tri[name] = triangulate([c for c, _ in seen], [p for _, p in seen])
+    res = np.array([tri[n] - gcps[n] for n in tri])
+    info["gcp_bundle"] = {"points": len(added),
+                          "gcp_rmse_m": float(np.sqrt(np.mean(np.sum(res ** 2, axis=1)))),
+                          "residuals": int(summary.num_residuals),
+                          "termination": str(summary.termination_type).split(".")[-1]}
+    return world
 
 
 def level_on_gps(cams, xyz):
