@@ -334,8 +334,9 @@ class PhotoConfig(_Section):
                                "image size; only with oblique strips")
     gcp_bundle: bool = Field(True, description="SfM with three or more ground control "
                              "points seen in two images each: after the similarity onto "
-                             "them, a bundle adjustment with the GCPs held fixed (takes out "
-                             "the bend a similarity leaves on a long survey)")
+                             "them, a bundle adjustment with the GCPs held fixed (a "
+                             "similarity moves the model as a whole; the fixed points also "
+                             "hold it where it has drifted out of shape between them)")
     detect_targets: bool = Field(True, description="SfM with --gcp and no "
                                  "gcp_observations.csv: find the quartered targets in the "
                                  "images (told apart by the image GPS)")

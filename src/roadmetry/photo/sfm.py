@@ -18,7 +18,7 @@
    triangulated in the model from its observations), else onto the images' GPS positions.
 5. With the ground control (``photo.gcp_bundle``): a bundle adjustment of the placed
    model in which the GCPs are fixed points with their image observations, so that
-   they, not the similarity alone, hold a long survey where its model bends.
+   they, not the similarity alone, hold a long survey where its model has drifted.
 
 The poses are returned as :class:`roadmetry.photo.camera.Camera` (COLMAP's convention,
 world = the GCPs' or GPS's CRS).
@@ -308,8 +308,11 @@ def _cameras(rec, offset=(0.0, 0.0, 0.0)):
 def _adjust_on_gcps(pycolmap, rec, obs, gcps, sim, *, refine: bool, info: dict):
     """Cameras in the world (by image name) from a bundle adjustment of the model, placed
     by the similarity ``sim`` (s, R, t), with the ground control as fixed points observed
-    in the images (``obs``: image, name, u, v): the GCPs hold the model where a similarity
-    alone leaves its bend (a long survey's drift). Computed about the GCPs' mean (the
+    in the images (``obs``: image, name, u, v): a similarity moves the model as a whole,
+    the fixed GCPs also hold it where it has drifted out of shape between them (a long
+    survey). The observations must be sound: the adjustment pulls the model onto a wrong
+    one (found targets are checked, :func:`roadmetry.photo.targets._consistent`; clicked
+    ones are taken as they are). Computed about the GCPs' mean (the
     world's large coordinates out of the solver); the GCP points are removed from the
     model after. ``info`` gets the GCPs' residual (triangulated from the adjusted
     cameras) and how the solver ended."""
