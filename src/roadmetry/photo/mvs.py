@@ -434,9 +434,8 @@ def _guided_base(ref_cam, ref, cams, nimg, base_map, g, deltas, window, aggregat
     from scipy.ndimage import map_coordinates, median_filter
 
     sref, sr, srays = _shrunk_view(ref_cam, ref, g)
-    hh, ww = sr.shape
     h, w = ref.shape
-    sbase = base_map[: hh * g, : ww * g].reshape(hh, g, ww, g).mean(axis=(1, 3))
+    sbase = _blocks(base_map, g).mean(axis=(1, 3))  # float64: heights in the world
     z, conf, _, texture = sweeper(sref, sr, srays, [scaled(c, g) for c in cams],
                                   [_shrink(im, g) for im in nimg], sbase, deltas, window,
                                   aggregate, best_of)
@@ -475,10 +474,16 @@ def scaled(camera, f: int):
                    fx=camera.fx / f, fy=camera.fy / f, cx=camera.cx / f, cy=camera.cy / f)
 
 
+def _blocks(a, f: int) -> np.ndarray:
+    """``a`` (h, w, ...) as (h // f, f, w // f, f, ...) blocks of f x f pixels, the last
+    rows and columns that do not fill a block dropped."""
+    a = np.asarray(a)
+    h, w = a.shape[0] // f * f, a.shape[1] // f * f
+    return a[:h, :w].reshape(h // f, f, w // f, f, *a.shape[2:])
+
+
 def _shrink(img, f: int):
-    h, w = img.shape[0] // f * f, img.shape[1] // f * f
-    return np.ascontiguousarray(img[:h, :w].reshape(h // f, f, w // f, f).mean(axis=(1, 3)),
-                                dtype=np.float32)
+    return np.ascontiguousarray(_blocks(img, f).mean(axis=(1, 3)), dtype=np.float32)
 
 
 def shrink_image(img, f: int) -> np.ndarray:
@@ -488,8 +493,7 @@ def shrink_image(img, f: int) -> np.ndarray:
     a = np.asarray(img)
     if f == 1:
         return a
-    h, w = a.shape[0] // f * f, a.shape[1] // f * f
-    m = a[:h, :w].reshape(h // f, f, w // f, f, *a.shape[2:]).mean(axis=(1, 3))
+    m = _blocks(a, f).mean(axis=(1, 3))
     return np.round(m).astype(np.uint8) if a.dtype == np.uint8 else m.astype(np.float32)
 
 
@@ -497,10 +501,7 @@ def shrink_mask(mask, f: int) -> np.ndarray:
     """A bool mask shrunk like :func:`shrink_image`: a block is True where any of its
     pixels is (a vehicle's edge stays masked)."""
     m = np.asarray(mask, bool)
-    if f == 1:
-        return m
-    h, w = m.shape[0] // f * f, m.shape[1] // f * f
-    return m[:h, :w].reshape(h // f, f, w // f, f).any(axis=(1, 3))
+    return m if f == 1 else _blocks(m, f).any(axis=(1, 3))
 
 
 def _sweep(ref_cam, ref, rays, cams, nimg, base, deltas, window, aggregate, best_of):

@@ -89,6 +89,18 @@ def triangulate(cams, uv) -> np.ndarray:
     return np.linalg.solve(A, b)
 
 
+def _triangulated(cams, obs) -> dict[str, np.ndarray]:
+    """Each ground control point triangulated from its observations ``obs`` (image,
+    name, u, v) in the cameras ``cams`` (by image name) that see it, where two or more
+    do."""
+    by_gcp: dict[str, list] = {}
+    for img, name, u, v in obs:
+        if img in cams:
+            by_gcp.setdefault(name, []).append((cams[img], (u, v)))
+    return {n: triangulate([c for c, _ in o], [p for _, p in o]) for n, o in by_gcp.items()
+            if len(o) >= 2}
+
+
 def similarity(src, dst):
     """(s, R, t) with dst ~ s R src + t (Umeyama, least squares)."""
     from roadmetry.mapping import umeyama
@@ -248,12 +260,7 @@ def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=N
             else where}
     if gcps and not obs and pc.detect_targets:
         obs = _found_targets(cams, files, gcps, positions, pc, info)
-    by_gcp = {}
-    for img, name, u, v in obs:
-        if img in cams:
-            by_gcp.setdefault(name, []).append((cams[img], (u, v)))
-    tri = {n: triangulate([c for c, _ in o], [p for _, p in o]) for n, o in by_gcp.items()
-           if len(o) >= 2}
+    tri = _triangulated(cams, obs)
     if len(tri) >= 3:
         src = np.array(list(tri.values()))
         dst = np.array([gcps[n] for n in tri])
@@ -346,11 +353,7 @@ def _adjust_on_gcps(pycolmap, rec, obs, gcps, sim, *, refine: bool, info: dict):
     for pid in added:
         rec.delete_point3D(pid)
     world = _cameras(rec, origin)
-    tri = {}
-    for name in gcps:
-        seen = [(world[i], (u, v)) for i, n, u, v in obs if n == name and i in world]
-        if len(seen) >= 2:
-            tri[name] = triangulate([c for c, _ in seen], [p for _, p in seen])
+    tri = {n: X for n, X in _triangulated(world, obs).items() if n in gcps}
     res = np.array([tri[n] - gcps[n] for n in tri])
     info["gcp_bundle"] = {"points": len(added),
                           "gcp_rmse_m": float(np.sqrt(np.mean(np.sum(res ** 2, axis=1)))),
