@@ -21,7 +21,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     from sklearn.cluster import DBSCAN
 
-    from roadmetry.dbscan import dbscan
+    from roadmetry.surface.dbscan import dbscan
 
     rng = np.random.default_rng(0)
     n = a.points

@@ -41,7 +41,7 @@ def cell_heights(surface, ss, tt):
 
 
 def regions_on_truth(scenario, config, *, roughness: bool = True):
-    from roadmetry.analysis import _deviation, regions_of
+    from roadmetry.pipeline.analysis import _deviation, regions_of
 
     surf = scenario.surface
     if not roughness:

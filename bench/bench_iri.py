@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from roadmetry.iri import INIT_LENGTH_M, base_samples, iri, quarter_car_matrices
+from roadmetry.measures.iri import INIT_LENGTH_M, base_samples, iri, quarter_car_matrices
 
 
 def loop_iri(h, dx):

@@ -29,7 +29,7 @@ HERE = Path(__file__).resolve().parent
 
 
 def segment_errors(name: str, seed: int = 0) -> dict:
-    from roadmetry.iri import iri
+    from roadmetry.measures.iri import iri
     from roadmetry.simulate.presets import preset
 
     run = HERE / "data" / "accuracy" / name / "run"

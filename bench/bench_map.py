@@ -38,7 +38,7 @@ def main():
     ap.add_argument("--no-imu", action="store_true", help="map without the IMU records")
     args = ap.parse_args()
     from roadmetry.config import load_config
-    from roadmetry.mapjob import map_inputs, write_outputs
+    from roadmetry.scans.job import map_inputs, write_outputs
     from roadmetry.simulate.presets import from_yaml
     from roadmetry.simulate.run import write_survey
 
@@ -79,8 +79,8 @@ def without_gnss(sim: Path, cfg) -> None:
     """The odometry alone (no GNSS), then levelled by the IMU: each pass rigidly fitted to
     its true trajectory; the largest position error, its height part, and the largest tilt
     of a pose (the simulated sensor is level: every tilt is the odometry's error)."""
-    from roadmetry.inertial import Orientation, level_by_gravity, read_imu
-    from roadmetry.mapping import odometry, umeyama
+    from roadmetry.scans.inertial import Orientation, level_by_gravity, read_imu
+    from roadmetry.scans.mapping import odometry, umeyama
     from roadmetry.scans import open_scans
 
     for folder in sorted((sim / "scans").iterdir()):

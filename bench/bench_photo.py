@@ -109,7 +109,7 @@ def accuracy(name, sfm: bool, sets=()):
         result["seconds_by_stage"] = summary["seconds"]
         print(json.dumps(result), flush=True)
     if sfm:  # the drone study's Tables 3-4: one reconstruction against the other
-        from roadmetry.cloudcompare import compare_clouds
+        from roadmetry.network.cloudcompare import compare_clouds
 
         for register in (True, False):
             t = _tag(sets)

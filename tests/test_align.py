@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from roadmetry.align import align_passes, consensus, match_window, shift_rows
+from roadmetry.surface.align import align_passes, consensus, match_window, shift_rows
 from roadmetry.cli import app
-from roadmetry.path import read_path
+from roadmetry.road.path import read_path
 from roadmetry.simulate.presets import from_yaml
 from roadmetry.simulate.run import write_survey
 from roadmetry.simulate.score import score

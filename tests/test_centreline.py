@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from roadmetry.centreline import derive_centreline, occupancy
+from roadmetry.road.centreline import derive_centreline, occupancy
 from roadmetry.errors import PathError
-from roadmetry.frame import RoadFrame
+from roadmetry.road.frame import RoadFrame
 
 
 def _corridor(rng, n=150_000):

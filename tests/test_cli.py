@@ -59,7 +59,7 @@ def test_frame_writes_station_and_offset(tmp_path):
     assert result.exit_code == 0, result.output
     las = laspy.read(out)
     assert {"station_m", "offset_m", "label"} <= set(las.point_format.dimension_names)
-    from roadmetry.pipeline import build_frame, load_path
+    from roadmetry.pipeline.survey import build_frame, load_path
     from roadmetry.io import open_cloud
 
     cfg = RoadmetryConfig()
@@ -329,7 +329,7 @@ def test_iri_command_single_and_two_tracks(tmp_path):
     assert result.exit_code == 0, result.output
     rows = np.loadtxt(out, delimiter=",", skiprows=1)
     assert out.read_text().splitlines()[0] == "start_m,end_m,valid_m,iri_m_per_km"
-    from roadmetry.iri import iri
+    from roadmetry.measures.iri import iri
 
     d, h = np.loadtxt(profile).T
     np.testing.assert_allclose(rows[:, 3], iri(h, 0.25, start_m=d[0]).iri_m_per_km, atol=1e-4)

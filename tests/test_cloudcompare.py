@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: BSD-3-Clause
-"""Cloud-to-cloud comparison (roadmetry.cloudcompare, `roadmetry compare-clouds`): ICP
+"""Cloud-to-cloud comparison (roadmetry.network.cloudcompare, `roadmetry compare-clouds`): ICP
 recovers a known motion, the distances are the noise put in, densities count exactly; on a
 real laser scan of a pothole cast and through the command."""
 
@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 
 from conftest import DATA
 from roadmetry.cli import app
-from roadmetry.cloudcompare import density_per_cm2, distances, icp, read_xyz
+from roadmetry.network.cloudcompare import density_per_cm2, distances, icp, read_xyz
 from roadmetry.errors import InputError
 
 CAST = DATA / "pothole-casts" / "model3_model_1.ply"

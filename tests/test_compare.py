@@ -9,7 +9,7 @@ from typer.testing import CliRunner
 
 from conftest import simulated_run
 from roadmetry.cli import app
-from roadmetry.compare import iri_filtered, profile_agreement, stats
+from roadmetry.network.compare import iri_filtered, profile_agreement, stats
 from roadmetry.simulate.presets import preset
 
 runner = CliRunner()

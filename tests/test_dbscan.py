@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from sklearn.cluster import DBSCAN
 
-from roadmetry.dbscan import dbscan, height_weight
+from roadmetry.surface.dbscan import dbscan, height_weight
 
 
 def blobs(rng, n, dim, spread=1.0):

@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from roadmetry.errors import ConfigError, PathError
-from roadmetry.frame import RoadFrame
+from roadmetry.road.frame import RoadFrame
 from roadmetry.testing import arc_path, assert_within_mm, s_curve
 
 RNG = np.random.default_rng(42)

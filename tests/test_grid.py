@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from roadmetry.export.grid import GridTiffWriter, read_grid_tiff, write_grid_csv
-from roadmetry.grid import Z_STATS, GridSpec, grid_points
-from roadmetry.windows import WindowStore
+from roadmetry.surface.grid import Z_STATS, GridSpec, grid_points
+from roadmetry.road.windows import WindowStore
 
 
 def _points(rng, n=60_000, length=30.0, half=2.0):
@@ -162,7 +162,7 @@ def test_geotiff_round_trip_and_csv(rng, tmp_path):
 
 
 def SurfaceGridPart(grid, i0, i1):
-    from roadmetry.grid import SurfaceGrid
+    from roadmetry.surface.grid import SurfaceGrid
 
     return SurfaceGrid(grid.spec.columns(i0, i1), {k: v[i0:i1] for k, v in grid.stats.items()})
 

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: BSD-3-Clause
-"""The IMU beside the LiDAR (roadmetry.inertial): rates integrated exactly, gravity's
+"""The IMU beside the LiDAR (roadmetry.scans.inertial): rates integrated exactly, gravity's
 direction on static and turning drives, the odometry's tilt drift levelled, the IMU read
 from files and from a bag's sensor_msgs/Imu, and the simulator's IMU against its truth."""
 
@@ -8,9 +8,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from roadmetry.errors import InputError
-from roadmetry.inertial import (GRAVITY_M_S2, Orientation, gravity_up, in_sensor_axes,
+from roadmetry.scans.inertial import (GRAVITY_M_S2, Orientation, gravity_up, in_sensor_axes,
                                 level_by_gravity, read_imu)
-from roadmetry.mapping import PassMap
+from roadmetry.scans.mapping import PassMap
 from roadmetry.scans import Imu
 
 

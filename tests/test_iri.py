@@ -9,7 +9,7 @@ import pytest
 from conftest import DATA
 from roadmetry.errors import InputError
 from roadmetry.testing import quarter_car_sinusoid_iri
-from roadmetry.iri import (IN_PER_MI_PER_M_PER_KM, IriMeter, base_samples,
+from roadmetry.measures.iri import (IN_PER_MI_PER_M_PER_KM, IriMeter, base_samples,
                            continuous_iri, iri, quarter_car_matrices, resample_profile,
                            track_iri)
 

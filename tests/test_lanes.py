@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from roadmetry.lanes import (contrast, curbs, find_lanes, fit_offset, lanes_from_markings,
+from roadmetry.surface.lanes import (contrast, curbs, find_lanes, fit_offset, lanes_from_markings,
                              observations)
 
 S = np.arange(0.5, 300.0, 1.0)  # 1 m stations
@@ -100,7 +100,7 @@ def test_lanes_between_markings_a_lane_apart_and_fixed_lanes():
 
 
 def test_lanes_assumed_over_the_paved_extent_between_curbs():
-    from roadmetry.lanes import paved_lanes
+    from roadmetry.surface.lanes import paved_lanes
 
     count = np.zeros((len(S), len(T)), dtype=int)
     count[:, (T > -3.6) & (T < 4.2)] = 5  # pavement with data from -3.6 to 4.2 m

@@ -4,9 +4,9 @@
 import numpy as np
 import pytest
 
-from roadmetry.analysis import _less_noise
-from roadmetry.iri import iri
-from roadmetry.profiles import longitudinal, longitudinal_noise, point_values
+from roadmetry.pipeline.analysis import _less_noise
+from roadmetry.measures.iri import iri
+from roadmetry.measures.profiles import longitudinal, longitudinal_noise, point_values
 
 T = np.arange(-0.5, 0.5, 0.05) + 0.025  # 20 cells of 5 cm across
 

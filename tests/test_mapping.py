@@ -16,8 +16,8 @@ from typer.testing import CliRunner
 from roadmetry.cli import app
 from roadmetry.config import load_config
 from roadmetry.errors import InputError
-from roadmetry.ground import above_road, csf_ground, ray_ground, sensor_height
-from roadmetry.mapping import georeference, umeyama, PassMap
+from roadmetry.scans.ground import above_road, csf_ground, ray_ground, sensor_height
+from roadmetry.scans.mapping import georeference, umeyama, PassMap
 from roadmetry.scans import Track
 
 pytest.importorskip("kiss_icp")
@@ -62,7 +62,7 @@ def test_georeference_removes_scale_heading_and_drift(rng):
 
 
 def test_track_files(tmp_path):
-    from roadmetry.mapping import read_track
+    from roadmetry.scans.mapping import read_track
 
     t = np.arange(5) * 0.1
     xyz = np.column_stack([t * 5, t, np.full(5, 2.0)])
@@ -173,7 +173,7 @@ def street(tmp_path_factory):
     GNSS tracks and the IMU records given; the map written as `roadmetry map` writes it and
     run by `roadmetry run`. Also returns each mapped point's label (what the beam hit) and
     ground mask."""
-    from roadmetry.mapjob import map_inputs, write_outputs
+    from roadmetry.scans.job import map_inputs, write_outputs
     from roadmetry.simulate.presets import from_yaml
     from roadmetry.simulate.run import write_survey
 
@@ -278,8 +278,8 @@ def test_gnss_in_another_time_base_is_refused(street, tmp_path):
 def test_odometry_without_gnss_levelled_by_the_imu(street):
     """Without GNSS, KISS-ICP alone tilts by degrees over the pass; the IMU's gravity holds
     the tilt to a tenth of a degree and halves the climb it caused."""
-    from roadmetry.inertial import Orientation, level_by_gravity, read_imu
-    from roadmetry.mapping import odometry
+    from roadmetry.scans.inertial import Orientation, level_by_gravity, read_imu
+    from roadmetry.scans.mapping import odometry
     from roadmetry.scans import open_scans
 
     _, sim, _, _, _ = street
@@ -333,7 +333,7 @@ def test_ouster_capture_mapped_as_its_poses_say(tmp_path):
     two frames cannot be deskewed (no velocity yet), and the third, deskewed against a map of
     the two skewed ones, lands 11 cm ahead."""
     pytest.importorskip("ouster.sdk")
-    from roadmetry.path import read_kitti
+    from roadmetry.road.path import read_kitti
 
     pcap = DATA / "ouster" / "OS-1-128_v2.3.0_1024x10_lb_n3.pcap"
     result = CliRunner().invoke(app, ["map", str(pcap), "-o", str(tmp_path / "m"), "--set",

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from roadmetry.errors import ConfigError, InputError
-from roadmetry.mci import mci, rating
-from roadmetry.ride import flatness_sigma_mm
+from roadmetry.measures.mci import mci, rating
+from roadmetry.measures.ride import flatness_sigma_mm
 
 
 def test_mci_forms_by_hand():

@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 
 from conftest import simulated_run
 from roadmetry.cli import app
-from roadmetry.network import rank
+from roadmetry.network.database import rank
 from roadmetry.simulate.presets import preset
 
 runner = CliRunner()
@@ -76,7 +76,7 @@ def network(request, runs):
 
 
 def _rows(db, layer):
-    from roadmetry.network import open_store
+    from roadmetry.network.database import open_store
 
     with open_store(db) as store:
         return store.rows(layer)

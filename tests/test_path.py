@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from roadmetry.errors import PathError
-from roadmetry.path import (RoadPath, assign_passes, clean_path, read_path, reversal_splits,
+from roadmetry.road.path import (RoadPath, assign_passes, clean_path, read_path, reversal_splits,
                             thin_poses)
 
 

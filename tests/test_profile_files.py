@@ -7,7 +7,7 @@ import pytest
 
 from roadmetry.errors import InputError
 from roadmetry.io.profile import Profile, read_erd, read_profile, write_erd, write_profile_csv
-from roadmetry.iri import iri
+from roadmetry.measures.iri import iri
 
 PROFILE_1 = Path(__file__).parent / "data" / "profiles" / "profile_1.txt"
 

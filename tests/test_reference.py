@@ -4,8 +4,8 @@ regions on synthetic surfaces with known answers."""
 import numpy as np
 import pytest
 
-from roadmetry.deformation import find_regions
-from roadmetry.reference import (level_rotation, quadric_fit, quadric_height, ransac_plane,
+from roadmetry.surface.deformation import find_regions
+from roadmetry.surface.reference import (level_rotation, quadric_fit, quadric_height, ransac_plane,
                                  road_reference, sunken_cells, tall_cells)
 from roadmetry.simulate.surface import Depression, RoadSurface, Rut, VerticalCurve
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from roadmetry.errors import ConfigError, InputError
-from roadmetry.ride import (butterworth, iso8608_class, moving_average, profile_psd,
+from roadmetry.measures.ride import (butterworth, iso8608_class, moving_average, profile_psd,
                             rolling_straightedge)
 
 DX = 0.05

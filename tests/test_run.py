@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 from conftest import AMSTERDAM, AMSTERDAM_PATH, simulated_run
 from roadmetry.cli import app
 from roadmetry.io.profile import read_profile
-from roadmetry.iri import iri
+from roadmetry.measures.iri import iri
 from roadmetry.simulate.objects import Obstacle
 from roadmetry.simulate.presets import preset
 from roadmetry.simulate.run import write_survey
@@ -275,7 +275,7 @@ def test_deviation_per_point(demo, tmp_path):
 
 
 def test_section_profiles_give_the_sections_rut_depths(demo):
-    from roadmetry.rutting import wire_rut
+    from roadmetry.measures.rutting import wire_rut
 
     _, _, out = demo
     prof = np.genfromtxt(out / "section_profiles.csv", delimiter=",", names=True)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from roadmetry.errors import InputError
-from roadmetry.rutting import (cancel_cross_slope, cross_slope_pct, five_point_rut,
+from roadmetry.measures.rutting import (cancel_cross_slope, cross_slope_pct, five_point_rut,
                                mlit_rut, straightedge_rut, three_point_rut, upper_envelope,
                                wire_rut)
 

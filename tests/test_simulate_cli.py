@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 
 from roadmetry.cli import app
 from roadmetry.io import open_cloud
-from roadmetry.path import read_path
+from roadmetry.road.path import read_path
 from roadmetry.simulate.presets import preset
 from roadmetry.simulate.run import write_survey
 

@@ -107,7 +107,7 @@ def test_raw_scans_in_the_sensor_frame(tmp_path):
 
 
 def test_points_lie_on_a_graded_crowned_rutted_road():
-    from roadmetry.frame import RoadFrame
+    from roadmetry.road.frame import RoadFrame
     from roadmetry.simulate.surface import Rut, VerticalCurve
 
     road = Alignment([straight(200.0)])

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from roadmetry.ride import iso8608_class, profile_psd
+from roadmetry.measures.ride import iso8608_class, profile_psd
 from roadmetry.simulate.alignment import Alignment, arc, clothoid, straight
 from roadmetry.simulate.surface import ISO8608_GD0, Depression, RoadSurface, Rut, VerticalCurve
 from roadmetry.simulate.truth import depression_truth, iri_truth, rut_truth, wheel_paths

@@ -3,7 +3,7 @@
 
 import numpy as np
 
-from roadmetry.profiles import relative_rows, section_profile
+from roadmetry.measures.profiles import relative_rows, section_profile
 
 T = np.round(np.arange(0.025, 3.5, 0.05), 3)  # one 3.5 m lane, 5 cm cells
 

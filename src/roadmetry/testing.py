@@ -71,7 +71,7 @@ def quarter_car_sinusoid_iri(wavelength_m: float, amplitude_m: float, *, base_m:
                              k1: float = 653.0, k2: float = 63.3, c: float = 6.0,
                              mu: float = 0.15, speed_kmh: float = 80.0) -> float:
     """Steady-state IRI (m/km) of a sinusoidal profile from the quarter car's transfer
-    function (independent of the discrete simulation in :mod:`roadmetry.iri`).
+    function (independent of the discrete simulation in :mod:`roadmetry.measures.iri`).
 
     Relative displacement D of the masses for a profile Y e^{iwt}: from
     (-w^2 + icw + k2) Zs = (k2 + icw) Zu and (-mu w^2 + icw + k1 + k2) Zu -

@@ -40,7 +40,7 @@ def compare_clouds(a: Annotated[Path, typer.Argument(help="the cloud compared",
     from rich.console import Console
     from rich.table import Table
 
-    from roadmetry.cloudcompare import compare_clouds as run
+    from roadmetry.network.cloudcompare import compare_clouds as run
     from roadmetry.errors import ConfigError
 
     with reported_errors():

@@ -35,7 +35,7 @@ def compare(ours: Annotated[Path, typer.Argument(help="a finished `roadmetry run
     """
     from rich.console import Console
 
-    from roadmetry.compare import (compare_transverse, longitudinal_pair, profile_agreement,
+    from roadmetry.network.compare import (compare_transverse, longitudinal_pair, profile_agreement,
                                    read_our_profiles, read_reference_profiles,
                                    write_comparison)
     from roadmetry.errors import ConfigError

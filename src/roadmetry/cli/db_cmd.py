@@ -41,7 +41,7 @@ def add(folder: Annotated[Path, typer.Argument(help="a finished `roadmetry run` 
     """
     from rich.console import Console
 
-    from roadmetry.network import add_survey
+    from roadmetry.network.database import add_survey
 
     with reported_errors():
         row = add_survey(_check(db), folder, road=road, date=date, max_shift_m=max_shift)
@@ -64,7 +64,7 @@ def rank_cmd(db: DbPath = "network.gpkg",
     from rich.console import Console
     from rich.table import Table
 
-    from roadmetry.network import rank
+    from roadmetry.network.database import rank
 
     with reported_errors():
         rows = rank(_check(db), measure, top=top, section_m=section)

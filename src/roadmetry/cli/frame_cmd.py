@@ -26,7 +26,7 @@ def frame(cloud: Cloud,
 
     Example: roadmetry frame street.laz --path centreline.geojson -o street_frame.laz
     """
-    from roadmetry.pipeline import frame_to_las, open_survey_cloud
+    from roadmetry.pipeline.survey import frame_to_las, open_survey_cloud
 
     with reported_errors():
         cfg = build_config(config, set_, **{"read.crs": crs, "read.units": units,

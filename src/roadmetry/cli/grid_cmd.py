@@ -33,7 +33,7 @@ def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str
                 imu: ImuOpt = None, topic: Topic = None, meta: Meta = None, model: Model = None,
                 poses: Poses = None, gcp: Gcp = None, masks: Masks = None,
                 detector: Detector = None):
-        from roadmetry.pipeline import open_survey_cloud, run
+        from roadmetry.pipeline.survey import open_survey_cloud, run
         from roadmetry.scans import is_scan_input
 
         with reported_errors():
@@ -80,7 +80,7 @@ def map_first(scans, output: Path, cfg, **kwargs) -> Path:
     """Map raw scans beside ``output`` (``.<name>.map``); the caller moves the folder into
     the finished output as ``map/``."""
     from roadmetry.export import check_output
-    from roadmetry.mapjob import run_map
+    from roadmetry.scans.job import run_map
 
     check_output(output, overwrite=kwargs["overwrite"], inputs=(scans,))
     where = output.parent / f".{output.name}.map"

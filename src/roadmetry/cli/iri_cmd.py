@@ -38,7 +38,7 @@ def iri(profile: Annotated[Path, typer.Argument(help="profile file: distance, el
 
     from roadmetry.errors import ConfigError
     from roadmetry.export import atomic_file, check_output
-    from roadmetry.iri import IN_PER_MI_PER_M_PER_KM, iri as run_iri, resample_profile, \
+    from roadmetry.measures.iri import IN_PER_MI_PER_M_PER_KM, iri as run_iri, resample_profile, \
         track_iri
     from roadmetry.io.profile import read_profile
 

@@ -36,7 +36,7 @@ def map_scans(inputs: Annotated[list[Path], typer.Argument(
     from rich.console import Console
     from rich.table import Table
 
-    from roadmetry.mapjob import run_map
+    from roadmetry.scans.job import run_map
 
     with reported_errors():
         cfg = build_config(config, set_, **{"ground.method": ground, "read.crs": crs})

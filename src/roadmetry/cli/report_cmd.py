@@ -23,7 +23,7 @@ def report(folder: Annotated[Path, typer.Argument(help="a finished `roadmetry ru
     """
     from rich.console import Console
 
-    from roadmetry.report import export_run
+    from roadmetry.report.html import export_run
 
     with reported_errors():
         written = export_run(folder, map_cell_m=map_cell, overwrite=overwrite)

@@ -21,7 +21,7 @@ import numpy as np
 
 from roadmetry.errors import InputError
 from roadmetry.export.files import atomic_file
-from roadmetry.frame import RoadFrame
+from roadmetry.road.frame import RoadFrame
 
 #: The GeoPackage's layers: name, geometry, what it holds.
 LAYERS = (
@@ -36,7 +36,7 @@ LAYERS = (
     ("layer_styles", None, "the QGIS style of `sections`: coloured by condition"),
 )
 
-#: Condition classes of a section from its MCI (the rating thresholds of roadmetry.mci),
+#: Condition classes of a section from its MCI (the rating thresholds of roadmetry.measures.mci),
 #: with the colours the style and the report give them.
 CONDITIONS = (("good", "MCI above 5", "26,150,65"), ("watch", "MCI 4 to 5", "166,217,106"),
               ("repair", "MCI 3 to 4", "253,174,97"),
@@ -109,7 +109,7 @@ def csv_float(v) -> float:
 
 def condition(mci_value) -> str:
     """A section's condition class (:data:`CONDITIONS`) from its MCI."""
-    from roadmetry.mci import rating
+    from roadmetry.measures.mci import rating
 
     v = csv_float(mci_value)
     return rating(v) if np.isfinite(v) else "not measured"

@@ -7,7 +7,7 @@ grid's first station), rows across the road with row 0 at the left edge t = +W.
 The geotransform therefore maps (column, row) to (s, t):
 ``s = s0 + (col + 0.5) ds``, ``t = W - (row + 0.5) dt`` at cell centres. No CRS is
 set: s and t are engineering coordinates along the path, drawn back onto a map
-through :meth:`roadmetry.frame.RoadFrame.to_world`. Empty cells are NaN (nodata).
+through :meth:`roadmetry.road.frame.RoadFrame.to_world`. Empty cells are NaN (nodata).
 
 CSV: one row per non-empty cell, ``s_m,t_m`` (cell centre) then the statistics.
 """
@@ -17,7 +17,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from roadmetry.grid import GridSpec, SurfaceGrid
+from roadmetry.surface.grid import GridSpec, SurfaceGrid
 
 
 class GridTiffWriter:

@@ -159,7 +159,7 @@ def write_erd(path, profile: Profile, *, title: str = "roadmetry longitudinal pr
     """
     if not profile.regular:
         raise InputError("ERD holds regularly spaced profiles only; resample the profile "
-                         "first (roadmetry.iri.resample_profile)")
+                         "first (roadmetry.measures.iri.resample_profile)")
     n = len(profile.distance_m)
     nchan = len(profile.tracks)
     lines = ["ERDFILEV2.00",

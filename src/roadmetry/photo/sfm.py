@@ -103,7 +103,7 @@ def _triangulated(cams, obs) -> dict[str, np.ndarray]:
 
 def similarity(src, dst):
     """(s, R, t) with dst ~ s R src + t (Umeyama, least squares)."""
-    from roadmetry.mapping import umeyama
+    from roadmetry.scans.mapping import umeyama
 
     return umeyama(np.asarray(src, float), np.asarray(dst, float), scale=True)
 
@@ -370,7 +370,7 @@ def level_on_gps(cams, xyz):
     scale by tens of percent; the plan fit over the strips' width does not."""
     from scipy.spatial.transform import Rotation
 
-    from roadmetry.mapping import umeyama
+    from roadmetry.scans.mapping import umeyama
 
     down = np.mean([c.R[2] for c in cams], axis=0)
     down /= np.linalg.norm(down)

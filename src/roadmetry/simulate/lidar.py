@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from roadmetry.frame import RoadFrame
+from roadmetry.road.frame import RoadFrame
 from roadmetry.io.base import PointChunk
 
 VLP16_ELEVATIONS_DEG = tuple(float(e) for e in range(-15, 16, 2))
@@ -236,7 +236,7 @@ def imu_samples(surface, alignment, model: LidarModel, *, start_m: float, sign: 
     the module docstring), so the rate is the heading's and the force gravity's plus the
     car's acceleration along its path, from the grade line, cross section and wander; the
     road's millimetre roughness is left to the suspension."""
-    from roadmetry.inertial import GRAVITY_M_S2
+    from roadmetry.scans.inertial import GRAVITY_M_S2
 
     tau = np.arange(0.0, duration_s + 1e-9, 1.0 / imu.rate_hz)
     h = 0.05  # s, central differences (clipped inside the pass: its ends have no outside)

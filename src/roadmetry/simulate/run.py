@@ -194,7 +194,7 @@ def write_surface_truth(scenario: Scenario, path: Path, *, cell_s_m: float = 0.2
                         cell_t_m: float = 0.05) -> None:
     """The noise-free surface sampled at cell centres (band ``z_m``), road frame."""
     from roadmetry.export.grid import GridTiffWriter
-    from roadmetry.grid import GridSpec, SurfaceGrid
+    from roadmetry.surface.grid import GridSpec, SurfaceGrid
     from roadmetry.simulate.sensors import cover_m
 
     lo, hi = cover_m(scenario.surface, None, beyond_m=1.0)

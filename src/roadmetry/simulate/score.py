@@ -230,7 +230,7 @@ def ground_heights(scenario, sim: Path, cloud, *, cell_m: float = 0.5, min_point
     ``cell_m`` cells holding ``min_points`` or more."""
     import laspy
 
-    from roadmetry.frame import RoadFrame
+    from roadmetry.road.frame import RoadFrame
 
     xy = np.loadtxt(Path(sim) / "centreline.csv", delimiter=",", skiprows=1)
     frame = RoadFrame.from_path(xy, half_width_m=15)

@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from roadmetry.iri import iri
-from roadmetry.rutting import cross_slope_pct, five_point_rut, straightedge_rut, wire_rut
+from roadmetry.measures.iri import iri
+from roadmetry.measures.rutting import cross_slope_pct, five_point_rut, straightedge_rut, wire_rut
 
 
 def rut_truth(surface, *, length_m: float, ds_m: float = 1.0, dt_m: float = 0.01,

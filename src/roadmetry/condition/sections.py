@@ -4,10 +4,10 @@
 Per lane and section (default 10 m and 100 m):
 
 * rut depth of the right and left wheel paths and the lane's maximum, by the chosen
-  method, on the section's transverse profile (:mod:`roadmetry.profiles`), and its
+  method, on the section's transverse profile (:mod:`roadmetry.measures.profiles`), and its
   uncertainty: the standard deviation of the per-pass depths over the square root of
   the number of passes (NaN with one pass);
-* IRI of both wheel paths (m/km) and MRI, with the valid length (:mod:`roadmetry.iri`);
+* IRI of both wheel paths (m/km) and MRI, with the valid length (:mod:`roadmetry.measures.iri`);
 * cross slope (%) by least squares over the lane's absolute heights;
 * deformation: the share of the lane's cells beyond the deviation threshold; the SfM
   study's eqs. 3-5: dH = the sum of the individual deformations (the absolute

@@ -247,7 +247,7 @@ def sunken_cells(dev, stations, t_centres, *, depth_m: float, core_m: float = 0.
     ``grow_m`` (the bowl's shallow rim)."""
     from scipy import ndimage
 
-    from roadmetry.deformation import split_along
+    from roadmetry.surface.deformation import split_along
 
     dev = np.asarray(dev, dtype=float)
     if dev.shape[0] < 2 or dev.shape[1] < 2:

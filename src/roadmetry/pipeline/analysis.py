@@ -2,11 +2,11 @@
 """The analysis after gridding: lanes, profiles, reference and deviation, deformation
 regions and sections, from the grids a run has written; and its output files.
 
-Stages (each timed in the run's log): ``lanes`` (:mod:`roadmetry.lanes`), ``reference``
-(:mod:`roadmetry.reference`; deviation = median height - reference, with cells standing
+Stages (each timed in the run's log): ``lanes`` (:mod:`roadmetry.surface.lanes`), ``reference``
+(:mod:`roadmetry.surface.reference`; deviation = median height - reference, with cells standing
 more than ``sections.object_height_m`` above the reference, and 0.2 m around them,
-taken out as objects on the road), ``deformation`` (:mod:`roadmetry.deformation`),
-``profiles`` (:mod:`roadmetry.profiles`) and ``sections`` (:mod:`roadmetry.sections`).
+taken out as objects on the road), ``deformation`` (:mod:`roadmetry.surface.deformation`),
+``profiles`` (:mod:`roadmetry.measures.profiles`) and ``sections`` (:mod:`roadmetry.condition.sections`).
 """
 
 from __future__ import annotations
@@ -19,20 +19,20 @@ from pathlib import Path
 import numpy as np
 
 from roadmetry.config import RoadmetryConfig
-from roadmetry.deformation import deformation_regions, grow
-from roadmetry.iri import iri
-from roadmetry.lanes import LaneLayout, find_lanes
-from roadmetry.mci import mci
-from roadmetry.profiles import (longitudinal, longitudinal_noise, point_values, quiet,
+from roadmetry.surface.deformation import deformation_regions, grow
+from roadmetry.measures.iri import iri
+from roadmetry.surface.lanes import LaneLayout, find_lanes
+from roadmetry.measures.mci import mci
+from roadmetry.measures.profiles import (longitudinal, longitudinal_noise, point_values, quiet,
                                 relative_rows, section_profile, smooth)
-from roadmetry.reference import (quadric_fit, quadric_height, ransac_plane, road_reference,
+from roadmetry.surface.reference import (quadric_fit, quadric_height, ransac_plane, road_reference,
                                  sunken_cells, tall_cells)
-from roadmetry.ride import flatness_sigma_mm
-from roadmetry.rutting import five_point_rut, straightedge_rut, wire_rut
-from roadmetry.sections import COLUMNS, RANKED, distress_level_pct, dh_m, rank
+from roadmetry.measures.ride import flatness_sigma_mm
+from roadmetry.measures.rutting import five_point_rut, straightedge_rut, wire_rut
+from roadmetry.condition.sections import COLUMNS, RANKED, distress_level_pct, dh_m, rank
 
 #: Objects this tall (m) and narrower than this square (m) are found by a top-hat before
-#: the reference is fitted (:func:`roadmetry.reference.tall_cells`): vehicles stand 1 m
+#: the reference is fitted (:func:`roadmetry.surface.reference.tall_cells`): vehicles stand 1 m
 #: and more, the noise of a sparse VLP-16 cell a few cm.
 TALL_OBJECT_M = 0.3
 TALL_OBJECT_SIZE_M = 4.0
@@ -66,7 +66,7 @@ def centres(spec):
 
 def spec_of(s, t):
     """The GridSpec whose cell centres are ``s`` x ``t`` (the inverse of ``centres``)."""
-    from roadmetry.grid import GridSpec
+    from roadmetry.surface.grid import GridSpec
 
     return GridSpec(float(s[0] - (s[1] - s[0]) / 2), float(s[1] - s[0]), len(s),
                     float(t[0] - (t[1] - t[0]) / 2), float(t[1] - t[0]), len(t))
@@ -97,10 +97,10 @@ def read_grids(folder: Path, pass_ids=()) -> Grids:
 
 
 def align_grids(grids: Grids, config: RoadmetryConfig) -> Grids:
-    """The grids with their passes aligned to one another (:mod:`roadmetry.align`): each
+    """The grids with their passes aligned to one another (:mod:`roadmetry.surface.align`): each
     pass's 1 m and fine grids corrected, the combined heights re-formed from the aligned
     passes. Unchanged with fewer than two passes or ``align.enabled`` false."""
-    from roadmetry import align
+    from roadmetry.surface import align
 
     ac = config.align
     if not ac.enabled or len(grids.passes) < 2:
@@ -672,7 +672,7 @@ def write_outputs(result: dict, grids: Grids, folder: Path, *, frame, xy_unit_m:
     written += ["deformation_regions.csv", "deformation_regions.geojson"]
 
     from roadmetry.export.grid import GridTiffWriter
-    from roadmetry.grid import SurfaceGrid
+    from roadmetry.surface.grid import SurfaceGrid
 
     spec = spec_of(result["deviation_stations_m"], t)
     with GridTiffWriter(folder / "deviation.tif", spec,
@@ -743,7 +743,7 @@ def write_point_deviation(result: dict, grids: Grids, survey, config, path) -> i
     """Every point in the frame with station_m, offset_m and deviation_m (z minus the
     reference at its (s, t); NaN off the lanes), in the input's CRS and units. With the
     passes aligned, each point is first moved by its pass's correction."""
-    from roadmetry.pipeline import pass_ids, write_frame_points
+    from roadmetry.pipeline.survey import pass_ids, write_frame_points
 
     ref = reference_at(result, grids)  # built once, used for every chunk
     corr = grids.alignment

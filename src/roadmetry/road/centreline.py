@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from roadmetry.errors import PathError
-from roadmetry.path import RoadPath
+from roadmetry.road.path import RoadPath
 
 
 def occupancy(x, y, *, cell_m: float, origin=None):

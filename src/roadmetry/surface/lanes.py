@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.ndimage import median_filter
 
-from roadmetry.profiles import quiet
+from roadmetry.measures.profiles import quiet
 
 #: Lane widths accepted between neighbouring markings, m.
 LANE_WIDTH_M = (2.4, 5.5)

@@ -4,7 +4,7 @@
 ``add_survey`` takes a finished run's folder with the road's name and the survey's date.
 The road's first survey fixes its stations; a later survey's stations are moved onto them
 by the offset that best matches its transverse profiles to the first survey's
-(:func:`roadmetry.compare.compare_transverse`: the two seldom start at the same spot).
+(:func:`roadmetry.network.compare.compare_transverse`: the two seldom start at the same spot).
 Sections of one road, lane and length are then matched by their start in those common
 stations, which gives each section's history: every measure per date, and a deterioration
 rate per year (least squares over the surveys) for rut depth and MRI. ``rank`` lists the
@@ -105,7 +105,7 @@ def add_survey(db, run_folder, *, road: str, date: str, max_shift_m: float = 5.0
     returns its row in ``surveys``."""
     import shapely
 
-    from roadmetry.compare import compare_transverse, read_our_profiles
+    from roadmetry.network.compare import compare_transverse, read_our_profiles
     from roadmetry.export.gpkg import condition, open_run, section_polygon
 
     try:

@@ -25,7 +25,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from roadmetry.grid import ROBUST_CLIP
+from roadmetry.surface.grid import ROBUST_CLIP
 
 #: Half-width of the band at a lane edge whose heights define the edge (half a 0.15 m
 #: marking), m.

@@ -18,7 +18,7 @@ sinking local areas then searched for potholes:
 1. DBSCAN on the cells' (s, t): the connected deformed areas;
 2. within each, DBSCAN on (s, t, w dz) with w chosen as the drone study's eq. 15 asks,
    so that the weighted height variance is not less than the horizontal variance
-   (:func:`roadmetry.dbscan.height_weight`), computed over that area's cells, and a
+   (:func:`roadmetry.surface.dbscan.height_weight`), computed over that area's cells, and a
    radius sqrt(eps^2 + (w threshold)^2): neighbouring cells stay together unless their
    depths step by more than the threshold, so a smooth bowl stays whole and a
    steep-walled pothole inside a shallow settlement comes apart. Where this splits the
@@ -61,7 +61,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from roadmetry.dbscan import dbscan, height_weight
+from roadmetry.surface.dbscan import dbscan, height_weight
 
 
 #: A region smaller than ``min_area`` is kept only if it is at least this large and this

@@ -151,7 +151,7 @@ def summary(values: np.ndarray, *, bins: int = 50) -> dict:
 
 def covered(ref_xy: np.ndarray, xy: np.ndarray, *, cell_m: float = 0.1) -> np.ndarray:
     """Which points ``xy`` fall in a ``cell_m`` cell holding a point of ``ref_xy``."""
-    from roadmetry.mapping import _cell_keys
+    from roadmetry.scans.mapping import _cell_keys
 
     keys = _cell_keys(np.vstack([ref_xy, xy]), cell_m)  # one numbering for both
     return np.isin(keys[len(ref_xy):], keys[:len(ref_xy)])
@@ -168,7 +168,7 @@ def density_per_cm2(xy: np.ndarray, *, box=None, cell_m: float = 0.1) -> dict:
         inside = (xy[:, 0] >= x0) & (xy[:, 0] < x1) & (xy[:, 1] >= y0) & (xy[:, 1] < y1)
         n, area = int(inside.sum()), (x1 - x0) * (y1 - y0)
     else:
-        from roadmetry.mapping import _cell_keys
+        from roadmetry.scans.mapping import _cell_keys
 
         n, area = len(xy), len(np.unique(_cell_keys(xy, cell_m))) * cell_m * cell_m
     return {"points": n, "area_m2": float(area),

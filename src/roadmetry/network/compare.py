@@ -200,8 +200,8 @@ def compare_transverse(ours: OurProfiles, reference: dict, *, max_shift_m: float
 def iri_filtered(heights, dx_m: float) -> np.ndarray:
     """The IRI filter's output: the Golden Car's signed suspension slope (m/m) of a
     profile without gaps, after the 250 mm moving average, started from the slope over
-    the first 11 m (as :func:`roadmetry.iri.iri`)."""
-    from roadmetry.iri import INIT_LENGTH_M, base_samples, quarter_car_matrices
+    the first 11 m (as :func:`roadmetry.measures.iri.iri`)."""
+    from roadmetry.measures.iri import INIT_LENGTH_M, base_samples, quarter_car_matrices
 
     h = np.asarray(heights, float)
     if not np.isfinite(h).all():
@@ -295,7 +295,7 @@ def write_comparison(out_dir, ds, pairs, overall, per, *, longitudinal=None) -> 
 def longitudinal_pair(ours_profile, reference, dx_m: float):
     """The longest stretch where both profiles (``Profile``-like: distance_m and one
     track each) have heights, both resampled every ``dx_m`` over it: (a, b, start_m)."""
-    from roadmetry.iri import resample_profile
+    from roadmetry.measures.iri import resample_profile
 
     (da, ha), (db, hb) = ours_profile, reference
     lo, hi = max(np.nanmin(da), np.nanmin(db)), min(np.nanmax(da), np.nanmax(db))

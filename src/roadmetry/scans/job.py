@@ -54,7 +54,7 @@ def write_map(result, masks, out: Path) -> dict:
     """Write the two clouds, the trajectories and the quality table; returns the counts."""
     import laspy
 
-    from roadmetry.mapping import world_points
+    from roadmetry.scans.mapping import world_points
 
     counts = {}
     gw, gh = _writer(out / "ground.laz", result.crs, result.origin)
@@ -125,8 +125,8 @@ def quality_rows(result, counts) -> list[dict]:
 
 def _frame_of(result, config: RoadmetryConfig):
     """The road frame along the reference pass's trajectory (map coordinates)."""
-    from roadmetry.path import RoadPath, clean_path
-    from roadmetry.pipeline import build_frame
+    from roadmetry.road.path import RoadPath, clean_path
+    from roadmetry.pipeline.survey import build_frame
 
     k = config.path.reference_pass
     ref = result.passes[k if k < len(result.passes) else 0]
@@ -156,8 +156,8 @@ def map_inputs(inputs, config: RoadmetryConfig, *, gnss=(), imu=(), topic=None, 
                model=None, progress=None):
     """Open and map ``inputs`` (``imu``: IMU files, else the recordings' own); returns the
     map, every scan's ground mask and the track."""
-    from roadmetry.inertial import merge_imus, read_imu
-    from roadmetry.mapping import classify, map_scans, merge_tracks, read_track
+    from roadmetry.scans.inertial import merge_imus, read_imu
+    from roadmetry.scans.mapping import classify, map_scans, merge_tracks, read_track
     from roadmetry.scans import open_scans
 
     sources = [open_scans(p, topic=topic, meta=meta, model=model) for p in scan_paths(inputs)]

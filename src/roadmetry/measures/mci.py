@@ -2,8 +2,8 @@
 """MCI, the Japanese Maintenance Control Index of an asphalt pavement section.
 
 The MCI rates a section from 0 to 10 from its crack ratio C (% of the area cracked),
-rut depth D (mm; :func:`roadmetry.rutting.mlit_rut`) and flatness sigma (mm;
-:func:`roadmetry.ride.flatness_sigma_mm`). It was derived by the Public Works
+rut depth D (mm; :func:`roadmetry.measures.rutting.mlit_rut`) and flatness sigma (mm;
+:func:`roadmetry.measures.ride.flatness_sigma_mm`). It was derived by the Public Works
 Research Institute of Japan's Ministry of Construction from engineers' maintenance
 judgements (PWRI, 1981, the study of planning pavement maintenance and repair,
 "Hosou no iji shuuzen no keikaku ni kansuru chousa kenkyuu"), and is the index

@@ -212,7 +212,7 @@ def _velocity(stamps, positions, half_s: float = 0.5):
 
 def level_by_gravity(pm, orientation: Orientation, *, window_s: float = 5.0,
                      track=None) -> dict:
-    """Turn the poses of ``pm`` (a :class:`roadmetry.mapping.PassMap`) so that each one's up,
+    """Turn the poses of ``pm`` (a :class:`roadmetry.scans.mapping.PassMap`) so that each one's up,
     by the IMU's gravity, is the map's z; returns the largest and RMS correction (deg).
 
     The vehicle's velocity comes from ``track`` (GNSS, in the map's coordinates) where given,
@@ -220,7 +220,7 @@ def level_by_gravity(pm, orientation: Orientation, *, window_s: float = 5.0,
     roads: its direction and size give the centripetal term, its change is taken as zero
     (on the simulated street the odometry's change of speed tilts the pitch by up to 4
     degrees, a steady speed assumed by under 0.12)."""
-    from roadmetry.mapping import _turn, track_at
+    from roadmetry.scans.mapping import _turn, track_at
 
     stamps, rot = pm.stamp_s, pm.poses[:, :3, :3]
     inside = (stamps >= orientation.t[0]) & (stamps <= orientation.t[-1])

@@ -8,7 +8,7 @@ mapping stage, KISS-ICP in the role of its NDT mapping).
    placed by the track (heading from its direction; pitch from its grade less the slope of
    the ground ahead in the scan) so that a sparse scanner's first scans, which match
    themselves ring to ring, do not slide. With an IMU its rates predict each scan's turn,
-   and :func:`roadmetry.inertial.level_by_gravity` then levels the poses by its gravity.
+   and :func:`roadmetry.scans.inertial.level_by_gravity` then levels the poses by its gravity.
 2. :func:`georeference`: with GNSS, the odometry is fitted to the track by a similarity
    in plan, then turned onto the track's direction in ``georef_window_m`` windows every
    ``georef_step_m`` (interpolated between), then made to follow the track's residual
@@ -18,9 +18,9 @@ mapping stage, KISS-ICP in the role of its NDT mapping).
 3. :func:`split_passes` cuts a recording at its turns (round trips);
    :func:`align_passes` aligns every pass to the first on the static scene (ICP against a
    voxel map of the first pass) before they are combined.
-4. Ground filtering per scan (:func:`roadmetry.ground.ray_ground`) or per pass
-   (:func:`roadmetry.ground.csf_ground`), then what stands on the road is removed in the
-   road frame (:func:`roadmetry.ground.above_road`).
+4. Ground filtering per scan (:func:`roadmetry.scans.ground.ray_ground`) or per pass
+   (:func:`roadmetry.scans.ground.csf_ground`), then what stands on the road is removed in the
+   road frame (:func:`roadmetry.scans.ground.above_road`).
 """
 
 from __future__ import annotations
@@ -159,11 +159,11 @@ def odometry(scans: Iterable[Scan], cfg: MappingConfig, *, track: Track | None =
              progress=None) -> PassMap:
     """Register ``scans`` with KISS-ICP; with ``track`` (in the map's local coordinates) the
     first ``cfg.start_m`` are placed by the track; with ``orientation`` (the IMU's,
-    :class:`roadmetry.inertial.Orientation`) each scan's turn since the last is predicted by
+    :class:`roadmetry.scans.inertial.Orientation`) each scan's turn since the last is predicted by
     the IMU's rates (KISS-ICP's deskew and initial guess), not by the last turn. With
     ``ground``, each scan's ray-filter ground mask is found on the way (it also serves the
     attitude refinement); ``progress`` is called with the number of scans done."""
-    from roadmetry.ground import ground_plane, ray_ground, sensor_height
+    from roadmetry.scans.ground import ground_plane, ray_ground, sensor_height
 
     kiss = require("kiss_icp.kiss_icp", "scans")
     pre = require("kiss_icp.preprocess", "scans")
@@ -456,7 +456,7 @@ def _small_rotation(about_x: float, about_y: float) -> np.ndarray:
 def split_passes(pm: PassMap, *, reversal_angle_deg: float = 150.0,
                  turn_length_m: float = 30.0, min_pass_length_m: float = 10.0) -> list[PassMap]:
     """A recording cut into passes where the vehicle turns back (round trips)."""
-    from roadmetry.path import reversal_splits
+    from roadmetry.road.path import reversal_splits
 
     xy = pm.positions[:, :2]
     cuts = reversal_splits(xy, angle_deg=reversal_angle_deg, turn_length_m=turn_length_m)
@@ -504,10 +504,10 @@ def align_passes(passes: list[PassMap], cfg: MappingConfig) -> list[dict]:
 def read_track(path, *, time_offset_s: float = 0.0) -> Track:
     """A GNSS/INS track file: ``t x y z`` per line (4 columns), TUM (8), KITTI poses (12,
     with their times in ``times.txt`` beside), or CSV with a header naming ``t``/``time``,
-    ``x``, ``y``, ``z`` (TUM, KITTI and CSV read as :mod:`roadmetry.path` reads them)."""
+    ``x``, ``y``, ``z`` (TUM, KITTI and CSV read as :mod:`roadmetry.road.path` reads them)."""
     from pathlib import Path
 
-    from roadmetry.path import _loadtxt, read_csv_path, read_kitti
+    from roadmetry.road.path import _loadtxt, read_csv_path, read_kitti
 
     path = Path(path)
     if not path.exists():
@@ -563,10 +563,10 @@ def map_scans(sources: list, cfg: MappingConfig, ground: GroundConfig, *,
               track: Track | None = None, imu=None, path_config=None,
               progress=None) -> MapResult:
     """Map every source (a recording, or one pass each), level each by the IMU's gravity
-    where there is an IMU (``imu``, else the sources' own; :mod:`roadmetry.inertial`),
+    where there is an IMU (``imu``, else the sources' own; :mod:`roadmetry.scans.inertial`),
     georeference to ``track`` when given, split recordings into passes, align the passes,
     and filter the ground."""
-    from roadmetry import inertial
+    from roadmetry.scans import inertial
 
     if track is None:
         own = [s.track() for s in sources]
@@ -629,7 +629,7 @@ def classify(result: MapResult, ground: GroundConfig, frame) -> list[list[np.nda
     """Ground masks of every scan of every pass: the ray filter's (from the odometry) or
     the cloth filter's on each pass, then minus what stands above the road surface in
     ``frame`` (world coordinates less the origin)."""
-    from roadmetry.ground import above_road, csf_ground
+    from roadmetry.scans.ground import above_road, csf_ground
 
     masks = []
     for pm in result.passes:

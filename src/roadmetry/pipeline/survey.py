@@ -22,12 +22,12 @@ import numpy as np
 from roadmetry import __version__
 from roadmetry.config import RoadmetryConfig, dump_config
 from roadmetry.errors import CRSError, PathError
-from roadmetry.frame import RoadFrame
-from roadmetry.grid import ATTR_STATS, Z_STATS, GridSpec, grid_points
+from roadmetry.road.frame import RoadFrame
+from roadmetry.surface.grid import ATTR_STATS, Z_STATS, GridSpec, grid_points
 from roadmetry.io import CloudReader, iter_points, open_cloud
 from roadmetry.io.crs import crs_label, crs_units_m, same_crs
-from roadmetry.path import CleanPath, RoadPath, assign_passes, clean_path, read_path
-from roadmetry.windows import WindowStore, map_windows
+from roadmetry.road.path import CleanPath, RoadPath, assign_passes, clean_path, read_path
+from roadmetry.road.windows import WindowStore, map_windows
 
 log = logging.getLogger(__name__)
 
@@ -64,7 +64,7 @@ def load_path(path_file, info, config: RoadmetryConfig, *, path_format=None, tim
               reader: CloudReader | None = None) -> CleanPath:
     """Read and clean the path, in metres; derive a centreline when no path file is given.
 
-    ``path_file`` may also be a :class:`~roadmetry.path.RoadPath` already in metres.
+    ``path_file`` may also be a :class:`~roadmetry.road.path.RoadPath` already in metres.
     """
     if path_file is None:
         raw = derive_path(reader, config)
@@ -89,7 +89,7 @@ def derive_path(reader: CloudReader, config: RoadmetryConfig) -> RoadPath:
     """A centreline from the points' occupancy (one pass over the cloud)."""
     from dataclasses import replace
 
-    from roadmetry.centreline import derive_centreline, occupancy
+    from roadmetry.road.centreline import derive_centreline, occupancy
 
     c = config.centreline
     keys, counts, origin = [], [], None
@@ -265,7 +265,7 @@ def grid_window(cols: dict, spec: GridSpec, *, has_rgb: bool, has_intensity: boo
                                rgb=rgb, group=rank, n_groups=len(passes))
     if fine is None:
         return whole, per_pass
-    from roadmetry.grid import SurfaceGrid
+    from roadmetry.surface.grid import SurfaceGrid
 
     def profile(g):
         return SurfaceGrid(g.spec, {k: g.stats[k] for k in PROFILE_STATS})
@@ -407,7 +407,7 @@ def run(cloud, path_file, out_dir, config: RoadmetryConfig, *, overwrite: bool =
         with_summary: bool = True, analysis: bool = False) -> RunResult:
     """Frame + grid + summary, written into ``out_dir``; with ``analysis`` (the main job)
     also lanes, profiles, reference and deviation, deformation regions and sections
-    (:mod:`roadmetry.analysis`), and ``log.txt`` with the time of each stage."""
+    (:mod:`roadmetry.pipeline.analysis`), and ``log.txt`` with the time of each stage."""
     from roadmetry.export import atomic_dir, check_output
 
     check_output(out_dir, overwrite=overwrite, inputs=_files(cloud, path_file))
@@ -422,7 +422,7 @@ def run(cloud, path_file, out_dir, config: RoadmetryConfig, *, overwrite: bool =
         summary = survey_summary(survey) | stats
         (tmp / "config.yaml").write_text(dump_config(config), encoding="utf-8")
         if analysis:
-            from roadmetry import analysis as an
+            from roadmetry.pipeline import analysis as an
 
             timers: dict[str, float] = {}
             grids = an.read_grids(tmp, stats["pass_ids"])
@@ -466,7 +466,7 @@ def run(cloud, path_file, out_dir, config: RoadmetryConfig, *, overwrite: bool =
             (tmp / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
         rc = config.report
         if analysis and with_summary and (rc.geopackage or rc.html):
-            from roadmetry.report import export_run
+            from roadmetry.report.html import export_run
 
             tw = time.perf_counter()
             extra += export_run(tmp, geopackage=rc.geopackage, report=rc.html,

@@ -1,0 +1,2 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""The HTML report of a run, with its figures (``html``)."""
