@@ -17,7 +17,8 @@ from roadmetry.cli import app
 from roadmetry.config import load_config
 from roadmetry.errors import InputError
 from roadmetry.scans.ground import above_road, csf_ground, ray_ground, sensor_height
-from roadmetry.scans.mapping import georeference, umeyama, PassMap
+from roadmetry.geometry import umeyama
+from roadmetry.scans.mapping import PassMap, georeference
 from roadmetry.scans import Track
 
 pytest.importorskip("kiss_icp")

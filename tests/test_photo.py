@@ -215,7 +215,7 @@ def test_targets_found_in_the_rendered_images(survey):
 
     from scipy.spatial.transform import Rotation
 
-    from roadmetry.photo.job import read_gcps, read_image
+    from roadmetry.photo.images import read_gcps, read_image
     from roadmetry.photo.mvs import grey
     from roadmetry.photo.sfm import level_on_gps, read_gps
     from roadmetry.photo.targets import observe
@@ -366,7 +366,7 @@ def test_guided_sweep_keeps_the_full_sweeps_heights(survey):
     gives the heights of the sweep over all 64 surfaces at full size; depth maps on the
     images shrunk twice (--depth-scale 2) are coarser: noisier per pixel."""
     from roadmetry.photo import mvs
-    from roadmetry.photo.job import read_image
+    from roadmetry.photo.images import read_image
 
     sc, sim = survey
     cams = read_cameras(sim / "cameras_true.csv")
@@ -405,7 +405,7 @@ def test_torch_sweep_is_the_numba_sweep(survey):
     (float32 box sums against float64 ones move a few winners by a fraction of a plane)."""
     pytest.importorskip("torch")
     from roadmetry.photo import mvs
-    from roadmetry.photo.job import read_image
+    from roadmetry.photo.images import read_image
 
     sc, sim = survey
     cams = read_cameras(sim / "cameras_true.csv")

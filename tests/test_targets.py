@@ -59,7 +59,7 @@ def test_an_observation_off_by_pixels_is_dropped_before_it_moves_the_point():
     # point from all four moves by centimetres in height, yet reprojects within 3 px of
     # each; judged against the other three, the bad one is 4.7 px off and goes
     from roadmetry.photo.camera import Camera, look_down
-    from roadmetry.photo.sfm import triangulate
+    from roadmetry.photo.camera import triangulate
     from roadmetry.photo.targets import _consistent
 
     base = Camera(1280, 860, 3000.0, 3000.0, 640.0, 430.0)

@@ -10,7 +10,10 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from roadmetry.errors import ConfigError
 
 
 class _Section(BaseModel):
@@ -391,10 +394,6 @@ class RoadmetryConfig(_Section):
 
 def load_config(path=None, overrides: dict | None = None) -> RoadmetryConfig:
     """The defaults, updated from a YAML file and then from ``overrides`` (dotted keys)."""
-    import yaml
-    from pydantic import ValidationError
-
-    from roadmetry.errors import ConfigError
 
     data: dict = {}
     if path is not None:
@@ -421,6 +420,4 @@ def load_config(path=None, overrides: dict | None = None) -> RoadmetryConfig:
 
 def dump_config(config: RoadmetryConfig) -> str:
     """The configuration as YAML."""
-    import yaml
-
     return yaml.safe_dump(config.model_dump(mode="json"), sort_keys=False)

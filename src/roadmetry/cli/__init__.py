@@ -8,9 +8,22 @@ import logging
 
 import typer
 
-from roadmetry.cli import (cloudcompare_cmd, compare_cmd, config_cmd, db_cmd, frame_cmd,
-                           grid_cmd, info_cmd, iri_cmd, map_cmd, photo_cmd, report_cmd,
-                           run_cmd, rut_cmd, simulate_cmd)
+from roadmetry.cli import (
+    cloudcompare_cmd,
+    compare_cmd,
+    config_cmd,
+    db_cmd,
+    frame_cmd,
+    grid_cmd,
+    info_cmd,
+    iri_cmd,
+    map_cmd,
+    photo_cmd,
+    report_cmd,
+    run_cmd,
+    rut_cmd,
+    simulate_cmd,
+)
 
 app = typer.Typer(name="roadmetry", no_args_is_help=True, add_completion=False,
                   help="Pavement condition from 3D road scans.\n\n"

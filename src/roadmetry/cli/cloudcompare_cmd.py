@@ -40,8 +40,8 @@ def compare_clouds(a: Annotated[Path, typer.Argument(help="the cloud compared",
     from rich.console import Console
     from rich.table import Table
 
-    from roadmetry.network.cloudcompare import compare_clouds as run
     from roadmetry.errors import ConfigError
+    from roadmetry.network.cloudcompare import compare_clouds as run
 
     with reported_errors():
         box = None

@@ -35,11 +35,16 @@ def compare(ours: Annotated[Path, typer.Argument(help="a finished `roadmetry run
     """
     from rich.console import Console
 
-    from roadmetry.network.compare import (compare_transverse, longitudinal_pair, profile_agreement,
-                                   read_our_profiles, read_reference_profiles,
-                                   write_comparison)
     from roadmetry.errors import ConfigError
     from roadmetry.export import atomic_dir, check_output
+    from roadmetry.network.compare import (
+        compare_transverse,
+        longitudinal_pair,
+        profile_agreement,
+        read_our_profiles,
+        read_reference_profiles,
+        write_comparison,
+    )
 
     with reported_errors():
         if track not in ("right", "left"):

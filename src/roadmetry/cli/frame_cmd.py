@@ -8,10 +8,25 @@ from typing import Annotated
 
 import typer
 
-from roadmetry.cli.options import (Cloud, Columns, ConfigFile, Crs, DropInvalid, HalfWidth,
-                                   Overwrite, PathFormat, PathOpt, Set, Timestamps, Units,
-                                   ZUnits, build_config, parse_columns, point_progress,
-                                   reported_errors)
+from roadmetry.cli.options import (
+    Cloud,
+    Columns,
+    ConfigFile,
+    Crs,
+    DropInvalid,
+    HalfWidth,
+    Overwrite,
+    PathFormat,
+    PathOpt,
+    Set,
+    Timestamps,
+    Units,
+    ZUnits,
+    build_config,
+    parse_columns,
+    point_progress,
+    reported_errors,
+)
 
 
 def frame(cloud: Cloud,

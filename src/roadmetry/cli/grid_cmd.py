@@ -10,12 +10,39 @@ from typing import Annotated, Callable
 
 import typer
 
-from roadmetry.cli.options import (CellS, CellT, Cloud, Columns, ConfigFile, Crs, Detector,
-                                   DropInvalid, Gcp, Gnss, HalfWidth, ImuOpt, Lanes, Masks, Meta,
-                                   Model, Overwrite, PathFormat, PathOpt, PerPass, Poses, Set,
-                                   Timestamps, Topic, Units, ZUnits,
-                                   build_config, parse_columns, parse_lanes, point_progress,
-                                   reported_errors)
+from roadmetry.cli.options import (
+    CellS,
+    CellT,
+    Cloud,
+    Columns,
+    ConfigFile,
+    Crs,
+    Detector,
+    DropInvalid,
+    Gcp,
+    Gnss,
+    HalfWidth,
+    ImuOpt,
+    Lanes,
+    Masks,
+    Meta,
+    Model,
+    Overwrite,
+    PathFormat,
+    PathOpt,
+    PerPass,
+    Poses,
+    Set,
+    Timestamps,
+    Topic,
+    Units,
+    ZUnits,
+    build_config,
+    parse_columns,
+    parse_lanes,
+    point_progress,
+    reported_errors,
+)
 
 
 def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str,
@@ -92,7 +119,7 @@ def map_first(scans, output: Path, cfg, **kwargs) -> Path:
 
 def is_image_folder(path) -> bool:
     """A folder holding images (and no point clouds or scans): a drone survey."""
-    from roadmetry.photo.job import IMAGE_SUFFIXES
+    from roadmetry.photo.images import IMAGE_SUFFIXES
 
     p = Path(path)
     if not p.is_dir():

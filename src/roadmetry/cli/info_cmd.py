@@ -5,8 +5,7 @@ from __future__ import annotations
 
 import typer
 
-from roadmetry.cli.options import Cloud, Columns, Crs, Units, ZUnits, parse_columns, \
-    reported_errors
+from roadmetry.cli.options import Cloud, Columns, Crs, Units, ZUnits, parse_columns, reported_errors
 
 
 def info(cloud: Cloud, crs: Crs = None, units: Units = None, z_units: ZUnits = None,

@@ -38,9 +38,9 @@ def iri(profile: Annotated[Path, typer.Argument(help="profile file: distance, el
 
     from roadmetry.errors import ConfigError
     from roadmetry.export import atomic_file, check_output
-    from roadmetry.measures.iri import IN_PER_MI_PER_M_PER_KM, iri as run_iri, resample_profile, \
-        track_iri
     from roadmetry.io.profile import read_profile
+    from roadmetry.measures.iri import IN_PER_MI_PER_M_PER_KM, resample_profile, track_iri
+    from roadmetry.measures.iri import iri as run_iri
 
     with reported_errors():
         if units not in ("m/km", "in/mi"):

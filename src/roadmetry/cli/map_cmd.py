@@ -8,8 +8,19 @@ from typing import Annotated, Optional
 
 import typer
 
-from roadmetry.cli.options import (ConfigFile, Crs, Gnss, ImuOpt, Meta, Model, Overwrite,
-                                   Set, Topic, build_config, reported_errors)
+from roadmetry.cli.options import (
+    ConfigFile,
+    Crs,
+    Gnss,
+    ImuOpt,
+    Meta,
+    Model,
+    Overwrite,
+    Set,
+    Topic,
+    build_config,
+    reported_errors,
+)
 
 
 def map_scans(inputs: Annotated[list[Path], typer.Argument(

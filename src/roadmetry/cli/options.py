@@ -138,8 +138,13 @@ def point_progress(total: int, label: str):
     import logging
 
     from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, \
-        TimeRemainingColumn
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeRemainingColumn,
+    )
 
     console = Console(stderr=True)
     quiet = logging.getLogger("roadmetry").getEffectiveLevel() > logging.WARNING

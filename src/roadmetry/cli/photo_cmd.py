@@ -8,8 +8,16 @@ from typing import Annotated, Optional
 
 import typer
 
-from roadmetry.cli.options import (ConfigFile, Crs, Detector, Masks, Overwrite, Set,
-                                   build_config, reported_errors)
+from roadmetry.cli.options import (
+    ConfigFile,
+    Crs,
+    Detector,
+    Masks,
+    Overwrite,
+    Set,
+    build_config,
+    reported_errors,
+)
 
 
 def photo(images: Annotated[Path, typer.Argument(help="folder of the survey's images (.jpg, "
@@ -107,7 +115,8 @@ def plan_flight(sensor_mm: Annotated[tuple[float, float], typer.Option(
     from rich.console import Console
     from rich.table import Table
 
-    from roadmetry.photo.flight import check_survey, plan_flight as plan
+    from roadmetry.photo.flight import check_survey
+    from roadmetry.photo.flight import plan_flight as plan
 
     with reported_errors():
         p = plan(sensor_mm=sensor_mm, image_px=image_px, focal_mm=focal_mm, gsd=gsd_mm,

@@ -48,8 +48,13 @@ def rut(profile: Annotated[Path, typer.Argument(help="CSV of transverse profiles
     from roadmetry.errors import ConfigError, InputError
     from roadmetry.export import atomic_file, check_output
     from roadmetry.io.crs import unit_factor
-    from roadmetry.measures.rutting import (cross_slope_pct, five_point_rut, straightedge_rut,
-                                   three_point_rut, wire_rut)
+    from roadmetry.measures.rutting import (
+        cross_slope_pct,
+        five_point_rut,
+        straightedge_rut,
+        three_point_rut,
+        wire_rut,
+    )
 
     methods = {"wire": wire_rut, "mlit": wire_rut, "r48": five_point_rut,
                "3point": three_point_rut,

@@ -18,9 +18,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pyogrio.raw
+import rasterio
+import shapely
+from pyproj import CRS
+from rasterio.transform import Affine
 
 from roadmetry.errors import InputError
 from roadmetry.export.files import atomic_file
+from roadmetry.export.grid import read_grid_tiff
+from roadmetry.measures.mci import rating
 from roadmetry.road.frame import RoadFrame
 
 #: The GeoPackage's layers: name, geometry, what it holds.
@@ -77,8 +84,6 @@ class RunFolder:
 
 def open_run(folder) -> RunFolder:
     """The finished run in ``folder``; InputError naming what is missing otherwise."""
-    from pyproj import CRS
-
     folder = Path(folder)
     need = [n for n in ("summary.json", "path.csv", "sections.csv") if not (folder / n).exists()]
     if need:
@@ -109,8 +114,6 @@ def csv_float(v) -> float:
 
 def condition(mci_value) -> str:
     """A section's condition class (:data:`CONDITIONS`) from its MCI."""
-    from roadmetry.measures.mci import rating
-
     v = csv_float(mci_value)
     return rating(v) if np.isfinite(v) else "not measured"
 
@@ -118,8 +121,6 @@ def condition(mci_value) -> str:
 def section_polygon(run: RunFolder, s0, s1, t0, t1, step_m: float = 1.0):
     """The map outline of the road-frame rectangle [s0, s1] x [t0, t1]: its long sides
     sampled every ``step_m`` so that it follows the road's curves."""
-    import shapely
-
     n = max(2, int(np.ceil((s1 - s0) / step_m)) + 1)
     ss = np.linspace(s0, s1, n)
     s_ring = np.concatenate([ss, ss[::-1], ss[:1]])
@@ -175,9 +176,6 @@ def write_geopackage(run: RunFolder, path) -> list[str]:
 
 
 def _fill_geopackage(run: RunFolder, tmp: Path) -> list[str]:
-    import pyogrio.raw
-    import shapely
-
     crs = run.crs_wkt()
     written = []
 
@@ -254,10 +252,6 @@ def write_map_rasters(run: RunFolder, folder, *, cell_m: float = 0.25) -> list[s
     (``height.tif``, ``deviation.tif``, ``density.tif``) resampled into the survey's CRS
     on a ``cell_m`` grid (in the CRS's units x ``xy_unit_m``); each map cell takes the
     road-frame cell its centre falls in (nearest: the values stay measured ones)."""
-    import rasterio
-    from rasterio.transform import Affine
-
-    from roadmetry.export.grid import read_grid_tiff
 
     folder = Path(folder)
     written = []

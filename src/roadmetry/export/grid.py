@@ -16,6 +16,9 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+import rasterio
+from rasterio.transform import Affine
+from rasterio.windows import Window
 
 from roadmetry.surface.grid import GridSpec, SurfaceGrid
 
@@ -24,9 +27,6 @@ class GridTiffWriter:
     """Write a road-length grid window by window (a column range at a time)."""
 
     def __init__(self, path, spec: GridSpec, names: tuple[str, ...], *, tags: dict | None = None):
-        import rasterio
-        from rasterio.transform import Affine
-
         self.spec = spec
         self.names = names
         profile = dict(driver="GTiff", width=spec.n_s, height=spec.n_t, count=len(names),
@@ -42,8 +42,6 @@ class GridTiffWriter:
                              **(tags or {}))
 
     def write(self, grid: SurfaceGrid):
-        from rasterio.windows import Window
-
         col0 = int(round((grid.spec.s0_m - self.spec.s0_m) / self.spec.cell_s_m))
         window = Window(col0, 0, grid.spec.n_s, self.spec.n_t)
         for k, name in enumerate(self.names, start=1):
@@ -99,8 +97,6 @@ class GridOutputs:
 
 def read_grid_tiff(path) -> SurfaceGrid:
     """Read a grid GeoTIFF written by :class:`GridTiffWriter` back into a SurfaceGrid."""
-    import rasterio
-
     with rasterio.open(path) as ds:
         tr = ds.transform
         spec = GridSpec(tr.c, tr.a, ds.width, tr.f + tr.e * ds.height, -tr.e, ds.height)

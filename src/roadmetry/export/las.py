@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import laspy
 import numpy as np
 
 from roadmetry.io.base import PointChunk
@@ -23,8 +24,6 @@ class FrameLasWriter:
     def __init__(self, path, *, crs=None, xy_unit_m: float = 1.0, z_unit_m: float = 1.0,
                  has_rgb: bool = False, extra: dict[str, np.dtype] | None = None,
                  scale: float = 0.001, offsets=(0.0, 0.0, 0.0), compress: bool | None = None):
-        import laspy
-
         header = laspy.LasHeader(point_format=7 if has_rgb else 6, version="1.4")
         header.scales = np.array([scale / xy_unit_m, scale / xy_unit_m, scale / z_unit_m])
         header.offsets = np.asarray(offsets, dtype=np.float64)
@@ -42,8 +41,6 @@ class FrameLasWriter:
         self._writer = laspy.open(path, mode="w", header=header, do_compress=compress)
 
     def write(self, chunk: PointChunk, station_m: np.ndarray, offset_m: np.ndarray):
-        import laspy
-
         rec = laspy.ScaleAwarePointRecord.zeros(len(chunk), header=self.header)
         rec.x = chunk.x / self.xy_unit_m
         rec.y = chunk.y / self.xy_unit_m

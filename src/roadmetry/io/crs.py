@@ -11,6 +11,9 @@ heights and surveys in feet keep their heights in feet), or default to metres.
 
 from __future__ import annotations
 
+from pyproj import CRS
+from pyproj.exceptions import CRSError as ProjCRSError
+
 from roadmetry.errors import CRSError
 
 #: Length units by name, in metres.
@@ -56,9 +59,6 @@ def parse_crs(text):
     """A pyproj CRS from ``EPSG:nnnn``, WKT or a PROJ string; ``None`` passes through."""
     if text is None:
         return None
-    from pyproj import CRS
-    from pyproj.exceptions import CRSError as ProjCRSError
-
     if isinstance(text, CRS):
         return text
     try:

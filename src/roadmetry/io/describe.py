@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from roadmetry.io import iter_points
 from roadmetry.io.base import CloudReader
 
 #: Cell size used to measure the occupied area (m).
@@ -24,8 +25,6 @@ def describe(reader: CloudReader, *, scan: bool = True) -> dict:
     hi = np.full(3, -np.inf)
     cells = set()
     n = 0
-    from roadmetry.io import iter_points
-
     for chunk in iter_points(reader):
         xyz = np.column_stack([chunk.x, chunk.y, chunk.z])
         lo = np.minimum(lo, xyz.min(axis=0))

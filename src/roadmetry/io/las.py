@@ -7,11 +7,12 @@ import struct
 from collections.abc import Iterator
 from pathlib import Path
 
+import laspy
 import numpy as np
 
 from roadmetry.errors import FormatError
 from roadmetry.io.base import DEFAULT_CHUNK_POINTS, CloudInfo, CloudReader, PointChunk
-from roadmetry.io.crs import resolve_units, same_crs, crs_label
+from roadmetry.io.crs import crs_label, resolve_units, same_crs
 
 # Minimum point record length per point data record format (LAS 1.4 R15, Table 7 onwards).
 _MIN_RECORD = {0: 20, 1: 28, 2: 26, 3: 34, 4: 57, 5: 63, 6: 30, 7: 36, 8: 38, 9: 59, 10: 67}
@@ -74,8 +75,6 @@ class LasReader(CloudReader):
         return head[:4] == b"LASF"
 
     def _crs(self, header):
-        import laspy
-
         try:
             file_crs = header.parse_crs()
         except (laspy.errors.LaspyException, ValueError) as exc:
@@ -90,8 +89,6 @@ class LasReader(CloudReader):
         return file_crs if file_crs is not None else self.user_crs
 
     def info(self) -> CloudInfo:
-        import laspy
-
         details = check_las_header(self.path)
         try:
             with laspy.open(self.path) as reader:
@@ -115,8 +112,6 @@ class LasReader(CloudReader):
                               ) from None
 
     def chunks(self, chunk_points: int = DEFAULT_CHUNK_POINTS) -> Iterator[PointChunk]:
-        import laspy
-
         info = self.info()
         xy, zf = info.xy_unit_m, info.z_unit_m
         read = 0

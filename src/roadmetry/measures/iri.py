@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+from scipy.linalg import expm
 
 from roadmetry.errors import ConfigError, InputError
 
@@ -66,8 +67,6 @@ def quarter_car_matrices(dx_m: float, car: QuarterCar = GOLDEN_CAR):
     >>> round(float(st[0, 0]), 7), round(float(pr[3]), 5)
     (0.9966071, 35.79262)
     """
-    from scipy.linalg import expm
-
     if not dx_m > 0:
         raise ConfigError(f"sample interval {dx_m} m must be positive")
     a = np.array([[0.0, 1.0, 0.0, 0.0],

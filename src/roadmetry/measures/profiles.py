@@ -22,6 +22,8 @@ them into the profile's heights at the cells' centres, as the IRI takes its samp
 
 from __future__ import annotations
 
+import warnings
+
 import numba
 import numpy as np
 
@@ -114,8 +116,6 @@ def smooth(t, z, half_width_m: float, *, iterations: int = 2):
 def quiet(reduce, values, **kw):
     """``reduce`` (np.nanmedian, np.nanmean, ...) without the warning an all-NaN slice
     gives: such a slice is NaN, which is the answer wanted."""
-    import warnings
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         return reduce(values, **kw)

@@ -20,6 +20,7 @@ All lengths in metres; heights in metres in, metres out.
 from __future__ import annotations
 
 import numpy as np
+from scipy.signal import butter, sosfiltfilt, welch
 
 from roadmetry.errors import ConfigError, InputError
 
@@ -41,8 +42,6 @@ def profile_psd(h, dx_m: float, *, segment_m: float = 100.0):
     >>> round(float(n[np.argmax(g)]), 3)
     0.1
     """
-    from scipy.signal import welch
-
     h = _regular(h)
     if not np.isfinite(h).all():
         raise InputError("the profile holds NaN: compute the PSD of each valid stretch")
@@ -75,8 +74,6 @@ def butterworth(h, dx_m: float, *, kind: str = "low", cutoff_m=None, order: int 
     ``cutoff_m`` is a wavelength (m) for ``low`` (keeps longer waves) and ``high`` (keeps
     shorter ones), and a pair (short, long) for ``band``.
     """
-    from scipy.signal import butter, sosfiltfilt
-
     h = _regular(h)
     nyquist = 0.5 / dx_m
     if kind in ("low", "high"):

@@ -27,11 +27,18 @@ of the plane (curbs, ruts, markings' relief). The motion found is reported; use
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 
 from roadmetry.errors import InputError
+from roadmetry.export import atomic_dir, check_output
+from roadmetry.geometry import cell_keys
+from roadmetry.io import iter_points, open_cloud
 
 
 @dataclass
@@ -57,8 +64,6 @@ def icp(a: np.ndarray, b: np.ndarray, *, max_points: int = 50_000, iterations: i
         tolerance_m: float = 1e-5, trim: float = 3.0, k: int = 6, seed: int = 0,
         tree=None) -> IcpResult:
     """Register points ``a`` (n, 3) onto ``b`` (m, 3); see the module docstring."""
-    from scipy.spatial import cKDTree
-
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     if len(a) < 3 or len(b) < 3:
         raise InputError("ICP needs 3 points or more in each cloud")
@@ -110,8 +115,6 @@ def _point_to_plane(p, q, n, damping: float = 1e-6):
     """The small rigid motion (4 x 4) bringing points ``p`` onto the planes (``q``, ``n``)
     in least squares (linearised rotation, re-orthogonalised); directions the planes do not
     hold (sliding along a flat road) are damped to no motion."""
-    from scipy.spatial.transform import Rotation
-
     a = np.column_stack([np.cross(p, n), n])  # d/d(omega, t) of (R p + t - q) . n
     r = -np.einsum("ni,ni->n", p - q, n)
     h = a.T @ a
@@ -124,8 +127,6 @@ def _point_to_plane(p, q, n, damping: float = 1e-6):
 
 def distances(a: np.ndarray, b: np.ndarray, *, k: int = 6, tree=None) -> dict:
     """``c2c_m`` and ``c2plane_m`` of every point of ``a`` to ``b`` (see the module)."""
-    from scipy.spatial import cKDTree
-
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     tree = tree or cKDTree(b)
     k = min(k, len(b))
@@ -151,9 +152,7 @@ def summary(values: np.ndarray, *, bins: int = 50) -> dict:
 
 def covered(ref_xy: np.ndarray, xy: np.ndarray, *, cell_m: float = 0.1) -> np.ndarray:
     """Which points ``xy`` fall in a ``cell_m`` cell holding a point of ``ref_xy``."""
-    from roadmetry.scans.mapping import _cell_keys
-
-    keys = _cell_keys(np.vstack([ref_xy, xy]), cell_m)  # one numbering for both
+    keys = cell_keys(np.vstack([ref_xy, xy]), cell_m)  # one numbering for both
     return np.isin(keys[len(ref_xy):], keys[:len(ref_xy)])
 
 
@@ -168,17 +167,13 @@ def density_per_cm2(xy: np.ndarray, *, box=None, cell_m: float = 0.1) -> dict:
         inside = (xy[:, 0] >= x0) & (xy[:, 0] < x1) & (xy[:, 1] >= y0) & (xy[:, 1] < y1)
         n, area = int(inside.sum()), (x1 - x0) * (y1 - y0)
     else:
-        from roadmetry.scans.mapping import _cell_keys
-
-        n, area = len(xy), len(np.unique(_cell_keys(xy, cell_m))) * cell_m * cell_m
+        n, area = len(xy), len(np.unique(cell_keys(xy, cell_m))) * cell_m * cell_m
     return {"points": n, "area_m2": float(area),
             "points_per_cm2": float(n / (area * 1e4)) if area > 0 else float("nan")}
 
 
 def read_xyz(path, *, crs=None) -> tuple[np.ndarray, object]:
     """Every point of a cloud file (n, 3, metres) and its CRS."""
-    from roadmetry.io import iter_points, open_cloud
-
     reader = open_cloud(path, crs=crs)
     parts = [np.column_stack([c.x, c.y, c.z]) for c in iter_points(reader)]
     return np.concatenate(parts), reader.info().crs
@@ -191,12 +186,7 @@ def compare_clouds(a_path, b_path, out_dir, *, register: bool = True,
     distances of every point of A to B, and both densities (over ``area``, x0 y0 x1 y1 in
     the clouds' CRS, else over the cells each covers). Writes ``compare_clouds.json`` and
     ``distance_histogram.csv`` into ``out_dir``; returns the summary."""
-    import json
-    from pathlib import Path
 
-    from scipy.spatial import cKDTree
-
-    from roadmetry.export import atomic_dir, check_output
 
     out_dir = check_output(out_dir, overwrite=overwrite, inputs=(a_path, b_path))
     a, crs_a = read_xyz(a_path, crs=crs)

@@ -30,9 +30,17 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
 
 from roadmetry.errors import InputError
+from roadmetry.measures.iri import (
+    INIT_LENGTH_M,
+    base_samples,
+    quarter_car_matrices,
+    resample_profile,
+)
 
 #: Heights beyond this are removed from the comparison (the car-roof study), mm.
 CLIP_MM = 200.0
@@ -201,8 +209,6 @@ def iri_filtered(heights, dx_m: float) -> np.ndarray:
     """The IRI filter's output: the Golden Car's signed suspension slope (m/m) of a
     profile without gaps, after the 250 mm moving average, started from the slope over
     the first 11 m (as :func:`roadmetry.measures.iri.iri`)."""
-    from roadmetry.measures.iri import INIT_LENGTH_M, base_samples, quarter_car_matrices
-
     h = np.asarray(heights, float)
     if not np.isfinite(h).all():
         raise InputError("the profile has gaps; compare gap-free stretches")
@@ -248,11 +254,7 @@ def profile_agreement(a, b, dx_m: float, *, max_lag_m: float = 3.0) -> dict:
 def write_comparison(out_dir, ds, pairs, overall, per, *, longitudinal=None) -> list[str]:
     """heights.csv, locations.csv, summary.json and scatter.png into ``out_dir`` (a
     temporary folder the caller renames into place: :func:`roadmetry.export.atomic_dir`)."""
-    import matplotlib
-
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     out_dir = Path(out_dir)
     written = []
 
@@ -295,8 +297,6 @@ def write_comparison(out_dir, ds, pairs, overall, per, *, longitudinal=None) -> 
 def longitudinal_pair(ours_profile, reference, dx_m: float):
     """The longest stretch where both profiles (``Profile``-like: distance_m and one
     track each) have heights, both resampled every ``dx_m`` over it: (a, b, start_m)."""
-    from roadmetry.measures.iri import resample_profile
-
     (da, ha), (db, hb) = ours_profile, reference
     lo, hi = max(np.nanmin(da), np.nanmin(db)), min(np.nanmax(da), np.nanmax(db))
     if hi - lo < 20 * dx_m:

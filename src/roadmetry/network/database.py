@@ -26,10 +26,16 @@ from datetime import date as Date
 from pathlib import Path
 
 import numpy as np
+import pyogrio
+import pyogrio.raw
+import shapely
+from pyproj import CRS
 
 from roadmetry.errors import InputError
 from roadmetry.export.files import atomic_file
+from roadmetry.export.gpkg import condition, open_run, section_polygon
 from roadmetry.export.gpkg import csv_float as _num
+from roadmetry.network.compare import compare_transverse, read_our_profiles
 
 #: Measures kept per section (all numeric columns of sections.csv are; these trend).
 TRENDED = ("rut_max_mm", "mri_m_per_km")
@@ -39,9 +45,6 @@ PROFILE_STEP_M = 1.0
 
 def _read_layers(path: Path) -> dict:
     """layer -> (list of row dicts, list of WKB geometries or None)."""
-    import pyogrio
-    import pyogrio.raw
-
     out = {}
     if not path.exists():
         return out
@@ -63,8 +66,6 @@ def _plain(v):
 
 
 def _write_layers(path: Path, layers: dict) -> None:
-    import pyogrio.raw
-
     for name, (rows, geoms, crs) in layers.items():
         if not rows:
             continue
@@ -103,10 +104,6 @@ def add_survey(db, run_folder, *, road: str, date: str, max_shift_m: float = 5.0
     """Add (or replace) the survey in ``run_folder`` as road ``road`` on ``date``
     (YYYY-MM-DD) to the database ``db`` (a GeoPackage path, or a ``postgresql://`` URL);
     returns its row in ``surveys``."""
-    import shapely
-
-    from roadmetry.network.compare import compare_transverse, read_our_profiles
-    from roadmetry.export.gpkg import condition, open_run, section_polygon
 
     try:
         day = Date.fromisoformat(date)
@@ -338,8 +335,6 @@ class PostgisStore:
                                   for r, g in zip(rows, geoms)])
 
     def commit(self, road, old, row, sections, geoms, profiles, trends, trend_geoms, crs):
-        from pyproj import CRS
-
         srid = CRS.from_wkt(crs).to_epsg() or 0
         with self.conn.cursor() as cur:
             if old:

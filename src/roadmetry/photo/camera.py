@@ -20,6 +20,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from roadmetry.errors import InputError
 
@@ -121,16 +122,12 @@ def look_down(heading_rad: float, tilt_rad: float = 0.0) -> np.ndarray:
 
 def quaternion_of(R) -> tuple[float, float, float, float]:
     """(qw, qx, qy, qz) of a rotation matrix, qw >= 0."""
-    from scipy.spatial.transform import Rotation
-
     x, y, z, w = Rotation.from_matrix(np.asarray(R, float)).as_quat()
     q = np.array([w, x, y, z])
     return tuple(float(v) for v in (q if q[0] >= 0 else -q))
 
 
 def rotation_of(qw, qx, qy, qz) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
     return Rotation.from_quat([qx, qy, qz, qw]).as_matrix()
 
 
@@ -165,3 +162,16 @@ def read_cameras(path: Path) -> list[Camera]:
                           np.array([v["cx_m"], v["cy_m"], v["cz_m"]]), v["k1"], v["k2"],
                           r["image"]))
     return out
+
+
+def triangulate(cams, uv) -> np.ndarray:
+    """A point from two or more (camera, pixel) observations by linear least squares (the
+    midpoint of the rays in the least-squares sense)."""
+    A = np.zeros((3, 3))
+    b = np.zeros(3)
+    for cam, p in zip(cams, uv):
+        d = cam.rays(np.asarray(p, float)[None])[0]
+        M = np.eye(3) - np.outer(d, d)
+        A += M
+        b += M @ cam.C
+    return np.linalg.solve(A, b)

@@ -26,8 +26,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from scipy.ndimage import binary_dilation, label
 
 from roadmetry.errors import ConfigError, InputError
+
 
 class FolderMasks:
     """The user's masks: ``folder/<image name>.png`` or ``folder/<image stem>.png``."""
@@ -118,8 +120,6 @@ def grow(mask: np.ndarray, px: int) -> np.ndarray:
     """``mask`` dilated by a square of ``px`` pixels each side."""
     if px <= 0 or not mask.any():
         return mask
-    from scipy.ndimage import binary_dilation
-
     return binary_dilation(mask, structure=np.ones((2 * px + 1, 2 * px + 1), bool))
 
 
@@ -153,8 +153,6 @@ def mask_scores(masker, views) -> dict:
     of the other pixels masked (``road_masked_pct``), the vehicles seen (connected true
     regions of at least 1 % of an image) and those at least half masked
     (``vehicles_found``)."""
-    from scipy.ndimage import label
-
     hit = veh = over = rest = seen = found = 0
     for name, im, truth in views:
         m = masker(name, im)

@@ -20,8 +20,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from pyproj import CRS, Transformer
+from pyproj.aoi import AreaOfInterest
+from pyproj.database import query_utm_crs_info
 
 from roadmetry.errors import ConfigError, CRSError, InputError
+from roadmetry.io.crs import parse_crs
 
 # EXIF tag numbers (CIPA DC-008)
 MAKE, MODEL = 0x010F, 0x0110
@@ -158,8 +162,6 @@ def one_camera(exifs: list[ImageExif], files) -> None:
 def user_crs(crs):
     """The pyproj CRS of a ``--crs`` given by the user (EPSG:nnnn, WKT, PROJ;
     :func:`roadmetry.io.crs.parse_crs`); a one-line error naming the option otherwise."""
-    from roadmetry.io.crs import parse_crs
-
     try:
         return parse_crs(crs)
     except CRSError:
@@ -170,10 +172,6 @@ def user_crs(crs):
 def survey_crs(exifs: list[ImageExif], crs=None):
     """The CRS positions go into: ``crs`` if given, else the UTM zone of the images'
     mean position."""
-    from pyproj import CRS
-    from pyproj.aoi import AreaOfInterest
-    from pyproj.database import query_utm_crs_info
-
     if crs is not None:
         return user_crs(crs)
     lat = float(np.mean([e.lat_deg for e in exifs if e.has_gps]))
@@ -186,8 +184,6 @@ def survey_crs(exifs: list[ImageExif], crs=None):
 def positions(exifs: list[ImageExif], crs) -> dict[str, np.ndarray]:
     """Image name -> GPS position (x, y, z) in ``crs`` (a pyproj CRS), for images with a
     GPS fix; an image without an altitude is left out."""
-    from pyproj import CRS, Transformer
-
     have = [e for e in exifs if e.has_gps and e.alt_m is not None]
     if not have:
         return {}

@@ -29,6 +29,7 @@ import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
+import shapely
 
 from roadmetry.errors import ConfigError
 
@@ -114,8 +115,6 @@ def plan_flight(*, sensor_mm: tuple[float, float], image_px: tuple[int, int],
 def footprint(camera, ground_z_m: float):
     """The polygon (shapely, x y) where ``camera``'s image corners meet the level plane
     z = ``ground_z_m``."""
-    import shapely
-
     w, h = camera.width, camera.height
     corners = np.array([[0, 0], [w, 0], [w, h], [0, h]], dtype=float)
     xyz = camera.ground_points(corners, ground_z_m)

@@ -30,55 +30,18 @@ import json
 import time
 from pathlib import Path
 
+import laspy
 import numpy as np
+from scipy.spatial import cKDTree
 
 from roadmetry.config import RoadmetryConfig, dump_config
 from roadmetry.errors import InputError
 from roadmetry.export import atomic_dir, check_output
+from roadmetry.photo import detect, fusion, mvs
+from roadmetry.photo.camera import read_cameras, write_cameras
 from roadmetry.photo.exif import user_crs
-
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
-
-
-def list_images(folder: Path) -> list[Path]:
-    folder = Path(folder)
-    if not folder.is_dir():
-        raise InputError(f"{folder}: not a folder; give the folder of the survey's images")
-    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-    if len(files) < 2:
-        raise InputError(f"{folder}: {len(files)} image(s) (.png, .jpg, .tif); a survey needs "
-                         "at least two overlapping images")
-    return files
-
-
-def read_image(path: Path) -> np.ndarray:
-    from PIL import Image, UnidentifiedImageError
-
-    try:
-        with Image.open(path) as im:
-            return np.asarray(im.convert("RGB"))
-    except (OSError, UnidentifiedImageError) as e:
-        raise InputError(f"{path}: cannot read the image ({e}); replace or remove it") \
-            from None
-
-
-def read_gcps(path: Path) -> dict[str, np.ndarray]:
-    """Ground control points: CSV with name, x, y, z (m, the survey's CRS)."""
-    path = Path(path)
-    try:
-        rows = list(csv.DictReader(open(path, newline="", encoding="utf-8")))
-    except OSError as e:
-        raise InputError(f"{path}: cannot read the ground control ({e.strerror})") from None
-    need = ("name", "x", "y", "z")
-    if not rows or any(k not in rows[0] for k in need):
-        raise InputError(f"{path}: a GCP file needs the columns name, x, y, z")
-    out = {}
-    for i, r in enumerate(rows, start=2):
-        try:
-            out[r["name"]] = np.array([float(r["x"]), float(r["y"]), float(r["z"])])
-        except ValueError:
-            raise InputError(f"{path} line {i}: x, y, z must be numbers") from None
-    return out
+from roadmetry.photo.flight import check_survey
+from roadmetry.photo.images import list_images, read_gcps, read_image
 
 
 def road_path(cameras, strips, extend_m: float = 0.0) -> np.ndarray:
@@ -86,8 +49,6 @@ def road_path(cameras, strips, extend_m: float = 0.0) -> np.ndarray:
     camera centres (the mean of the two middle strips' for an even count), carried on
     straight by ``extend_m`` past the first and last exposures (half a footprint: the
     road the images see beyond them)."""
-    from scipy.spatial import cKDTree
-
     strips = np.asarray(strips)
     ks = np.unique(strips)
     mids = [ks[len(ks) // 2]] if len(ks) % 2 else [ks[len(ks) // 2 - 1], ks[len(ks) // 2]]
@@ -148,10 +109,6 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
     """Reconstruct ``images`` into ``out_dir`` (see the module docstring). ``masks``: a
     folder of the user's masks, or ``detector``: ``yolo:MODEL.pt``
     (:func:`roadmetry.photo.detect.masker`)."""
-    from roadmetry.photo import detect, fusion, mvs
-    from roadmetry.photo.camera import read_cameras, write_cameras
-    from roadmetry.photo.flight import check_survey
-
     timers = {}
     t0 = time.perf_counter()
     out_dir = check_output(out_dir, overwrite=overwrite, inputs=[images])
@@ -299,8 +256,6 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
 
 def write_cloud(path: Path, xyz, rgb, count, *, crs=None) -> None:
     """The fused cloud as LAS 1.4 point format 7 at 0.1 mm."""
-    import laspy
-
     header = laspy.LasHeader(point_format=7, version="1.4")
     header.add_extra_dims([laspy.ExtraBytesParams("views", np.uint16, description="pixels "
                                                   "pooled into the point")])

@@ -41,12 +41,15 @@ and the scores either side of it are kept (five float arrays of the image size).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numba
 import numpy as np
+from scipy.ndimage import map_coordinates, median_filter, uniform_filter, zoom
 
 from roadmetry.errors import ConfigError
+from roadmetry.photo.flight import footprint
+from roadmetry.photo.planes import winner
 
 
 @dataclass
@@ -280,8 +283,6 @@ def neighbours(cameras, ref: int, *, count: int = 4, ground_z: float | None = No
     ``need`` chosen ones see yet, ties broken by overlap times baseline (a wide baseline
     fixes heights better). Every part of the image thus gets ``need`` neighbours where
     the flight allows, not only the part the widest pairs share."""
-    from roadmetry.photo.flight import footprint
-
     c0 = cameras[ref]
     z = ground_z if ground_z is not None else c0.C[2] - 15.0
     f0 = footprint(c0, z)
@@ -386,8 +387,6 @@ def _coarse_base(ref_cam, ref, cams, nimg, centre, band_m, planes, best_of, min_
     times over +-band_m around the plane ``centre`` (a, b, c): its confident heights
     averaged over about 0.5 m, the plane fitted to them where there are too few,
     enlarged to the image."""
-    from scipy.ndimage import uniform_filter, zoom
-
     f = COARSE_FACTOR
     small = [scaled(c, f) for c in cams]
     sref, sr, srays = _shrunk_view(ref_cam, ref, f)
@@ -431,8 +430,6 @@ def _guided_base(ref_cam, ref, cams, nimg, base_map, g, deltas, window, aggregat
     (none where it rejected a pixel: a vehicle, a blank patch), through a 5 x 5 median
     (an odd wrong winner does not steer the full-size sweep), interpolated bilinearly
     to every pixel of the image."""
-    from scipy.ndimage import map_coordinates, median_filter
-
     sref, sr, srays = _shrunk_view(ref_cam, ref, g)
     h, w = ref.shape
     sbase = _blocks(base_map, g).mean(axis=(1, 3))  # float64: heights in the world
@@ -468,8 +465,6 @@ COARSE_FACTOR = 4
 
 def scaled(camera, f: int):
     """The camera of its image shrunk ``f`` times each way (block means)."""
-    from dataclasses import replace
-
     return replace(camera, width=camera.width // f, height=camera.height // f,
                    fx=camera.fx / f, fy=camera.fy / f, cx=camera.cx / f, cy=camera.cy / f)
 
@@ -535,28 +530,7 @@ def _sweep(ref_cam, ref, rays, cams, nimg, base, deltas, window, aggregate, best
         else:
             agg[:] = combined
         _track(agg[0], k, best, best_k, prev, minus, plus)
-    return _winner(best, best_k, minus, plus, deltas, base, vi)
-
-
-def _winner(best, best_k, minus, plus, deltas, base, vi):
-    """(z, confidence, sharpness, texture) from the best score per pixel, its surface
-    and the scores either side of it: the parabola's vertex between surfaces, winners on
-    the band's edge rejected."""
-    n = len(deltas)
-    step = float(deltas[1] - deltas[0])
-    edge = (best_k <= 0) | (best_k >= n - 1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        den = minus - 2 * best + plus
-        off = np.where(np.isfinite(den) & (den < 0), 0.5 * (minus - plus) / den, 0.0)
-    off = np.clip(off, -0.5, 0.5)
-    delta = deltas[0] + (best_k + off) * step
-    z = base + delta
-    z = np.where(edge, np.nan, z)
-    conf = np.where(edge, 0.0, best)
-    with np.errstate(invalid="ignore"):
-        sharp = np.where(np.isfinite(den) & ~edge, -den / step ** 2, 0.0)
-    # the texture of each pixel's window: the standard deviation of its grey levels
-    return z, conf, sharp, np.sqrt(np.clip(vi, 0, None))
+    return winner(best, best_k, minus, plus, deltas, base, vi)
 
 
 #: Depth estimators by name (a learned model plugs in here with sweep's signature).

@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from roadmetry.errors import ConfigError, require
+from roadmetry.photo.planes import winner
 
 
 def device_of(name: str):
@@ -38,8 +39,6 @@ def sweep_volume(ref_cam, ref, rays, cams, nimg, base, deltas, window, aggregate
     them, computed with torch on ``device``."""
     torch = require("torch", "gpu")
     import torch.nn.functional as F
-
-    from roadmetry.photo.mvs import _winner
 
     dev = device_of(device)
     h, w = ref.shape
@@ -116,4 +115,4 @@ def sweep_volume(ref_cam, ref, rays, cams, nimg, base, deltas, window, aggregate
             prev = agg[-1]
         out = [t.cpu().numpy() for t in (best, best_k, minus, plus, vi[0])]
     best, best_k, minus, plus, vi = out
-    return _winner(best, best_k, minus, plus, np.asarray(deltas), base, vi)
+    return winner(best, best_k, minus, plus, np.asarray(deltas), base, vi)

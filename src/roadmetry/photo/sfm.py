@@ -32,8 +32,15 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from roadmetry.errors import InputError, require
+from roadmetry.geometry import similarity, umeyama
+from roadmetry.photo import exif
+from roadmetry.photo.camera import Camera, triangulate
+from roadmetry.photo.images import read_image
+from roadmetry.photo.mvs import grey
+from roadmetry.photo.targets import observe
 
 
 def read_gps(path: Path, images=()) -> dict[str, np.ndarray]:
@@ -76,19 +83,6 @@ def read_observations(path: Path, images, gcps) -> list[tuple[str, str, float, f
     return out
 
 
-def triangulate(cams, uv) -> np.ndarray:
-    """A point from two or more (camera, pixel) observations by linear least squares (the
-    midpoint of the rays in the least-squares sense)."""
-    A = np.zeros((3, 3))
-    b = np.zeros(3)
-    for cam, p in zip(cams, uv):
-        d = cam.rays(np.asarray(p, float)[None])[0]
-        M = np.eye(3) - np.outer(d, d)
-        A += M
-        b += M @ cam.C
-    return np.linalg.solve(A, b)
-
-
 def _triangulated(cams, obs) -> dict[str, np.ndarray]:
     """Each ground control point triangulated from its observations ``obs`` (image,
     name, u, v) in the cameras ``cams`` (by image name) that see it, where two or more
@@ -101,13 +95,6 @@ def _triangulated(cams, obs) -> dict[str, np.ndarray]:
             if len(o) >= 2}
 
 
-def similarity(src, dst):
-    """(s, R, t) with dst ~ s R src + t (Umeyama, least squares)."""
-    from roadmetry.scans.mapping import umeyama
-
-    return umeyama(np.asarray(src, float), np.asarray(dst, float), scale=True)
-
-
 def camera_and_positions(files, config, *, gps=None, crs=None, need_crs=False):
     """(focal length in pixels or None, where it came from, image positions, where they
     came from, the positions' CRS or None) of a survey, from ``photo.focal_px`` or the
@@ -116,8 +103,6 @@ def camera_and_positions(files, config, *, gps=None, crs=None, need_crs=False):
     None; not used when None and ``need_crs``: ground control in a CRS not given). Refuses
     images of mixed cameras and, unless ``photo.refine_focal``, a survey with no focal
     length."""
-    from roadmetry.photo import exif
-
     files = [Path(f) for f in files]
     names = [f.name for f in files]
     pc = config.photo
@@ -292,8 +277,6 @@ def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=N
 def _cameras(rec, offset=(0.0, 0.0, 0.0)):
     """:class:`Camera` by image name of a pycolmap model's registered images, their
     centres shifted by ``offset``."""
-    from roadmetry.photo.camera import Camera
-
     cams = {}
     for im in rec.images.values():
         if not im.has_pose:
@@ -368,10 +351,6 @@ def level_on_gps(cams, xyz):
     shifted in plan onto the GPS (a 2D similarity) and lifted to its mean height. Metres
     of GPS noise over a short survey make a full 3D fit tilt by tens of degrees and
     scale by tens of percent; the plan fit over the strips' width does not."""
-    from scipy.spatial.transform import Rotation
-
-    from roadmetry.scans.mapping import umeyama
-
     down = np.mean([c.R[2] for c in cams], axis=0)
     down /= np.linalg.norm(down)
     Rl = Rotation.align_vectors([[0.0, 0.0, -1.0]], [down])[0].as_matrix()
@@ -389,10 +368,6 @@ def _found_targets(cams, files, gcps, positions, pc, info):
     """Observations of the ground control found in the images
     (:func:`roadmetry.photo.targets.observe`) through the model placed on the images'
     GPS; none without GPS (nothing then tells which target is which)."""
-    from roadmetry.photo.job import read_image
-    from roadmetry.photo.mvs import grey
-    from roadmetry.photo.targets import observe
-
     common = [n for n in cams if n in positions]
     if len(common) < 3:
         info["targets"] = "not searched: no image GPS to tell the targets apart"

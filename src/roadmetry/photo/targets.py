@@ -28,6 +28,10 @@ both within 3 pixels of theirs), the model fitted onto the points
 from __future__ import annotations
 
 import numpy as np
+from scipy.ndimage import gaussian_filter, map_coordinates, maximum_filter, spline_filter
+
+from roadmetry.geometry import similarity
+from roadmetry.photo.camera import triangulate
 
 N_RING = 16
 RADII = (0.2, 0.35)
@@ -36,8 +40,6 @@ RADII = (0.2, 0.35)
 def response(grey: np.ndarray, size_px: float) -> np.ndarray:
     """The target response at every pixel of ``grey`` (h, w) for targets ``size_px``
     pixels wide (see the module docstring); -inf where a circle leaves the image."""
-    from scipy.ndimage import gaussian_filter
-
     g = gaussian_filter(np.asarray(grey, np.float32), 1.0)
     h, w = g.shape
     out = np.zeros((h, w), np.float32)
@@ -68,8 +70,6 @@ def candidates(grey: np.ndarray, size_px: float, *, min_contrast: float = 50.0,
     """Candidate target centres (k, 3): u, v (pixel coordinates, centres at .5) and the
     response, strongest first, one per ``size_px`` neighbourhood; ``roi`` (u0, v0, u1, v1)
     limits the search to part of the image."""
-    from scipy.ndimage import maximum_filter
-
     g = np.asarray(grey, np.float32)
     u0 = v0 = 0
     if roi is not None:
@@ -97,8 +97,6 @@ def refine(grey: np.ndarray, col: int, row: int, half: int = 4) -> tuple[float, 
     """Sub-pixel centre near pixel (row, col): the saddle point of a quadratic fitted to
     the image smoothed over 2 pixels within ``half`` pixels; the pixel's centre where
     there is no saddle within 2 pixels."""
-    from scipy.ndimage import gaussian_filter
-
     h, w = grey.shape
     r0, r1 = max(0, row - half - 6), min(h, row + half + 7)
     c0, c1 = max(0, col - half - 6), min(w, col + half + 7)
@@ -129,8 +127,6 @@ def symmetric_centre(grey: np.ndarray, u: float, v: float, radius_px: float,
     linearly across the disc (vignetting: I(c + d) = T(c + d) (1 + q.d)) solved for
     alongside; (u, v) itself where the disc leaves the image or the fit moves by more
     than 3 pixels."""
-    from scipy.ndimage import gaussian_filter, map_coordinates, spline_filter
-
     h, w = grey.shape
     r = int(radius_px)
     if r < 3 or not (r + 2 <= u <= w - r - 2 and r + 2 <= v <= h - r - 2):
@@ -175,8 +171,6 @@ def observe(cams, greys, gcps: dict, *, size_m: float, search_m: float = 2.0,
     placed cameras ``cams`` (see the module docstring), and the similarity (s, R, t) that
     carried ``cams`` onto the ground control (None when fewer than three points were
     found)."""
-    from roadmetry.photo.sfm import similarity
-
     names = list(gcps)
     P = np.array([gcps[n] for n in names])
     z = float(np.median(P[:, 2])) if ground_z is None else ground_z
@@ -240,8 +234,6 @@ def _consistent(cams, mine, max_px: float = 3.0, loo_px: float = 1.0):
     reprojects within 3 px of their common point, and moves it 10 cm in height. The
     errors do not depend on where the cameras are placed (a similarity of all of them
     moves the point with them)."""
-    from roadmetry.photo.sfm import triangulate
-
     def err(X, o):
         return float(np.hypot(*(cams[o[0]].project(X[None])[0][0] - (o[2], o[3]))))
 

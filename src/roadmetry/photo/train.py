@@ -35,6 +35,8 @@ import numpy as np
 import yaml
 
 from roadmetry.errors import ConfigError, InputError
+from roadmetry.export import atomic_dir, check_output
+from roadmetry.photo.detect import mask_scores
 
 CLASS = "vehicle"
 
@@ -122,8 +124,6 @@ def train_detector(surveys, out_dir: Path, *, val=None, data: Path | None = None
     """Train a detector into ``out_dir`` (see the module docstring). ``surveys``: rendered
     surveys (or ``data``: an existing YOLO data.yaml); ``model``: an ultralytics model
     configuration (from scratch) or a .pt to start from."""
-    from roadmetry.export import atomic_dir, check_output
-
     out_dir = check_output(out_dir, overwrite=overwrite, inputs=[*surveys, *(val or ())])
     try:
         from ultralytics import YOLO
@@ -193,7 +193,6 @@ def survey_mask_scores(masker, surveys) -> dict:
     """:func:`roadmetry.photo.detect.mask_scores` over rendered surveys' images."""
     from PIL import Image
 
-    from roadmetry.photo.detect import mask_scores
 
     def views():
         for sv in surveys:

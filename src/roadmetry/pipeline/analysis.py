@@ -17,19 +17,38 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import shapely
+from scipy.interpolate import RegularGridInterpolator
 
+from roadmetry.condition.sections import COLUMNS, RANKED, dh_m, distress_level_pct, rank
 from roadmetry.config import RoadmetryConfig
-from roadmetry.surface.deformation import deformation_regions, grow
+from roadmetry.export.grid import GridTiffWriter, read_grid_tiff
 from roadmetry.measures.iri import iri
-from roadmetry.surface.lanes import LaneLayout, find_lanes
 from roadmetry.measures.mci import mci
-from roadmetry.measures.profiles import (longitudinal, longitudinal_noise, point_values, quiet,
-                                relative_rows, section_profile, smooth)
-from roadmetry.surface.reference import (quadric_fit, quadric_height, ransac_plane, road_reference,
-                                 sunken_cells, tall_cells)
+from roadmetry.measures.profiles import (
+    longitudinal,
+    longitudinal_noise,
+    point_values,
+    quiet,
+    relative_rows,
+    section_profile,
+    smooth,
+)
 from roadmetry.measures.ride import flatness_sigma_mm
 from roadmetry.measures.rutting import five_point_rut, straightedge_rut, wire_rut
-from roadmetry.condition.sections import COLUMNS, RANKED, distress_level_pct, dh_m, rank
+from roadmetry.pipeline.survey import pass_ids, write_frame_points
+from roadmetry.surface import align
+from roadmetry.surface.deformation import deformation_regions, grow
+from roadmetry.surface.grid import GridSpec, SurfaceGrid
+from roadmetry.surface.lanes import LaneLayout, find_lanes
+from roadmetry.surface.reference import (
+    quadric_fit,
+    quadric_height,
+    ransac_plane,
+    road_reference,
+    sunken_cells,
+    tall_cells,
+)
 
 #: Objects this tall (m) and narrower than this square (m) are found by a top-hat before
 #: the reference is fitted (:func:`roadmetry.surface.reference.tall_cells`): vehicles stand 1 m
@@ -66,15 +85,11 @@ def centres(spec):
 
 def spec_of(s, t):
     """The GridSpec whose cell centres are ``s`` x ``t`` (the inverse of ``centres``)."""
-    from roadmetry.surface.grid import GridSpec
-
     return GridSpec(float(s[0] - (s[1] - s[0]) / 2), float(s[1] - s[0]), len(s),
                     float(t[0] - (t[1] - t[0]) / 2), float(t[1] - t[0]), len(t))
 
 
 def read_grids(folder: Path, pass_ids=()) -> Grids:
-    from roadmetry.export.grid import read_grid_tiff
-
     g = read_grid_tiff(folder / "grid.tif")
     s, t = centres(g.spec)
     out = Grids(g.stats, s, t)
@@ -100,8 +115,6 @@ def align_grids(grids: Grids, config: RoadmetryConfig) -> Grids:
     """The grids with their passes aligned to one another (:mod:`roadmetry.surface.align`): each
     pass's 1 m and fine grids corrected, the combined heights re-formed from the aligned
     passes. Unchanged with fewer than two passes or ``align.enabled`` false."""
-    from roadmetry.surface import align
-
     ac = config.align
     if not ac.enabled or len(grids.passes) < 2:
         return grids
@@ -671,8 +684,6 @@ def write_outputs(result: dict, grids: Grids, folder: Path, *, frame, xy_unit_m:
     _geojson(folder / "deformation_regions.geojson", features, crs_name)
     written += ["deformation_regions.csv", "deformation_regions.geojson"]
 
-    from roadmetry.export.grid import GridTiffWriter
-    from roadmetry.surface.grid import SurfaceGrid
 
     spec = spec_of(result["deviation_stations_m"], t)
     with GridTiffWriter(folder / "deviation.tif", spec,
@@ -695,8 +706,6 @@ def write_outputs(result: dict, grids: Grids, folder: Path, *, frame, xy_unit_m:
 
 def _world_geometry(poly, world):
     """A region's outline from (s, t) onto the map, as valid GeoJSON geometry."""
-    import shapely
-
     polys = list(poly.geoms) if hasattr(poly, "geoms") else [poly]
     mapped = []
     for p in polys:
@@ -732,8 +741,6 @@ def _fmt(v, decimals: int = 3) -> str:
 def reference_at(result: dict, grids: Grids):
     """A function of road-frame points (s, t) giving the reference height there, bilinear
     between the deviation map's cell centres; NaN off the lanes."""
-    from scipy.interpolate import RegularGridInterpolator
-
     f = RegularGridInterpolator((result["deviation_stations_m"], grids.t_m),
                                 result["reference"], bounds_error=False, fill_value=np.nan)
     return lambda s, t: f(np.column_stack([s, t]))
@@ -743,8 +750,6 @@ def write_point_deviation(result: dict, grids: Grids, survey, config, path) -> i
     """Every point in the frame with station_m, offset_m and deviation_m (z minus the
     reference at its (s, t); NaN off the lanes), in the input's CRS and units. With the
     passes aligned, each point is first moved by its pass's correction."""
-    from roadmetry.pipeline.survey import pass_ids, write_frame_points
-
     ref = reference_at(result, grids)  # built once, used for every chunk
     corr = grids.alignment
 

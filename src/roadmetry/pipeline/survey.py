@@ -14,7 +14,7 @@ import json
 import logging
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -22,12 +22,16 @@ import numpy as np
 from roadmetry import __version__
 from roadmetry.config import RoadmetryConfig, dump_config
 from roadmetry.errors import CRSError, PathError
-from roadmetry.road.frame import RoadFrame
-from roadmetry.surface.grid import ATTR_STATS, Z_STATS, GridSpec, grid_points
+from roadmetry.export import atomic_dir, atomic_file, check_output
+from roadmetry.export.grid import GridOutputs, GridTiffWriter
+from roadmetry.export.las import STANDARD, FrameLasWriter
 from roadmetry.io import CloudReader, iter_points, open_cloud
 from roadmetry.io.crs import crs_label, crs_units_m, same_crs
+from roadmetry.road.centreline import derive_centreline, occupancy
+from roadmetry.road.frame import RoadFrame
 from roadmetry.road.path import CleanPath, RoadPath, assign_passes, clean_path, read_path
 from roadmetry.road.windows import WindowStore, map_windows
+from roadmetry.surface.grid import ATTR_STATS, Z_STATS, GridSpec, SurfaceGrid, grid_points
 
 log = logging.getLogger(__name__)
 
@@ -87,9 +91,6 @@ def load_path(path_file, info, config: RoadmetryConfig, *, path_format=None, tim
 
 def derive_path(reader: CloudReader, config: RoadmetryConfig) -> RoadPath:
     """A centreline from the points' occupancy (one pass over the cloud)."""
-    from dataclasses import replace
-
-    from roadmetry.road.centreline import derive_centreline, occupancy
 
     c = config.centreline
     keys, counts, origin = [], [], None
@@ -265,8 +266,6 @@ def grid_window(cols: dict, spec: GridSpec, *, has_rgb: bool, has_intensity: boo
                                rgb=rgb, group=rank, n_groups=len(passes))
     if fine is None:
         return whole, per_pass
-    from roadmetry.surface.grid import SurfaceGrid
-
     def profile(g):
         return SurfaceGrid(g.spec, {k: g.stats[k] for k in PROFILE_STATS})
 
@@ -286,8 +285,6 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
 
     Returns the counts and timings of the steps (``summary.json``).
     """
-    from roadmetry.export.grid import GridOutputs, GridTiffWriter
-
     if config.run.threads:
         import numba
 
@@ -408,8 +405,6 @@ def run(cloud, path_file, out_dir, config: RoadmetryConfig, *, overwrite: bool =
     """Frame + grid + summary, written into ``out_dir``; with ``analysis`` (the main job)
     also lanes, profiles, reference and deviation, deformation regions and sections
     (:mod:`roadmetry.pipeline.analysis`), and ``log.txt`` with the time of each stage."""
-    from roadmetry.export import atomic_dir, check_output
-
     check_output(out_dir, overwrite=overwrite, inputs=_files(cloud, path_file))
     t0 = time.perf_counter()
     survey = prepare(cloud, path_file, config, path_format=path_format, timestamps=timestamps,
@@ -484,8 +479,6 @@ def run(cloud, path_file, out_dir, config: RoadmetryConfig, *, overwrite: bool =
 def frame_to_las(cloud, path_file, out, config: RoadmetryConfig, *, overwrite: bool = False,
                  path_format=None, timestamps=None, columns=None, progress=None) -> RunResult:
     """Points inside the frame, written to LAS/LAZ with station_m and offset_m dimensions."""
-    from roadmetry.export import atomic_file, check_output
-
     check_output(out, overwrite=overwrite, inputs=_files(cloud, path_file))
     survey = prepare(cloud, path_file, config, path_format=path_format, timestamps=timestamps,
                      columns=columns)
@@ -505,8 +498,6 @@ def write_frame_points(survey: Survey, config: RoadmetryConfig, path, *, compres
     """Every point in the frame to LAS/LAZ ``path``, in the input's CRS and units, with
     ``station_m`` and ``offset_m``; ``add(chunk, s, t)`` may put more attributes on each
     chunk first (they become extra dimensions). Returns the points written."""
-    from roadmetry.export.las import STANDARD, FrameLasWriter
-
     info = survey.info
     writer = None
     written = 0

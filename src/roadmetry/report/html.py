@@ -22,13 +22,28 @@ from __future__ import annotations
 import base64
 import html
 import io
+import json
 from pathlib import Path
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
+import shapely
+from matplotlib.patches import Rectangle
 
+from roadmetry.errors import OutputError
 from roadmetry.export.files import atomic_file
-from roadmetry.export.gpkg import CONDITIONS, RunFolder, condition, csv_float as _f, \
-    section_polygon
+from roadmetry.export.gpkg import (
+    CONDITIONS,
+    RunFolder,
+    condition,
+    open_run,
+    section_polygon,
+    write_geopackage,
+    write_map_rasters,
+)
+from roadmetry.export.gpkg import csv_float as _f
+from roadmetry.export.grid import read_grid_tiff
 
 #: The figures, in the report's order: file name and caption.
 FIGURES = (
@@ -53,8 +68,6 @@ def _rgb(name):
 def _save(fig, path: Path) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    import matplotlib.pyplot as plt
-
     plt.close(fig)
     data = buf.getvalue()
     with atomic_file(path, overwrite=True) as tmp:
@@ -63,10 +76,6 @@ def _save(fig, path: Path) -> bytes:
 
 
 def figure_map(run: RunFolder, sections, path: Path) -> bytes:
-    import json
-
-    import matplotlib.pyplot as plt
-    import shapely
 
     fig, ax = plt.subplots(figsize=(9, 7))
     f = run.frame
@@ -103,8 +112,6 @@ def figure_map(run: RunFolder, sections, path: Path) -> bytes:
 
 
 def figure_along(sections, path: Path) -> bytes:
-    import matplotlib.pyplot as plt
-
     ten = [r for r in sections if _f(r["section_m"]) == 10.0] or sections
     lanes = sorted({int(_f(r["lane"])) for r in ten})
     fig, axes = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
@@ -144,8 +151,6 @@ def _profiles(run: RunFolder):
 
 
 def figure_transverse(run: RunFolder, sections, path: Path) -> bytes:
-    import matplotlib.pyplot as plt
-
     ten = [r for r in sections if _f(r["section_m"]) == 10.0 and np.isfinite(_f(r["rut_max_mm"]))]
     prof = _profiles(run)
     ten.sort(key=lambda r: _f(r["rut_max_mm"]))
@@ -169,10 +174,6 @@ def figure_transverse(run: RunFolder, sections, path: Path) -> bytes:
 
 
 def figure_deviation(run: RunFolder, path: Path) -> bytes:
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Rectangle
-
-    from roadmetry.export.grid import read_grid_tiff
 
     fig, ax = plt.subplots(figsize=(12, 3.8))
     p = run.folder / "deviation.tif"
@@ -215,8 +216,6 @@ def figure_compare(run: RunFolder, path: Path) -> bytes | None:
     src = run.folder / "compare" / "heights.csv"
     if not src.exists():
         return None
-    import matplotlib.pyplot as plt
-
     rows = run.read_csv("compare/heights.csv")
     ref = np.array([_f(r["reference_mm"]) for r in rows])
     ours = np.array([_f(r["ours_mm"]) for r in rows])
@@ -301,8 +300,6 @@ LOADED_SCRIPT = ("<script>window.addEventListener('load',function(){var im=docum
 
 def write_report(run: RunFolder, out_html, figures_dir) -> list[str]:
     """Render the figures (PNG into ``figures_dir``) and the HTML page ``out_html``."""
-    import matplotlib
-
     matplotlib.use("Agg")
     figures_dir = Path(figures_dir)
     figures_dir.mkdir(parents=True, exist_ok=True)
@@ -364,9 +361,6 @@ def export_run(folder, *, geopackage: bool = True, report: bool = True,
                map_cell_m: float = 0.25, overwrite: bool = False) -> list[str]:
     """The GeoPackage, the map rasters and the report of the finished run in ``folder``
     (``roadmetry report OUTDIR``); refuses to replace them without ``overwrite``."""
-    from roadmetry.errors import OutputError
-    from roadmetry.export.gpkg import open_run, write_geopackage, write_map_rasters
-
     folder = Path(folder)
     run = open_run(folder)
     there = [n for n in EXPORTS + ("figures",) if (folder / n).exists()]

@@ -12,6 +12,9 @@ junction), makes the cloud ambiguous: the caller is told to give a path.
 from __future__ import annotations
 
 import numpy as np
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
 
 from roadmetry.errors import PathError
 from roadmetry.road.path import RoadPath
@@ -36,10 +39,6 @@ def derive_centreline(cells: np.ndarray, counts: np.ndarray, *, origin, cell_m: 
     cells : (n, 2) int array of cell indices (ix, iy); counts : (n,) points per cell
     origin : (x0, y0) of cell (0, 0), metres
     """
-    from scipy import ndimage
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import dijkstra
-
     cells = cells[counts >= min_points_per_cell]
     if len(cells) < 4:
         raise PathError("too few points to derive a centreline; give --path")

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from roadmetry.errors import ConfigError, PathError
 
@@ -217,8 +218,6 @@ def _distinct(xy: np.ndarray) -> np.ndarray:
 
 
 def _spline_nodes(xy: np.ndarray, spacing: float):
-    from scipy.interpolate import CubicSpline
-
     xy = _distinct(xy)
     if len(xy) < 3:
         return _polyline_nodes(xy, spacing)

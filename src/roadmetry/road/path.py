@@ -16,8 +16,13 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+import pyogrio.errors
+import pyogrio.raw
+import shapely
+from scipy.spatial.transform import Rotation
 
 from roadmetry.errors import PathError
+from roadmetry.io.crs import parse_crs
 
 log = logging.getLogger(__name__)
 
@@ -154,10 +159,6 @@ def read_csv_path(path) -> RoadPath:
 
 def read_vector_path(path, layer=None) -> RoadPath:
     """A centreline LineString from GeoJSON or GeoPackage (any OGR vector format)."""
-    import pyogrio.errors
-    import pyogrio.raw
-    import shapely
-
     path = Path(path)
     try:
         meta, _, geometry, _ = pyogrio.raw.read(path, layer=layer)
@@ -175,8 +176,6 @@ def read_vector_path(path, layer=None) -> RoadPath:
     if not lines:
         raise PathError(f"{path}: holds no LineString; draw the centreline as one line")
     coords = _chain(lines, path)
-    from roadmetry.io.crs import parse_crs
-
     crs = parse_crs(meta.get("crs")) if meta.get("crs") else None
     return RoadPath(coords[:, :2].copy(), coords[:, 2].copy() if coords.shape[1] > 2 else None,
                     None, None, "centreline", crs, str(path))
@@ -230,8 +229,6 @@ def read_path(path, *, fmt: str | None = None, timestamps=None, layer=None) -> R
 
 
 def _quat_to_rpy(q: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
     norms = np.linalg.norm(q, axis=1)
     ok = norms > 0
     out = np.full((len(q), 3), np.nan)
@@ -241,8 +238,6 @@ def _quat_to_rpy(q: np.ndarray) -> np.ndarray:
 
 
 def _matrix_to_rpy(m: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
     return Rotation.from_matrix(m).as_euler("xyz")
 
 

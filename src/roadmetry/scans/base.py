@@ -95,3 +95,15 @@ class ScanSource(abc.ABC):
 
     def describe(self) -> dict:
         return {"path": str(self.path), "format": self.format_name, "sensor": self.sensor}
+
+
+def track_at(track: Track, t: np.ndarray, *, max_gap_s: float = 1.0):
+    """The track's positions at times ``t`` (linear), NaN where no fix lies within
+    ``max_gap_s``."""
+    order = np.argsort(track.time_s)
+    tt, xyz = track.time_s[order], track.xyz[order]
+    out = np.column_stack([np.interp(t, tt, xyz[:, k]) for k in range(3)])
+    j = np.clip(np.searchsorted(tt, t), 1, len(tt) - 1)
+    near = np.minimum(np.abs(tt[j] - t), np.abs(tt[j - 1] - t))
+    out[(near > max_gap_s) | (t < tt[0] - max_gap_s) | (t > tt[-1] + max_gap_s)] = np.nan
+    return out

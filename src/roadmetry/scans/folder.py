@@ -13,6 +13,8 @@ from collections.abc import Iterator
 import numpy as np
 
 from roadmetry.errors import FormatError, InputError
+from roadmetry.io import iter_points, open_cloud
+from roadmetry.io.base import PointChunk
 from roadmetry.scans.base import Scan, ScanSource
 
 SUFFIXES = (".bin", ".pcd", ".ply")
@@ -65,9 +67,6 @@ class ScanFolder(ScanSource):
                                   "y, z, intensity per point); the file is cut short")
             raw = raw.reshape(-1, 4)
             return Scan(stamp, raw[:, :3].astype(np.float64), raw[:, 3].copy())
-        from roadmetry.io import iter_points, open_cloud
-        from roadmetry.io.base import PointChunk
-
         reader = open_cloud(f)
         pts = PointChunk.concatenate(list(iter_points(reader)))
         a = pts.attrs

@@ -17,6 +17,9 @@
 from __future__ import annotations
 
 import contextlib
+import os
+import sys
+import warnings
 
 import numba
 import numpy as np
@@ -95,9 +98,6 @@ def ray_ground(xyz: np.ndarray, *, height_m: float, sector_deg: float = 0.4,
 
 @contextlib.contextmanager
 def _quiet_stdout():
-    import os
-    import sys
-
     sys.stdout.flush()
     saved = os.dup(1)
     with open(os.devnull, "wb") as null:
@@ -135,8 +135,6 @@ def above_road(s: np.ndarray, t: np.ndarray, z: np.ndarray, *, cell_m: float = 0
     """True for points standing more than ``object_height_m`` above the local road surface:
     per road-frame cell (``cell_m`` square) the ``percentile`` of the heights, then the
     median of each cell's 3 x 3 neighbourhood (empty cells ignored)."""
-    import warnings
-
     ok = np.isfinite(s) & np.isfinite(t)
     out = np.zeros(len(z), dtype=bool)
     if not ok.any():

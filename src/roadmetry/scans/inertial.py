@@ -30,9 +30,11 @@ from pathlib import Path
 
 import numba
 import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
 
 from roadmetry.errors import InputError
-from roadmetry.scans.base import Imu
+from roadmetry.geometry import turn
+from roadmetry.scans.base import Imu, track_at
 
 #: Standard gravity (m/s2).
 GRAVITY_M_S2 = 9.80665
@@ -74,8 +76,6 @@ def merge_imus(imus) -> Imu | None:
 def extrinsic(rotation_deg) -> np.ndarray:
     """The rotation taking IMU axes to LiDAR axes from (roll, pitch, yaw) in degrees,
     applied yaw, then pitch, then roll (R = Rz Ry Rx)."""
-    from scipy.spatial.transform import Rotation
-
     roll, pitch, yaw = rotation_deg
     return Rotation.from_euler("ZYX", [yaw, pitch, roll], degrees=True).as_matrix()
 
@@ -125,8 +125,6 @@ class Orientation:
     at any time within the record (:meth:`at`), and its turn between two times."""
 
     def __init__(self, imu: Imu):
-        from scipy.spatial.transform import Rotation, Slerp
-
         self.imu = imu
         t = np.ascontiguousarray(imu.time_s, dtype=np.float64)
         keep = np.concatenate([[True], np.diff(t) > 0])  # repeated stamps: the first
@@ -220,8 +218,6 @@ def level_by_gravity(pm, orientation: Orientation, *, window_s: float = 5.0,
     roads: its direction and size give the centripetal term, its change is taken as zero
     (on the simulated street the odometry's change of speed tilts the pitch by up to 4
     degrees, a steady speed assumed by under 0.12)."""
-    from roadmetry.scans.mapping import _turn, track_at
-
     stamps, rot = pm.stamp_s, pm.poses[:, :3, :3]
     inside = (stamps >= orientation.t[0]) & (stamps <= orientation.t[-1])
     if inside.sum() < 2:
@@ -238,7 +234,7 @@ def level_by_gravity(pm, orientation: Orientation, *, window_s: float = 5.0,
     if good.sum() < 2:
         return {}
     up_world = np.einsum("kij,kj->ki", rot, up)
-    corr = np.array([_turn(u / np.linalg.norm(u), np.array([0.0, 0.0, 1.0]))
+    corr = np.array([turn(u / np.linalg.norm(u), np.array([0.0, 0.0, 1.0]))
                      if ok else np.eye(3) for u, ok in zip(up_world, good)])
     # a scan without its own (outside the record, or a gap) takes the next scan's, the
     # last's after the end

@@ -12,26 +12,31 @@ first pass), ``map_summary.json`` and ``config.yaml``.
 
 from __future__ import annotations
 
+import csv
 import json
 import time
 from pathlib import Path
 
+import laspy
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from roadmetry.config import RoadmetryConfig, dump_config
 from roadmetry.errors import InputError
 from roadmetry.export import atomic_dir, check_output
+from roadmetry.pipeline.survey import build_frame
+from roadmetry.road.path import RoadPath, clean_path
+from roadmetry.scans import open_scans
+from roadmetry.scans.inertial import merge_imus, read_imu
+from roadmetry.scans.mapping import classify, map_scans, merge_tracks, read_track, world_points
+
 
 def _tum_rows(pm, origin) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
     q = Rotation.from_matrix(pm.poses[:, :3, :3]).as_quat()
     return np.column_stack([pm.stamp_s, pm.positions + origin, q])
 
 
 def _writer(path, crs, origin):
-    import laspy
-
     header = laspy.LasHeader(point_format=6, version="1.4")
     header.scales = np.array([0.001, 0.001, 0.001])
     header.offsets = np.asarray(origin, dtype=float)
@@ -52,9 +57,6 @@ def _scale_intensity(values: np.ndarray) -> np.ndarray:
 
 def write_map(result, masks, out: Path) -> dict:
     """Write the two clouds, the trajectories and the quality table; returns the counts."""
-    import laspy
-
-    from roadmetry.scans.mapping import world_points
 
     counts = {}
     gw, gh = _writer(out / "ground.laz", result.crs, result.origin)
@@ -125,9 +127,6 @@ def quality_rows(result, counts) -> list[dict]:
 
 def _frame_of(result, config: RoadmetryConfig):
     """The road frame along the reference pass's trajectory (map coordinates)."""
-    from roadmetry.road.path import RoadPath, clean_path
-    from roadmetry.pipeline.survey import build_frame
-
     k = config.path.reference_pass
     ref = result.passes[k if k < len(result.passes) else 0]
     raw = RoadPath(ref.positions[:, :2] + result.origin[:2], ref.positions[:, 2], ref.stamp_s,
@@ -156,10 +155,6 @@ def map_inputs(inputs, config: RoadmetryConfig, *, gnss=(), imu=(), topic=None, 
                model=None, progress=None):
     """Open and map ``inputs`` (``imu``: IMU files, else the recordings' own); returns the
     map, every scan's ground mask and the track."""
-    from roadmetry.scans.inertial import merge_imus, read_imu
-    from roadmetry.scans.mapping import classify, map_scans, merge_tracks, read_track
-    from roadmetry.scans import open_scans
-
     sources = [open_scans(p, topic=topic, meta=meta, model=model) for p in scan_paths(inputs)]
     cfg = config.mapping
     track = merge_tracks([read_track(g, time_offset_s=cfg.gnss_time_offset_s) for g in gnss]) \
@@ -178,8 +173,6 @@ def map_inputs(inputs, config: RoadmetryConfig, *, gnss=(), imu=(), topic=None, 
 def write_outputs(result, masks, track, out_dir, config: RoadmetryConfig, *,
                   overwrite: bool = False, seconds: float = 0.0) -> dict:
     """Write a map (see the module) into ``out_dir``, atomically."""
-    import csv
-
     with atomic_dir(out_dir, overwrite=overwrite) as tmp:
         counts = write_map(result, masks, tmp)
         rows = quality_rows(result, counts)

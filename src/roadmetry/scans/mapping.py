@@ -28,12 +28,18 @@ from __future__ import annotations
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from roadmetry.config import GroundConfig, MappingConfig
 from roadmetry.errors import InputError, require
-from roadmetry.scans.base import Scan, Track
+from roadmetry.geometry import cell_keys, turn, umeyama
+from roadmetry.road.path import _loadtxt, read_csv_path, read_kitti, reversal_splits
+from roadmetry.scans import inertial
+from roadmetry.scans.base import Scan, Track, track_at
+from roadmetry.scans.ground import above_road, csf_ground, ground_plane, ray_ground, sensor_height
 
 
 @dataclass
@@ -116,26 +122,6 @@ def _track_pose(track: Track, t: float, half_s: float = 2.0, ground_slope: float
     return _pose_matrix(at, np.arctan2(u[1], u[0]), -(grade - np.arctan(ground_slope)))
 
 
-def _turn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The smallest rotation taking unit vector ``a`` to ``b`` (Rodrigues)."""
-    v = np.cross(a, b)
-    c = float(np.dot(a, b))
-    k = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + k + k @ k / (1.0 + c)
-
-
-def track_at(track: Track, t: np.ndarray, *, max_gap_s: float = 1.0):
-    """The track's positions at times ``t`` (linear), NaN where no fix lies within
-    ``max_gap_s``."""
-    order = np.argsort(track.time_s)
-    tt, xyz = track.time_s[order], track.xyz[order]
-    out = np.column_stack([np.interp(t, tt, xyz[:, k]) for k in range(3)])
-    j = np.clip(np.searchsorted(tt, t), 1, len(tt) - 1)
-    near = np.minimum(np.abs(tt[j] - t), np.abs(tt[j - 1] - t))
-    out[(near > max_gap_s) | (t < tt[0] - max_gap_s) | (t > tt[-1] + max_gap_s)] = np.nan
-    return out
-
-
 def check_time_base(track: Track, t0: float, t1: float, source: str) -> None:
     """Refuse a GNSS track that does not overlap the scans' time span."""
     refuse_other_time_base(track.time_s, t0, t1, name=track.source or "the GNSS track",
@@ -163,8 +149,6 @@ def odometry(scans: Iterable[Scan], cfg: MappingConfig, *, track: Track | None =
     the IMU's rates (KISS-ICP's deskew and initial guess), not by the last turn. With
     ``ground``, each scan's ray-filter ground mask is found on the way (it also serves the
     attitude refinement); ``progress`` is called with the number of scans done."""
-    from roadmetry.scans.ground import ground_plane, ray_ground, sensor_height
-
     kiss = require("kiss_icp.kiss_icp", "scans")
     pre = require("kiss_icp.preprocess", "scans")
     kc = _kiss_config(cfg)
@@ -240,24 +224,7 @@ def odometry(scans: Iterable[Scan], cfg: MappingConfig, *, track: Track | None =
     return pm
 
 
-def umeyama(src: np.ndarray, dst: np.ndarray, *, scale: bool = True):
-    """The similarity (s, R, t) minimising |dst - (s R src + t)|^2 (Umeyama 1991), in 3D or
-    in plan (points (n, 2))."""
-    mu_s, mu_d = src.mean(axis=0), dst.mean(axis=0)
-    a, b = src - mu_s, dst - mu_d
-    cov = b.T @ a / len(src)
-    u, d, vt = np.linalg.svd(cov)
-    sign = np.eye(len(d))
-    if np.linalg.det(u) * np.linalg.det(vt) < 0:
-        sign[-1, -1] = -1
-    rot = u @ sign @ vt
-    s = float(np.trace(np.diag(d) @ sign) / a.var(axis=0).sum()) if scale else 1.0
-    return s, rot, mu_d - s * rot @ mu_s
-
-
 def _rotvec(m):
-    from scipy.spatial.transform import Rotation
-
     return Rotation.from_matrix(m).as_rotvec()
 
 
@@ -291,7 +258,7 @@ def georeference(pm: PassMap, track: Track, cfg: MappingConfig) -> PassMap:
         w = ok & (np.abs(dist - c) <= cfg.georef_window_m / 2)
         if w.sum() < 6 or np.linalg.norm(q[w][-1] - q[w][0]) < 0.5 * cfg.georef_window_m / 2:
             continue
-        turns.append(_rotvec(_turn(_direction(q[w]), _direction(g[w]))))
+        turns.append(_rotvec(turn(_direction(q[w]), _direction(g[w]))))
         pivots.append(q[w].mean(axis=0))
         shifts.append(g[w].mean(axis=0) - q[w].mean(axis=0))
         at.append(c)
@@ -337,13 +304,6 @@ def _near_ground(pm: PassMap, k: int, range_m: float) -> np.ndarray:
     return (pm.poses[k][:3, :3] @ xyz[near].T).T + pm.poses[k][:3, 3]
 
 
-def _cell_keys(xy: np.ndarray, cell: float) -> np.ndarray:
-    """One integer per ``cell``-square cell of the points (x, y)."""
-    ij = np.floor(xy / cell).astype(np.int64)
-    ij -= ij.min(axis=0)
-    return ij[:, 0] * (ij[:, 1].max() + 1) + ij[:, 1]
-
-
 def refine_attitude(pm: PassMap, cfg: MappingConfig) -> dict:
     """Make every scan agree with the pass's ground: the ground points of all scans within
     ``refine_range_m`` of their sensor give a consensus surface (mean height per
@@ -369,7 +329,7 @@ def refine_attitude(pm: PassMap, cfg: MappingConfig) -> dict:
             rel.append(np.column_stack([c * d[:, 0] + s_ * d[:, 1], -s_ * d[:, 0] + c * d[:, 1]]))
             owner.append(np.full(len(w), k))
         w, rel, owner = np.concatenate(pts), np.concatenate(rel), np.concatenate(owner)
-        key = _cell_keys(w[:, :2], cell)
+        key = cell_keys(w[:, :2], cell)
         _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
         mean = np.bincount(inv, w[:, 2]) / cnt
         resid = mean[inv] - w[:, 2]
@@ -417,7 +377,7 @@ def level_passes(passes: list[PassMap], cfg: MappingConfig, rounds: int = 2) -> 
                 ws.append(_near_ground(pm, k, cfg.refine_range_m))
                 owner.append(np.full(len(ws[-1]), i))
         w, owner = np.concatenate(ws), np.concatenate(owner)
-        key = _cell_keys(w[:, :2], cell)
+        key = cell_keys(w[:, :2], cell)
         # per cell: the mean of the passes' means (each pass weighs the same)
         pk = key * len(passes) + owner
         up, pinv, pcnt = np.unique(pk, return_inverse=True, return_counts=True)
@@ -448,16 +408,12 @@ def level_passes(passes: list[PassMap], cfg: MappingConfig, rounds: int = 2) -> 
 
 
 def _small_rotation(about_x: float, about_y: float) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
     return Rotation.from_rotvec([about_x, about_y, 0.0]).as_matrix()
 
 
 def split_passes(pm: PassMap, *, reversal_angle_deg: float = 150.0,
                  turn_length_m: float = 30.0, min_pass_length_m: float = 10.0) -> list[PassMap]:
     """A recording cut into passes where the vehicle turns back (round trips)."""
-    from roadmetry.road.path import reversal_splits
-
     xy = pm.positions[:, :2]
     cuts = reversal_splits(xy, angle_deg=reversal_angle_deg, turn_length_m=turn_length_m)
     bounds = [0, *cuts, len(pm)]
@@ -505,9 +461,6 @@ def read_track(path, *, time_offset_s: float = 0.0) -> Track:
     """A GNSS/INS track file: ``t x y z`` per line (4 columns), TUM (8), KITTI poses (12,
     with their times in ``times.txt`` beside), or CSV with a header naming ``t``/``time``,
     ``x``, ``y``, ``z`` (TUM, KITTI and CSV read as :mod:`roadmetry.road.path` reads them)."""
-    from pathlib import Path
-
-    from roadmetry.road.path import _loadtxt, read_csv_path, read_kitti
 
     path = Path(path)
     if not path.exists():
@@ -566,8 +519,6 @@ def map_scans(sources: list, cfg: MappingConfig, ground: GroundConfig, *,
     where there is an IMU (``imu``, else the sources' own; :mod:`roadmetry.scans.inertial`),
     georeference to ``track`` when given, split recordings into passes, align the passes,
     and filter the ground."""
-    from roadmetry.scans import inertial
-
     if track is None:
         own = [s.track() for s in sources]
         track = merge_tracks(own)
@@ -629,8 +580,6 @@ def classify(result: MapResult, ground: GroundConfig, frame) -> list[list[np.nda
     """Ground masks of every scan of every pass: the ray filter's (from the odometry) or
     the cloth filter's on each pass, then minus what stands above the road surface in
     ``frame`` (world coordinates less the origin)."""
-    from roadmetry.scans.ground import above_road, csf_ground
-
     masks = []
     for pm in result.passes:
         if ground.method == "csf":

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from roadmetry.errors import FormatError, InputError, require
-from roadmetry.scans.base import Scan, ScanSource
 from roadmetry.scans import velodyne as vel
+from roadmetry.scans.base import Scan, ScanSource
 
 _MAGIC = {b"\xd4\xc3\xb2\xa1": "<", b"\xa1\xb2\xc3\xd4": ">", b"\x4d\x3c\xb2\xa1": "<",
           b"\xa1\xb2\x3c\x4d": ">"}

@@ -9,6 +9,9 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import numpy as np
+from pyproj import CRS, Transformer
+from pyproj.aoi import AreaOfInterest
+from pyproj.database import query_utm_crs_info
 
 from roadmetry.errors import FormatError, InputError, require
 from roadmetry.scans.base import Imu, Scan, ScanSource, Track
@@ -216,10 +219,6 @@ class RosbagSource(ScanSource):
 
 def geographic_track(time_s, lon, lat, height, source: str) -> Track:
     """Longitude/latitude/height (WGS 84) projected into the UTM zone of their centre."""
-    from pyproj import CRS, Transformer
-    from pyproj.aoi import AreaOfInterest
-    from pyproj.database import query_utm_crs_info
-
     info = query_utm_crs_info(datum_name="WGS 84", area_of_interest=AreaOfInterest(
         float(np.min(lon)), float(np.min(lat)), float(np.max(lon)), float(np.max(lat))))
     crs = CRS.from_epsg(info[0].code)

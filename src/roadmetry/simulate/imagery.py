@@ -49,6 +49,11 @@ import numpy as np
 
 from roadmetry.errors import ConfigError
 from roadmetry.photo.camera import Camera, look_down, write_cameras
+from roadmetry.photo.exif import exif_of
+from roadmetry.photo.flight import plan_flight
+from roadmetry.simulate.objects import KINDS, cast, place
+from roadmetry.simulate.sensors import RGB, _station_of
+from roadmetry.simulate.surface import MARKING
 
 GCP_KIND = 250  # material code of a target's black quarters (white: MARKING)
 
@@ -86,8 +91,6 @@ class Flight:
 
 def plan_cameras(scenario, flight: Flight) -> tuple[list[Camera], np.ndarray, np.ndarray]:
     """(cameras, strip of each, exposure time of each in s) of ``flight`` over the road."""
-    from roadmetry.photo.flight import plan_flight
-
     w, h = flight.image_px
     if min(w, h) < 64:
         raise ConfigError(f"image size {w} x {h}: at least 64 pixels each way")
@@ -150,8 +153,6 @@ def gcp_targets(scenario, flight: Flight) -> list[tuple[str, float, float]]:
 def world_to_frame(alignment, length_m, x, y):
     """(s, t) of world points: nearest station on a 0.25 m table, then two projections
     on the alignment's tangent there."""
-    from roadmetry.simulate.sensors import _station_of
-
     s = _station_of(alignment, x, y, length_m, beyond_m=20.0)
     for _ in range(2):
         qx, qy, h = alignment.point(s)
@@ -253,8 +254,6 @@ def _moving_world(scenario, obstacles, time_s, speed):
     """The obstacles at ``time_s``: moving vehicles (pass_id > 0) driven along their lane
     (with the road's direction right of the centre, against it left), on the road's
     length cyclically; all on pass 0 so the caster sees them."""
-    from roadmetry.simulate.objects import place
-
     L = scenario.length_m
     moved = []
     for ob in obstacles:
@@ -269,10 +268,6 @@ def _moving_world(scenario, obstacles, time_s, speed):
 
 def render(scenario, camera: Camera, flight: Flight, world, colours, gcps, rng):
     """(image uint8 (h, w, 3), depth float32 (h, w), vehicle rows (h, w), -1 elsewhere)."""
-    from roadmetry.simulate.objects import KINDS, cast
-    from roadmetry.simulate.sensors import RGB
-    from roadmetry.simulate.surface import MARKING
-
     surf, al = scenario.surface, scenario.alignment
     w, h = camera.width, camera.height
     q = max(1, int(flight.supersample))
@@ -378,8 +373,6 @@ PIXEL_MM = 0.0024
 def _exifs(crs, cams, gps):
     """Each image's EXIF: the camera (focal length for ``PIXEL_MM`` pixels) and, where the
     scenario has a CRS, the noisy GPS position as latitude, longitude and altitude."""
-    from roadmetry.photo.exif import exif_of
-
     lonlat = [(0.0, 0.0)] * len(cams)
     if crs:
         from pyproj import CRS, Transformer
@@ -402,7 +395,6 @@ def write_images(scenario, folder: Path, flight: Flight) -> dict:
     """Render ``flight`` over ``scenario`` into ``folder`` (see the module docstring)."""
     from PIL import Image
 
-    from roadmetry.simulate.objects import place
 
     rng = np.random.default_rng([flight.seed, 41])
     cams, strips, times = plan_cameras(scenario, flight)

@@ -25,11 +25,16 @@ from the *estimated* pose, as a mapping system would place it.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
-from roadmetry.road.frame import RoadFrame
 from roadmetry.io.base import PointChunk
+from roadmetry.io.pcd import write_pcd
+from roadmetry.road.frame import RoadFrame
+from roadmetry.scans.inertial import GRAVITY_M_S2
+from roadmetry.simulate import objects
+from roadmetry.simulate.sensors import classes_of, intensity_of
 
 VLP16_ELEVATIONS_DEG = tuple(float(e) for e in range(-15, 16, 2))
 
@@ -87,9 +92,6 @@ class LidarPass:
         sensor measured it: x (forward), y (left), z (up), intensity, ring, time (s from
         the revolution's start) and label (the LAS class of what the beam hit), with the
         revolutions' start times in ``times.txt`` (KITTI's convention)."""
-        from pathlib import Path
-
-        from roadmetry.io.pcd import write_pcd
 
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
@@ -125,9 +127,6 @@ def drive(surface, alignment, model: LidarModel, *, start_m: float, end_m: float
           reverse: bool = False, time_offset_s: float = 0.0, world=None) -> LidarPass:
     """One pass from ``start_m`` to ``end_m`` (``reverse``: driving back, lane mirrored);
     ``world``: the obstacles (:func:`roadmetry.simulate.objects.place`)."""
-    from roadmetry.simulate import objects
-    from roadmetry.simulate.sensors import classes_of, intensity_of
-
     rng = np.random.default_rng(seed)
     v = model.speed_kmh / 3.6
     duration = abs(end_m - start_m) / v
@@ -236,8 +235,6 @@ def imu_samples(surface, alignment, model: LidarModel, *, start_m: float, sign: 
     the module docstring), so the rate is the heading's and the force gravity's plus the
     car's acceleration along its path, from the grade line, cross section and wander; the
     road's millimetre roughness is left to the suspension."""
-    from roadmetry.scans.inertial import GRAVITY_M_S2
-
     tau = np.arange(0.0, duration_s + 1e-9, 1.0 / imu.rate_hz)
     h = 0.05  # s, central differences (clipped inside the pass: its ends have no outside)
     mid = np.clip(tau, h, max(h, duration_s - h))

@@ -3,17 +3,27 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from roadmetry.errors import ConfigError
 from roadmetry.simulate.alignment import Alignment, arc, clothoid, straight
+from roadmetry.simulate.imagery import Flight
 from roadmetry.simulate.lidar import LidarModel
 from roadmetry.simulate.objects import Obstacle, random_clutter
-from roadmetry.simulate.surface import (ISO8608_GD0, Crack, Depression, Patch, RoadSurface,
-                                        Rut, VerticalCurve)
+from roadmetry.simulate.surface import (
+    ISO8608_GD0,
+    Crack,
+    Depression,
+    Patch,
+    RoadSurface,
+    Rut,
+    VerticalCurve,
+)
 
 
 @dataclass
@@ -258,8 +268,6 @@ def photo_street(seed: int = 0) -> Scenario:
     at 5 mm GSD (7 m across), 75 % forward overlap, three strips 2.8 m apart (60 % side
     overlap) so that two strips see every point of the lanes, over stations 8-22 m (39
     images)."""
-    from roadmetry.simulate.imagery import Flight
-
     length = 30.0
     road = Alignment([straight(length)], start=(155000.0, 463000.0), heading_rad=0.5)
     obstacles = (Obstacle("vehicle", 11.0, -4.3, 4.4, 1.8, 1.5, heading_deg=1.0),
@@ -277,8 +285,6 @@ def photo_street_short(seed: int = 0) -> Scenario:
     five) over the settlement and the parked car, a painted target every 1.5 m; small
     enough to render, reconstruct and measure in a few minutes (the survey of the
     tests)."""
-    from dataclasses import replace
-
     sc = photo_street(seed)
     sc.name = "photo-street-short"
     sc.flight = replace(sc.flight, start_m=12.0, end_m=17.0, gcp_every_m=1.5)
@@ -290,8 +296,6 @@ def drone_study_178(seed: int = 0) -> Scenario:
     images of 1280 x 860 px (1.1 MP) from 15 m, 75 % forward and 75 % side overlap (its
     Table 1), over 95 m of two-lane road with ruts and a settlement and traffic: two
     strips of 89."""
-    from roadmetry.simulate.imagery import Flight
-
     length = 110.0
     road = Alignment([straight(length)], start=(155000.0, 463000.0), heading_rad=0.5)
     rng = np.random.default_rng([seed, 178])
@@ -355,8 +359,6 @@ def from_yaml(path, seed: int = 0) -> Scenario:
         survey: {sensor: mms, spacing_m: 0.02, noise_mm: 3, crs: EPSG:28992,
                  round_trips: 2, yellow_centre: false, pose_error_m: 0.02}
     """
-    import yaml
-
     try:
         with open(path, encoding="utf-8") as fh:
             data = yaml.safe_load(fh) or {}
@@ -376,8 +378,6 @@ def from_yaml(path, seed: int = 0) -> Scenario:
             raise ConfigError(f"{path}: unknown alignment element {kind!r}; use "
                               "straight, arc or clothoid")
         elements.append(makers[kind](*(args if isinstance(args, list) else [args])))
-    import math
-
     road = Alignment(elements, start=tuple(data.get("start", (0.0, 0.0))),
                      heading_rad=math.radians(data.get("heading_deg", 0.0)))
     length = float(data.get("length_m", road.length_m))

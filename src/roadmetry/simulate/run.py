@@ -26,11 +26,19 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pyogrio.raw
+import shapely
+from pyproj import CRS
 
+from roadmetry.errors import ConfigError
+from roadmetry.export.grid import GridTiffWriter
+from roadmetry.io.base import PointChunk
+from roadmetry.simulate.lidar import PoseError, drive
 from roadmetry.simulate.objects import place
 from roadmetry.simulate.presets import Scenario
-from roadmetry.simulate.sensors import drone_cloud, mobile_mapping, write_laz
+from roadmetry.simulate.sensors import cover_m, drone_cloud, mobile_mapping, write_laz
 from roadmetry.simulate.truth import crack_truth, depression_truth, iri_truth, rut_truth
+from roadmetry.surface.grid import GridSpec, SurfaceGrid
 
 SENSORS = ("mms", "vlp16", "drone", "images")
 #: The simulated GNSS fixes' noise (m): horizontal, vertical.
@@ -42,9 +50,6 @@ def lidar_passes(scenario: Scenario, folder: Path, *, seed: int, round_trips: in
     """Car-roof LiDAR passes as in the car-roof study (two round trips: four passes over
     the road, out in one lane and back in the other), each with its own pose error.
     Writes the true and estimated trajectories (TUM) per pass; returns the points."""
-    from roadmetry.io.base import PointChunk
-    from roadmetry.simulate.lidar import PoseError, drive
-
     rng = np.random.default_rng([seed, 7])
     model = scenario.lidar
     parts, t0 = [], 0.0
@@ -81,11 +86,6 @@ def write_survey(scenario: Scenario, folder: Path, *, seed: int, sensor: str | N
                  raw_scans: bool = False) -> dict:
     """Simulate ``scenario`` with ``sensor`` (``mms``, ``vlp16`` or ``drone``; None: the
     scenario's own) and write every file into ``folder`` (which must exist)."""
-    import pyogrio.raw
-    import shapely
-    from pyproj import CRS
-
-    from roadmetry.errors import ConfigError
 
     sc = scenario
     sensor = sensor or sc.sensor
@@ -193,10 +193,6 @@ def write_survey(scenario: Scenario, folder: Path, *, seed: int, sensor: str | N
 def write_surface_truth(scenario: Scenario, path: Path, *, cell_s_m: float = 0.25,
                         cell_t_m: float = 0.05) -> None:
     """The noise-free surface sampled at cell centres (band ``z_m``), road frame."""
-    from roadmetry.export.grid import GridTiffWriter
-    from roadmetry.surface.grid import GridSpec, SurfaceGrid
-    from roadmetry.simulate.sensors import cover_m
-
     lo, hi = cover_m(scenario.surface, None, beyond_m=1.0)
     half = max(abs(lo), abs(hi))
     spec = GridSpec.for_road(0.0, scenario.length_m, half, cell_s_m=cell_s_m,

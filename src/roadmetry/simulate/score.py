@@ -25,7 +25,13 @@ import csv
 import json
 from pathlib import Path
 
+import laspy
 import numpy as np
+import shapely
+
+from roadmetry.road.frame import RoadFrame
+from roadmetry.simulate.imagery import _moving_world, plan_cameras, world_to_frame
+from roadmetry.simulate.objects import footprint_mask, place
 
 
 def _rows(path):
@@ -155,8 +161,6 @@ def true_deformations(surface, threshold_m, *, to_world=None):
     deep enough to have an outline: the union of 2 cm squares where it alone lies
     ``threshold_m`` or more deep (in the road frame, or mapped by ``to_world(s, t) ->
     (x, y)``), and whether it counts (a pothole, or 1 m2 or more)."""
-    import shapely
-
     truth = []
     for dep in surface.depressions:
         reach = 2 * dep.radius_m
@@ -184,8 +188,6 @@ def best_iou(found, outline):
 
 
 def _deformation(scenario, run, threshold_m):
-    import shapely
-
     regions = json.loads((run / "deformation_regions.geojson").read_text())["features"]
     found = [shapely.make_valid(shapely.geometry.shape(f["geometry"])) for f in regions]
     al, surf = scenario.alignment, scenario.surface
@@ -228,9 +230,6 @@ def ground_heights(scenario, sim: Path, cloud, *, cell_m: float = 0.5, min_point
     """A mapped ground cloud's heights on the carriageway (0.3 m inside its edges, 2 m
     from the road's ends) less the true surface: every point's, and the means of
     ``cell_m`` cells holding ``min_points`` or more."""
-    import laspy
-
-    from roadmetry.road.frame import RoadFrame
 
     xy = np.loadtxt(Path(sim) / "centreline.csv", delimiter=",", skiprows=1)
     frame = RoadFrame.from_path(xy, half_width_m=15)
@@ -255,10 +254,6 @@ def photo_cloud(scenario, cloud, *, cell_m: float = 0.05) -> dict:
     vehicle covered in at least one exposure (the drone study's Fig. 4: filled from the
     views where it was elsewhere) and of those under a parked one (seen by no view but
     at a slant)."""
-    import laspy
-
-    from roadmetry.simulate.imagery import _moving_world, plan_cameras, world_to_frame
-    from roadmetry.simulate.objects import footprint_mask, place
 
     las = laspy.read(cloud)
     x, y, z = np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)

@@ -17,13 +17,23 @@ taken for markings; classes 11 (road surface), 2 (ground: curb, sidewalk, verge)
 
 from __future__ import annotations
 
+import laspy
 import numpy as np
+from scipy.spatial import cKDTree
 
 from roadmetry.io.base import PointChunk
-from roadmetry.simulate.objects import (KINDS, footprint_mask, sample_surfaces,
-                                        top_height)
-from roadmetry.simulate.surface import (ASPHALT, CURB, DASH_M, MARKING, MARKING_M,  # noqa
-                                        PATCH, SIDEWALK, VERGE, marking_mask)
+from roadmetry.simulate.objects import KINDS, footprint_mask, sample_surfaces, top_height
+from roadmetry.simulate.surface import (  # noqa
+    ASPHALT,
+    CURB,
+    DASH_M,
+    MARKING,
+    MARKING_M,
+    PATCH,
+    SIDEWALK,
+    VERGE,
+    marking_mask,
+)
 
 _V, _P, _POLE, _W, _VEG, _DEB = (KINDS[k] for k in ("vehicle", "pedestrian", "pole", "wall",
                                                     "vegetation", "debris"))
@@ -124,8 +134,6 @@ def mobile_mapping(surface, alignment, *, length_m: float, spacing_m: float = 0.
 def _station_of(alignment, x, y, length_m, *, beyond_m: float = 5.0):
     """Station of world points (nearest alignment point, 0.25 m resolution, the line
     carried ``beyond_m`` past both ends)."""
-    from scipy.spatial import cKDTree
-
     st = np.arange(-beyond_m, length_m + beyond_m, 0.25)
     px, py = alignment.to_world(st, np.zeros_like(st))
     _, i = cKDTree(np.column_stack([px, py])).query(np.column_stack([x, y]))
@@ -187,8 +195,6 @@ def drone_cloud(surface, alignment, *, length_m: float, spacing_m: float = 0.03,
 def write_laz(points: PointChunk, path, *, crs=None, offsets=(0.0, 0.0, 0.0)) -> None:
     """Write simulated points as LAS 1.4 point format 6 (7 with RGB; LAZ by the extension),
     1 mm scale."""
-    import laspy
-
     rgb = "red" in points.attrs
     header = laspy.LasHeader(point_format=7 if rgb else 6, version="1.4")
     header.scales = np.array([0.001, 0.001, 0.001])

@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import numpy as np
+import shapely
 
 from roadmetry.measures.iri import iri
 from roadmetry.measures.rutting import cross_slope_pct, five_point_rut, straightedge_rut, wire_rut
@@ -60,8 +61,6 @@ def iri_truth(surface, *, length_m: float, segment_m: float = 100.0, dx_m: float
 
 def depression_truth(surface, *, cell_m: float = 0.01) -> list[dict]:
     """Outline (shapely Polygon in s, t), area (m2), max depth (mm), volume (m3) of each."""
-    import shapely
-
     out = []
     for dep in surface.depressions:
         angle = np.linspace(0, 2 * np.pi, 361)[:-1]

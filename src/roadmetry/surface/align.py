@@ -38,8 +38,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from roadmetry.surface.deformation import running_median
 from roadmetry.measures.profiles import quiet
+from roadmetry.surface.deformation import running_median
 
 
 @dataclass

@@ -60,9 +60,10 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+import shapely
+from scipy import ndimage
 
 from roadmetry.surface.dbscan import dbscan, height_weight
-
 
 #: A region smaller than ``min_area`` is kept only if it is at least this large and this
 #: deep (a pothole), m2 and m.
@@ -142,8 +143,6 @@ def find_regions(dev, stations, t_centres, *, threshold_m: float = 0.010,
     (n_s, m) offsets of the wheel paths per station, for telling ruts apart;
     ``along_road`` True: every sinking region is a rut, every rising one shoving; False:
     never a rut; None: classed by shape."""
-    import shapely
-
     ds = float(stations[1] - stations[0]) if len(stations) > 1 else 1.0
     dt = float(t_centres[1] - t_centres[0])
     regions: list[Region] = []
@@ -214,8 +213,6 @@ def pit_depth(dev, stations, t_centres, *, size_m: float = POTHOLE_SIZE_M):
     """How far each cell of ``dev`` lies below its grey closing by a ``size_m`` square
     (the black top-hat), m; 0 where ``dev`` is NaN. Cells without a height neither
     raise the closing nor lower it."""
-    from scipy import ndimage
-
     ds = float(stations[1] - stations[0]) if len(stations) > 1 else 1.0
     dt = float(t_centres[1] - t_centres[0]) if len(t_centres) > 1 else 1.0
     size = (max(1, int(round(size_m / ds))), max(1, int(round(size_m / dt))))
@@ -234,8 +231,6 @@ def _split_pits(idx, ii, jj, pits, threshold_m, cell_m2):
     has none or is no larger than one. A pothole's walls are steep: the cells two
     around it lie less than 30 % of its mean depth below the closing (a bowl's core would
     not: its depth below the closing falls off gently)."""
-    from scipy import ndimage
-
     if len(idx) * cell_m2 <= POTHOLE_AREA_M2:
         return [idx], []
     a, b = ii[idx], jj[idx]

@@ -34,8 +34,10 @@ signed cloud-to-mesh distance measured vertically.
 from __future__ import annotations
 
 import numpy as np
+from scipy import ndimage
 
 from roadmetry.errors import InputError
+from roadmetry.surface.deformation import split_along
 
 
 def ransac_plane(x, y, z, *, distance_m: float = 0.02, iterations: int = 500,
@@ -245,9 +247,6 @@ def sunken_cells(dev, stations, t_centres, *, depth_m: float, core_m: float = 0.
     decide) deeper than ``depth_m``, in connected areas that reach ``core_m`` deep
     somewhere (a depression, not one of the road's own shallow dips), grown by
     ``grow_m`` (the bowl's shallow rim)."""
-    from scipy import ndimage
-
-    from roadmetry.surface.deformation import split_along
 
     dev = np.asarray(dev, dtype=float)
     if dev.shape[0] < 2 or dev.shape[1] < 2:
@@ -282,8 +281,6 @@ def tall_cells(z, stations, t_centres, *, height_m: float = 0.3,
     than the square, whatever the road's grade and crossfall. Give ``z`` with the cells
     off the carriageway NaN (a verge lower than the road would lower the opening at the
     road's edge)."""
-    from scipy import ndimage
-
     z = np.asarray(z, dtype=float)
     if z.shape[0] < 2 or z.shape[1] < 2:
         return np.zeros(z.shape, dtype=bool)
