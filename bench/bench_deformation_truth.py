@@ -5,7 +5,7 @@
 No sensor, no gridding noise, the true lane edges: the preset's surface averaged over
 each cell of the fine deviation grid (25 cm x 5 cm; five heights along each cell) goes
 through the same reference, deviation and region stages as ``roadmetry run``
-(``analysis._deviation``, ``analysis.regions_of``, default configuration),
+(``analysis.deviation_of``, ``analysis.regions_of``, default configuration),
 and every settlement and pothole is scored as ``roadmetry.simulate.score`` scores a run
 (IoU >= 0.5 against its own truly-deeper-than-10-mm area), here in the road frame. Run
 twice: the whole surface, and the surface without its roughness. What the first misses
@@ -41,7 +41,7 @@ def cell_heights(surface, ss, tt):
 
 
 def regions_on_truth(scenario, config, *, roughness: bool = True):
-    from roadmetry.pipeline.analysis import _deviation, regions_of
+    from roadmetry.pipeline.analysis import deviation_of, regions_of
 
     surf = scenario.surface
     if not roughness:
@@ -52,7 +52,7 @@ def regions_on_truth(scenario, config, *, roughness: bool = True):
     ss, tt = np.meshgrid(s, t, indexing="ij")
     z = cell_heights(surf, ss, tt)
     edges = np.tile(np.asarray(surf.lane_edges_m, dtype=float), (len(s), 1))
-    _, dev, _, _ = _deviation(z, s, t, edges, config, config.sections.object_height_m)
+    dev = deviation_of(z, s, t, edges, config).deviation_m
     return regions_of(dev, s, t, config)
 
 

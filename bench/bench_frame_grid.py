@@ -93,7 +93,7 @@ def case_corridor(points: int, threads: int, shuffled: bool = False) -> dict:
         grid_survey(prepare(warm, RoadPath(poses), cfg), Path(tmp), cfg)
     with tempfile.TemporaryDirectory() as tmp:
         survey = prepare(reader, RoadPath(poses), cfg)
-        st = grid_survey(survey, Path(tmp), cfg)
+        _, st = grid_survey(survey, Path(tmp), cfg)
     return {"case": "corridor" + (" shuffled" if shuffled else ""), "points": points,
             "threads": threads} | _rates(points, st)
 
@@ -141,7 +141,7 @@ def case_laz(points: int, threads: int) -> dict:
     with tempfile.TemporaryDirectory(dir=DATA) as tmp:
         survey = prepare(f, RoadPath(poses_fn(1.5)), cfg)
         t0 = time.perf_counter()
-        st = grid_survey(survey, Path(tmp), cfg)
+        _, st = grid_survey(survey, Path(tmp), cfg)
         total = time.perf_counter() - t0
     decode = st["seconds_read_frame_bucket"] - st["seconds_frame"] - st["seconds_bucket"]
     return {"case": "laz", "points": points, "threads": threads,

@@ -4,7 +4,7 @@
 import numpy as np
 import pytest
 
-from roadmetry.pipeline.analysis import _less_noise
+from roadmetry.measures.iri import less_noise
 from roadmetry.measures.iri import iri
 from roadmetry.measures.profiles import longitudinal, longitudinal_noise, point_values
 
@@ -49,11 +49,11 @@ def test_noise_iri_comes_out_in_quadrature():
     # segment's estimate scatters by about 10 %, as the noise's own IRI does)
     assert np.median(measured / true) > 1.10
     assert np.median(est / actual) == pytest.approx(1.0, abs=0.03)
-    corrected = np.array([_less_noise(m, e) for m, e in zip(measured, est)])
+    corrected = np.array([less_noise(m, e) for m, e in zip(measured, est)])
     assert np.median(corrected / true) == pytest.approx(1.0, abs=0.03)
     # and no segment further off than it was
     assert np.abs(corrected / true - 1).max() < np.abs(measured / true - 1).max()
-    assert _less_noise(2.0, np.nan) == 2.0 and _less_noise(1.0, 2.0) == 0.0
+    assert less_noise(2.0, np.nan) == 2.0 and less_noise(1.0, 2.0) == 0.0
 
 
 def test_band_mean_weighs_cells_by_their_points_and_leaves_out_a_stray_cell():

@@ -29,7 +29,17 @@ spread more than the setting), ``no_profile`` (too few heights for a rut depth).
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
+
+from roadmetry.config import ProfilesConfig, SectionsConfig
+from roadmetry.measures.iri import iri, less_noise
+from roadmetry.measures.mci import mci
+from roadmetry.measures.profiles import quiet, section_profile, smooth
+from roadmetry.measures.ride import flatness_sigma_mm
+from roadmetry.measures.rutting import five_point_rut, straightedge_rut, wire_rut
+from roadmetry.surface.lanes import LaneLayout
 
 #: Depth that a 100 % level of distress stands for (SfM study, Table 5), m.
 DISTRESS_DEPTH_M = 0.1
@@ -65,3 +75,279 @@ def rank(values, *, worst: str = "max") -> np.ndarray:
     out = np.empty(len(v), dtype=np.int64)
     out[order] = np.arange(1, len(v) + 1)
     return out
+
+
+@dataclass
+class SectionInputs:
+    """What the sections are measured from, in the road frame.
+
+    The 1 m grid: ``stations_m`` x ``t_m``, ``count`` (points per cell), ``pass_counts``
+    (pass id -> points per cell), ``z_m`` (heights without objects: the cross slope),
+    ``objects`` (cells with an object on the road); ``relative``: per lane its transverse
+    profile rows relative to its edges (:func:`roadmetry.measures.profiles.relative_rows`),
+    ``relative_pass``: pass id -> the same per pass; ``longitudinal``: (lane index, side)
+    -> (offsets, heights) at ``fine_stations_m``, ``noise`` the same for their noise;
+    the deviation map ``deviation_m`` at ``deviation_stations_m`` x ``t_m`` with its object
+    cells ``objects_fine``.
+    """
+
+    stations_m: np.ndarray
+    t_m: np.ndarray
+    count: np.ndarray
+    lanes: LaneLayout
+    relative: list
+    z_m: np.ndarray
+    objects: np.ndarray
+    deviation_stations_m: np.ndarray
+    deviation_m: np.ndarray
+    objects_fine: np.ndarray
+    pass_counts: dict = field(default_factory=dict)
+    relative_pass: dict = field(default_factory=dict)
+    longitudinal: dict = field(default_factory=dict)
+    noise: dict = field(default_factory=dict)
+    fine_stations_m: np.ndarray | None = None
+    survey_passes: int = 1
+    lanes_assumed: bool = False
+
+
+@dataclass
+class SectionTable:
+    """Every lane section: ``rows`` (the :data:`COLUMNS` and a ``rank_<measure>`` per
+    :data:`RANKED`), and per row its smoothed transverse profile inside the lane ((t, z),
+    None without one) and its passes' profiles ((pass id, heights at the lane's offsets))."""
+
+    rows: list[dict] = field(default_factory=list)
+    profiles: list = field(default_factory=list)
+    pass_profiles: list = field(default_factory=list)
+
+
+def measure_sections(m: SectionInputs, pc: ProfilesConfig, sc: SectionsConfig, *,
+                     threshold_mm: float) -> SectionTable:
+    """Every lane section of every length in ``sc.lengths_m`` (see the module docstring),
+    ranked among the sections of its length."""
+    s = m.stations_m
+    ds = float(s[1] - s[0]) if len(s) > 1 else 1.0
+    thr = threshold_mm / 1000.0
+    end = float(s[-1] + ds / 2)
+    table = SectionTable()
+    for length in sc.lengths_m:
+        tracks = _iri_tracks(m, pc.longitudinal_dx_m, length)
+        first = len(table.rows)
+        for k in range(m.lanes.n_lanes):
+            for a in np.arange(0.0, end - 1e-9, length):
+                b = min(a + length, end)
+                got = _section(m, k, a, b, length, tracks, pc, sc, thr)
+                if got is not None:
+                    table.rows.append(got[0])
+                    table.profiles.append(got[1])
+                    table.pass_profiles.append(got[2])
+        block = table.rows[first:]
+        for name in RANKED:
+            ranks = rank([r[name] for r in block], worst="min" if name == "mci" else "max")
+            for r, v in zip(block, ranks):
+                r[f"rank_{name}"] = int(v)
+    return table
+
+
+def _iri_tracks(m: SectionInputs, dx: float, length: float):
+    """The IRI per ``length`` of every longitudinal profile, and of its noise (the noise
+    with gaps where the profile has none, so both runs cover the same length)."""
+    iri_tracks, noise_tracks = {}, {}
+    start = float(m.fine_stations_m[0] - dx / 2) if m.longitudinal else 0.0
+    for key, (_, h) in m.longitudinal.items():
+        iri_tracks[key] = iri(h, dx, segment_m=length, start_m=start)
+        if m.noise and key in m.noise:
+            n = np.where(np.isfinite(h), m.noise[key], np.nan)
+            noise_tracks[key] = iri(n, dx, segment_m=length, start_m=start)
+    return iri_tracks, noise_tracks
+
+
+def _section(m: SectionInputs, k: int, a, b, length, tracks, pc: ProfilesConfig,
+             sc: SectionsConfig, thr: float):
+    """Lane ``k``'s section [a, b): (row, profile, pass profiles), None without cells."""
+    s, t = m.stations_m, m.t_m
+    rows = (s >= a) & (s < b)
+    if not rows.any():
+        return None
+    fs = m.deviation_stations_m
+    frows = (fs >= a) & (fs < b)  # the same section on the fine grid
+    lo_all, hi_all = m.lanes.lane(k)
+    lo, hi = float(np.nanmedian(lo_all[rows])), float(np.nanmedian(hi_all[rows]))
+    flags = []
+    in_lane = (t >= lo) & (t <= hi)
+    prof, by_pass = _lane_profile(m, k, rows)
+    kept: list = []
+    rut = _section_rut(t, prof, lo, hi, pc, keep=kept)
+    per_pass = []
+    for _, pp in by_pass:
+        r = _section_rut(t, pp, lo, hi, pc)
+        if r is not None:
+            per_pass.append(r.depth_mm)
+    unc = float(np.std(per_pass, ddof=1) / np.sqrt(len(per_pass))) \
+        if len(per_pass) >= 2 else float("nan")
+    if len(per_pass) >= 2 and np.std(per_pass, ddof=1) > sc.max_pass_spread_mm:
+        flags.append("passes_disagree")
+    if rut is None:
+        flags.append("no_profile")
+    iri_r, iri_l, valid, noise_r, noise_l = _section_iri(m, k, int(round(a / length)), tracks,
+                                                         pc.iri_noise_correction)
+    sigma = _section_sigma(m, k, frows, pc.longitudinal_dx_m)
+    cells = rows[:, None] & in_lane[None, :]
+    area = (b - a) * (hi - lo)
+    defo, dh, dv = _section_deformation(m.deviation_m[frows][:, in_lane], area, thr)
+    density = float(m.count[cells].sum() / area) if area > 0 else np.nan
+    seen = sum(1 for c in m.pass_counts.values() if c[cells].sum() > 0)
+    flags += _flags(m, cells, frows, in_lane, density=density, seen=seen, sc=sc)
+    rut_r = rut.low.depth_mm if rut is not None else np.nan
+    rut_l = rut.high.depth_mm if rut is not None else np.nan
+    rut_max = rut.depth_mm if rut is not None else np.nan
+    row = {"section_m": length, "lane": k + 1, "t_right_m": lo, "t_left_m": hi,
+           "s_start_m": float(a), "s_end_m": float(b),
+           "rut_right_mm": rut_r, "rut_left_mm": rut_l, "rut_max_mm": rut_max,
+           "rut_uncertainty_mm": unc, "rut_passes": len(per_pass),
+           "iri_right_m_per_km": iri_r, "iri_left_m_per_km": iri_l,
+           "mri_m_per_km": float(np.mean([iri_r, iri_l])),
+           "iri_valid_m": valid, "iri_noise_right_m_per_km": noise_r,
+           "iri_noise_left_m_per_km": noise_l,
+           "cross_slope_pct": _cross_slope(m.z_m[rows][:, in_lane], t[in_lane]),
+           "deformation_area_pct": defo, "dh_mm": 1000 * dh, "dv_m3": dv,
+           "distress_level_pct": distress_level_pct(dv, area) if np.isfinite(dv) else np.nan,
+           "flatness_sigma_mm": sigma, "mci": _section_mci(rut_max, sigma),
+           "points_per_m2": density, "passes": seen if m.pass_counts else 1,
+           "flags": ";".join(flags)}
+    return row, kept[0] if kept else None, [(p, q[in_lane]) for p, q in by_pass]
+
+
+def _lane_profile(m: SectionInputs, k: int, rows):
+    """The section's transverse profile of lane ``k``, and its passes' ((id, heights) with
+    five heights or more). With several passes the profile is the mean of the passes' own
+    profiles, each relative to its own lane edges, so that passes whose heights differ by
+    their pose errors are not mixed cell by cell."""
+    by_pass = [(p, section_profile(rp[k][rows])[0]) for p, rp in m.relative_pass.items()]
+    by_pass = [(p, q) for p, q in by_pass if np.isfinite(q).sum() >= 5]
+    pass_profiles = [q for _, q in by_pass]
+    if len(pass_profiles) >= 2:
+        prof = quiet(np.nanmean, pass_profiles, axis=0)
+    else:
+        prof, _ = section_profile(m.relative[k][rows])
+    return prof, by_pass
+
+
+def _section_iri(m: SectionInputs, k: int, j: int, tracks, noise_correction: bool):
+    """Segment ``j``'s IRI of lane ``k``'s right and left wheel paths from the continuous
+    runs, their valid length and the IRI of their noise (NaN where none); with
+    ``noise_correction`` the noise taken off in quadrature."""
+    iri_r = iri_l = valid = noise_r = noise_l = np.nan
+    if not m.longitudinal:
+        return iri_r, iri_l, valid, noise_r, noise_l
+    iri_tracks, noise_tracks = tracks
+    segs = (iri_tracks[(k, "right")], iri_tracks[(k, "left")])
+    if j < len(segs[0].iri_m_per_km):
+        iri_r, iri_l = (float(x.iri_m_per_km[j]) for x in segs)
+        valid = float(min(x.valid_m[j] for x in segs))
+        if (k, "right") in noise_tracks:
+            noise_r, noise_l = (float(noise_tracks[(k, q)].iri_m_per_km[j])
+                                for q in ("right", "left"))
+            if noise_correction:
+                iri_r, iri_l = (less_noise(v, n) for v, n in
+                                ((iri_r, noise_r), (iri_l, noise_l)))
+    return iri_r, iri_l, valid, noise_r, noise_l
+
+
+def _section_sigma(m: SectionInputs, k: int, frows, dx: float) -> float:
+    """The larger flatness sigma of lane ``k``'s wheel paths over the section (NaN where
+    both are too short or gappy)."""
+    if not m.longitudinal:
+        return np.nan
+    sig = []
+    for side in ("right", "left"):  # longitudinal profiles are on the fine stations
+        try:
+            sig.append(flatness_sigma_mm(m.longitudinal[(k, side)][1][frows], dx))
+        except Exception:  # too short or gappy: no sigma
+            pass
+    return max(sig) if sig else np.nan
+
+
+def _section_deformation(d, area: float, thr: float):
+    """(deformed share %, dH m, dv m3) of the section's deviations ``d``."""
+    valid_d = np.isfinite(d)
+    defo = float(100 * np.mean(np.abs(d[valid_d]) >= thr)) if valid_d.any() else np.nan
+    dh = dh_m(d, thr)
+    dv = dh * area if np.isfinite(dh) else np.nan
+    return defo, dh, dv
+
+
+def _flags(m: SectionInputs, cells, frows, in_lane, *, density: float, seen: int,
+           sc: SectionsConfig) -> list[str]:
+    flags = []
+    if density < sc.min_points_per_m2:
+        flags.append("low_density")
+    if m.survey_passes > 1 and seen < 2:
+        flags.append("few_passes")
+    if m.lanes_assumed:
+        flags.append("lanes_assumed")
+    if m.objects[cells].any() or m.objects_fine[frows][:, in_lane].any():
+        flags.append("object_on_road")
+    return flags
+
+
+def _section_mci(rut_max_mm: float, sigma_mm: float) -> float:
+    """The MCI from the rut depth and flatness sigma, with no cracking measured (C = 0);
+    NaN without a rut depth."""
+    if not np.isfinite(rut_max_mm):
+        return np.nan
+    return mci(0.0, max(rut_max_mm, 0.0), sigma_mm if np.isfinite(sigma_mm) else None).mci
+
+
+def _rut(method, t, z, lane, straightedge_m):
+    if method == "straightedge":
+        return straightedge_rut(t, z, lane, length_m=straightedge_m)
+    if method == "r48":
+        return five_point_rut(t, z, lane)
+    return wire_rut(t, z, lane)  # wire and mlit (the deeper wheel path of the wire)
+
+
+def _smoothed(t, prof, lo, hi, pc):
+    """The section profile's offsets and heights inside the lane, smoothed; None if too
+    few."""
+    inside = (t >= lo - 1e-9) & (t <= hi + 1e-9) & np.isfinite(prof)
+    if inside.sum() < 5:
+        return None
+    tt, zz = t[inside], prof[inside]
+    if pc.smooth_m > 0:
+        raw = zz
+        zz = smooth(tt, zz, pc.smooth_m)
+        # the lane's edges lie on its markings, which may stand proud of the pavement (a
+        # few mm of paint, where the wire rests): the smoother would round that narrow
+        # step off, so the cells on the marking's inner half take the mean of their own
+        # heights instead (a mean, not each cell: the wire rests on the highest point,
+        # and a single noisy cell would lift it)
+        for edge in (lo, hi):
+            band = (np.abs(tt - edge) <= pc.edge_band_m + 1e-9) & np.isfinite(raw)
+            if band.any():
+                zz = np.where(band, raw[band].mean(), zz)
+        ok = np.isfinite(zz)
+        tt, zz = tt[ok], zz[ok]
+    return tt, zz
+
+
+def _section_rut(t, prof, lo, hi, pc, keep=None):
+    got = _smoothed(t, prof, lo, hi, pc)
+    if got is None:
+        return None
+    tt, zz = got
+    if keep is not None:
+        keep.append((tt, zz))
+    try:
+        return _rut(pc.rut_method, tt, zz, (lo, hi), pc.straightedge_m)
+    except Exception:  # InputError: too few heights, or a 5-point sensor over a gap
+        return None
+
+
+def _cross_slope(z_rows, t):
+    slopes = []
+    for row in z_rows:
+        ok = np.isfinite(row)
+        if ok.sum() >= 5:
+            slopes.append(100.0 * np.polyfit(t[ok], row[ok], 1)[0])
+    return float(np.median(slopes)) if slopes else float("nan")

@@ -360,3 +360,12 @@ def resample_profile(distance_m, heights, *, dx_m: float = 0.25, max_gap_m: floa
     bad |= ~np.isfinite(h[left]) | ~np.isfinite(h[right])
     out[bad] = np.nan
     return float(d[0]), out
+
+
+def less_noise(measured: float, noise: float) -> float:
+    """An IRI less the IRI of its noise, in quadrature (the rectified slopes of independent
+    random profiles add as their variances); the measured value where the noise's is
+    unknown."""
+    if not np.isfinite(noise):
+        return measured
+    return float(np.sqrt(max(measured * measured - noise * noise, 0.0)))

@@ -23,6 +23,7 @@ them into the profile's heights at the cells' centres, as the IRI takes its samp
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass, field
 
 import numba
 import numpy as np
@@ -37,6 +38,27 @@ EDGE_BAND_M = 0.075
 #: How far in from a lane edge its height may be taken where the edge's own cells are
 #: empty, m.
 EDGE_REACH_M = 0.3
+
+
+@dataclass
+class TransverseProfiles:
+    """Per lane, its transverse profile rows relative to its edges (``relative``: one
+    (n_s, n_t) array per lane, :func:`relative_rows`), and the same per pass
+    (``relative_pass``: pass id -> one per lane)."""
+
+    relative: list
+    relative_pass: dict = field(default_factory=dict)
+
+
+@dataclass
+class LongitudinalProfiles:
+    """The wheel paths' longitudinal profiles at ``stations_m``: ``tracks`` (lane index,
+    ``"right"``/``"left"``) -> (offsets, heights), ``noise`` the same key -> the noise of
+    the heights (:func:`longitudinal_noise`); empty without a fine grid."""
+
+    stations_m: np.ndarray | None
+    tracks: dict = field(default_factory=dict)
+    noise: dict = field(default_factory=dict)
 
 
 def relative_rows(z, t_centres, lo, hi, *, band_m: float = EDGE_BAND_M):

@@ -55,3 +55,12 @@ def read_gcps(path: Path) -> dict[str, np.ndarray]:
         except ValueError:
             raise InputError(f"{path} line {i}: x, y, z must be numbers") from None
     return out
+
+
+def is_image_folder(path) -> bool:
+    """A folder holding images (two or more): a drone survey."""
+    p = Path(path)
+    if not p.is_dir():
+        return False
+    return sum(1 for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES) >= 2
+

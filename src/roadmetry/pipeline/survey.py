@@ -1,37 +1,36 @@
 # SPDX-License-Identifier: BSD-3-Clause
-"""The orchestrator: one step per stage, in the order of the method.
-
-``run`` reads the cloud and path, builds the road frame, maps the points into it
-chunk by chunk, buckets them into station windows and grids each window, then
-writes the grid (GeoTIFF + CSV), the reference line, a summary and the resolved
-configuration. Later stages (profiles, rutting, IRI, deformation, sections) add
-their steps here.
-"""
+"""The survey's first steps: the cloud opened, the path read and cleaned (or a
+centreline derived), the road frame built, the points mapped into it chunk by chunk,
+bucketed into station windows and gridded window by window (:func:`grid_survey`); and the
+points written back with their station and offset (:func:`frame_to_las`,
+:func:`write_point_deviation`)."""
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from roadmetry import __version__
 from roadmetry.config import RoadmetryConfig, dump_config
-from roadmetry.errors import CRSError, PathError
-from roadmetry.export import atomic_dir, atomic_file, check_output
+from roadmetry.errors import ConfigError, CRSError, PathError
+from roadmetry.export import atomic_file, check_output
 from roadmetry.export.grid import GridOutputs, GridTiffWriter
 from roadmetry.export.las import STANDARD, FrameLasWriter
 from roadmetry.io import CloudReader, iter_points, open_cloud
 from roadmetry.io.crs import crs_label, crs_units_m, same_crs
 from roadmetry.road.centreline import derive_centreline, occupancy
-from roadmetry.road.frame import RoadFrame
+from roadmetry.road.frame import RoadFrame, frame_for
 from roadmetry.road.path import CleanPath, RoadPath, assign_passes, clean_path, read_path
 from roadmetry.road.windows import WindowStore, map_windows
+from roadmetry.surface.deviation import reference_at
 from roadmetry.surface.grid import ATTR_STATS, Z_STATS, GridSpec, SurfaceGrid, grid_points
+from roadmetry.surface.survey_grid import PROFILE_STATS, GridAssembler, SurveyGrids
 
 log = logging.getLogger(__name__)
 
@@ -48,7 +47,9 @@ class Survey:
 
 
 @dataclass
-class RunResult:
+class FrameOutput:
+    """What :func:`frame_to_las` wrote (name -> path) and its summary."""
+
     outputs: dict[str, Path] = field(default_factory=dict)
     summary: dict = field(default_factory=dict)
 
@@ -110,13 +111,8 @@ def derive_path(reader: CloudReader, config: RoadmetryConfig) -> RoadPath:
 
 
 def build_frame(reference: RoadPath, config: RoadmetryConfig) -> RoadFrame:
-    f = config.frame
-    interpolation = f.interpolation
-    if interpolation == "auto":
-        interpolation = "spline" if reference.kind == "trajectory" else "linear"
-    return RoadFrame.from_path(reference.xy, half_width_m=f.half_width_m,
-                               node_spacing_m=f.node_spacing_m, interpolation=interpolation,
-                               lookup_cell_m=f.lookup_cell_m)
+    """The road frame along ``reference`` with the configured frame settings."""
+    return frame_for(reference, config.frame)
 
 
 def check_overlap(info, frame: RoadFrame, source) -> None:
@@ -209,7 +205,7 @@ def _tick(timers: dict, name: str, wall0: float, cpu0: float) -> None:
     timers["cpu_" + name] = timers.get("cpu_" + name, 0.0) + time.process_time() - cpu0
 
 
-def _files(*items):
+def input_files(*items):
     """The input files among clouds, readers and paths (to protect them from outputs)."""
     return tuple(i.path if isinstance(i, CloudReader) else i for i in items
                  if isinstance(i, (str, Path, CloudReader)))
@@ -245,15 +241,10 @@ def bucket_survey(survey: Survey, store: WindowStore, config: RoadmetryConfig, p
     return kept
 
 
-#: What the fine grid keeps of each cell: the deviation map takes its medians, the
-#: longitudinal profiles its robust means (or medians, ``profiles.cell_height``).
-PROFILE_STATS = ("count", "z_median_m", "z_robust_m")
-
-
 def grid_window(cols: dict, spec: GridSpec, *, has_rgb: bool, has_intensity: bool,
                 passes: list[int], fine: GridSpec | None = None):
     """The grid of one station window, and of each pass in it (``passes`` empty: none);
-    with ``fine``, also the fine profile grid (count and median height) as a third, and
+    with ``fine``, also the fine profile grid (:data:`PROFILE_STATS`) as a third, and
     that of each pass as a fourth."""
     rgb = np.column_stack([cols["red"], cols["green"], cols["blue"]]) if has_rgb else None
     inten = cols["intensity"] if has_intensity else None
@@ -266,6 +257,7 @@ def grid_window(cols: dict, spec: GridSpec, *, has_rgb: bool, has_intensity: boo
                                rgb=rgb, group=rank, n_groups=len(passes))
     if fine is None:
         return whole, per_pass
+
     def profile(g):
         return SurfaceGrid(g.spec, {k: g.stats[k] for k in PROFILE_STATS})
 
@@ -278,63 +270,112 @@ def grid_window(cols: dict, spec: GridSpec, *, has_rgb: bool, has_intensity: boo
     return whole, per_pass, profile(g), fine_pass
 
 
-def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress=None, *,
-                profile_grid: bool = False) -> dict:
-    """Map, bucket and grid the cloud; write grid.tif, grid.csv (and per-pass grids; with
-    ``profile_grid`` the fine grid of the longitudinal profiles, profile_grid.tif).
+@dataclass
+class GridLayout:
+    """The survey's grids: the 1 m grid (``spec``, statistics ``names``, ``step`` of its
+    columns a station window) and the fine profile grid (``fine``, ``fine_step``; None
+    and 0 without)."""
 
-    Returns the counts and timings of the steps (``summary.json``).
-    """
-    if config.run.threads:
-        import numba
+    spec: GridSpec
+    names: tuple[str, ...]
+    step: int
+    fine: GridSpec | None = None
+    fine_step: int = 0
 
-        numba.set_num_threads(config.run.threads)
-    t0 = time.perf_counter()
+    def window(self, k: int):
+        """Window ``k``'s 1 m and fine specs; None where it lies outside the grid."""
+        spec = self.spec
+        i0 = min(max(k * self.step, 0), spec.n_s)
+        i1 = min(max(k * self.step + self.step, 0), spec.n_s)
+        if i1 <= i0:  # stations before 0 or beyond the end: outside the grid
+            return None
+        sub = None
+        if self.fine is not None:
+            f0 = min(max(k * self.fine_step, 0), self.fine.n_s)
+            sub = self.fine.columns(f0, min(f0 + self.fine_step, self.fine.n_s))
+        return spec.columns(i0, i1), sub
+
+
+def grid_layout(survey: Survey, config: RoadmetryConfig, kept: dict, *,
+                profile_grid: bool) -> GridLayout:
+    """The grids' cells over the frame, and their statistics (intensity and colour where
+    the points carry them)."""
     g = config.grid
-    store = WindowStore(window_m=config.run.window_m, scratch=out_dir / ".windows",
-                        memory_points=config.run.memory_points)
-    timers: dict[str, float] = {}
-    kept = bucket_survey(survey, store, config, progress, timers)
-    t_read_frame = time.perf_counter() - t0
-
     spec = GridSpec.for_road(0.0, survey.frame.length_m, survey.frame.half_width_m,
                              cell_s_m=g.cell_s_m, cell_t_m=g.cell_t_m)
     names = Z_STATS + (("intensity_mean",) if kept["has_intensity"] else ()) + \
         (ATTR_STATS[1:] if kept["has_rgb"] else ())
     step = int(round(config.run.window_m / g.cell_s_m))
+    if not profile_grid:
+        return GridLayout(spec, names, step)
     dx = config.profiles.longitudinal_dx_m
     fine = GridSpec.for_road(0.0, survey.frame.length_m, survey.frame.half_width_m,
-                             cell_s_m=dx, cell_t_m=g.cell_t_m) if profile_grid else None
-    fine_step = int(round(config.run.window_m / dx)) if profile_grid else 0
-    if profile_grid and abs(config.run.window_m / dx - fine_step) > 1e-6:
-        from roadmetry.errors import ConfigError
-
+                             cell_s_m=dx, cell_t_m=g.cell_t_m)
+    fine_step = int(round(config.run.window_m / dx))
+    if abs(config.run.window_m / dx - fine_step) > 1e-6:
         raise ConfigError(f"run.window_m ({config.run.window_m}) must be a whole multiple of "
                           f"profiles.longitudinal_dx_m ({dx})")
+    return GridLayout(spec, names, step, fine, fine_step)
+
+
+class GridFiles:
+    """grid.tif and grid.csv, each pass's grid_pass_<id>.tif and grid_passes.csv, and with
+    a fine grid profile_grid.tif and each pass's profile_grid_pass_<id>.tif; written window
+    by window, closed together."""
+
+    def __init__(self, folder: Path, layout: GridLayout, passes):
+        self.grids = GridOutputs(folder, layout.spec, layout.names, passes)
+        self.fine = [] if layout.fine is None else \
+            [GridTiffWriter(folder / "profile_grid.tif", layout.fine, PROFILE_STATS)] + \
+            [GridTiffWriter(folder / f"profile_grid_pass_{p}.tif", layout.fine, PROFILE_STATS,
+                            tags={"PASS": str(p)}) for p in passes]
+
+    def write(self, grids) -> None:
+        self.grids.write(grids[0], grids[1])
+        if self.fine:
+            for w, g in zip(self.fine, [grids[2], *grids[3]]):
+                w.write(g)
+
+    def close(self) -> None:
+        self.grids.close()
+        for w in self.fine:
+            w.close()
+
+
+def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress=None, *,
+                profile_grid: bool = False) -> tuple[SurveyGrids | None, dict]:
+    """Map, bucket and grid the cloud; write grid.tif, grid.csv (and per-pass grids; with
+    ``profile_grid`` the fine grid of the longitudinal profiles, profile_grid.tif).
+
+    Returns the grids in memory (with ``profile_grid``; else None) and the counts and
+    timings of the steps (``summary.json``).
+    """
+    if config.run.threads:
+        numba.set_num_threads(config.run.threads)
+    t0 = time.perf_counter()
+    store = WindowStore(window_m=config.run.window_m, scratch=out_dir / ".windows",
+                        memory_points=config.run.memory_points)
+    timers: dict[str, float] = {}
+    kept = bucket_survey(survey, store, config, progress, timers)
+    t_read_frame = time.perf_counter() - t0
+    layout = grid_layout(survey, config, kept, profile_grid=profile_grid)
 
     def one_window(item):
         k, cols = item
-        i0, i1 = min(max(k * step, 0), spec.n_s), min(max(k * step + step, 0), spec.n_s)
-        if i1 <= i0:  # stations before 0 or beyond the end: outside the grid
+        specs = layout.window(k)
+        if specs is None:
             return None
         c0 = time.thread_time()
-        sub = None
-        if fine is not None:
-            f0 = min(max(k * fine_step, 0), fine.n_s)
-            sub = fine.columns(f0, min(f0 + fine_step, fine.n_s))
-        grids = grid_window(cols, spec.columns(i0, i1), has_rgb=kept["has_rgb"],
+        grids = grid_window(cols, specs[0], has_rgb=kept["has_rgb"],
                             has_intensity=kept["has_intensity"], passes=kept["passes"],
-                            fine=sub)
+                            fine=specs[1])
         return grids, time.thread_time() - c0
 
     cpu_grid = t_write = 0.0
     t_windows = time.perf_counter()
-    outputs = GridOutputs(out_dir, spec, names, kept["passes"])
-    fine_out = GridTiffWriter(out_dir / "profile_grid.tif", fine, PROFILE_STATS) \
-        if fine is not None else None
-    fine_pass_out = [GridTiffWriter(out_dir / f"profile_grid_pass_{p}.tif", fine,
-                                    PROFILE_STATS, tags={"PASS": str(p)})
-                     for p in kept["passes"]] if fine is not None else []
+    files = GridFiles(out_dir, layout, kept["passes"])
+    memory = GridAssembler(layout.spec, layout.names, kept["passes"], layout.fine) \
+        if profile_grid else None
     try:
         for result in map_windows(one_window, store.windows(),
                                   workers=config.run.threads or os.cpu_count() or 1):
@@ -342,32 +383,28 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
                 grids, seconds = result
                 cpu_grid += seconds
                 tw = time.perf_counter()
-                outputs.write(grids[0], grids[1])
-                if fine_out is not None:
-                    fine_out.write(grids[2])
-                    for w, g_pass in zip(fine_pass_out, grids[3]):
-                        w.write(g_pass)
+                files.write(grids)
+                if memory is not None:
+                    memory.write(*grids)
                 t_write += time.perf_counter() - tw
     finally:
         tw = time.perf_counter()
-        outputs.close()
-        if fine_out is not None:
-            fine_out.close()
-        for w in fine_pass_out:
-            w.close()
+        files.close()
         t_write += time.perf_counter() - tw
-    return {"points_in_frame": store.total, "points_spilled": store.spilled,
-            "cells_filled": outputs.cells, "cells_total": spec.n_s * spec.n_t,
-            "grid_shape": [spec.n_s, spec.n_t], "pass_ids": kept["passes"],
-            "seconds_read_frame_bucket": round(t_read_frame, 3),
-            "seconds_frame": round(timers.get("frame", 0.0), 3),
-            "seconds_bucket": round(timers.get("bucket", 0.0), 3),
-            "seconds_grid_write": round(time.perf_counter() - t_windows, 3),
-            "seconds_write": round(t_write, 3),
-            "cpu_seconds_frame": round(timers.get("cpu_frame", 0.0), 3),
-            "cpu_seconds_bucket": round(timers.get("cpu_bucket", 0.0), 3),
-            "cpu_seconds_grid": round(cpu_grid, 3),
-            "seconds_total": round(time.perf_counter() - t0, 3)}
+    spec = layout.spec
+    stats = {"points_in_frame": store.total, "points_spilled": store.spilled,
+             "cells_filled": files.grids.cells, "cells_total": spec.n_s * spec.n_t,
+             "grid_shape": [spec.n_s, spec.n_t], "pass_ids": kept["passes"],
+             "seconds_read_frame_bucket": round(t_read_frame, 3),
+             "seconds_frame": round(timers.get("frame", 0.0), 3),
+             "seconds_bucket": round(timers.get("bucket", 0.0), 3),
+             "seconds_grid_write": round(time.perf_counter() - t_windows, 3),
+             "seconds_write": round(t_write, 3),
+             "cpu_seconds_frame": round(timers.get("cpu_frame", 0.0), 3),
+             "cpu_seconds_bucket": round(timers.get("cpu_bucket", 0.0), 3),
+             "cpu_seconds_grid": round(cpu_grid, 3),
+             "seconds_total": round(time.perf_counter() - t0, 3)}
+    return (memory.grids() if memory is not None else None), stats
 
 
 def write_reference(survey: Survey, path: Path) -> None:
@@ -399,87 +436,10 @@ def survey_summary(survey: Survey) -> dict:
     }
 
 
-def run(cloud, path_file, out_dir, config: RoadmetryConfig, *, overwrite: bool = False,
-        path_format=None, timestamps=None, columns=None, progress=None,
-        with_summary: bool = True, analysis: bool = False) -> RunResult:
-    """Frame + grid + summary, written into ``out_dir``; with ``analysis`` (the main job)
-    also lanes, profiles, reference and deviation, deformation regions and sections
-    (:mod:`roadmetry.pipeline.analysis`), and ``log.txt`` with the time of each stage."""
-    check_output(out_dir, overwrite=overwrite, inputs=_files(cloud, path_file))
-    t0 = time.perf_counter()
-    survey = prepare(cloud, path_file, config, path_format=path_format, timestamps=timestamps,
-                     columns=columns)
-    t_prepare = time.perf_counter() - t0
-    out_dir = Path(out_dir)
-    extra: list[str] = []
-    with atomic_dir(out_dir, overwrite=overwrite) as tmp:
-        stats = grid_survey(survey, tmp, config, progress, profile_grid=analysis)
-        summary = survey_summary(survey) | stats
-        (tmp / "config.yaml").write_text(dump_config(config), encoding="utf-8")
-        if analysis:
-            from roadmetry.pipeline import analysis as an
-
-            timers: dict[str, float] = {}
-            grids = an.read_grids(tmp, stats["pass_ids"])
-            tick = time.perf_counter()
-            grids = an.align_grids(grids, config)
-            if grids.alignment:
-                timers["pass alignment"] = time.perf_counter() - tick
-            result = an.analyse(grids, config, timers=timers,
-                                survey_passes=max(len(survey.path.passes),
-                                                  len(stats["pass_ids"])))
-            tw = time.perf_counter()
-            extra = an.write_outputs(result, grids, tmp, frame=survey.frame,
-                                     xy_unit_m=survey.info.xy_unit_m, crs=survey.info.crs,
-                                     config=config)
-            timers["write"] = time.perf_counter() - tw
-            if config.run.point_deviation:
-                tw = time.perf_counter()
-                an.write_point_deviation(result, grids, survey, config, tmp / "points.laz")
-                extra.append("points.laz")
-                timers["point deviation"] = time.perf_counter() - tw
-            lanes = result["lanes"]
-            if grids.alignment:
-                summary["pass_alignment"] = an.alignment_summary(grids.alignment)
-            summary |= {"lanes": lanes.n_lanes, "lanes_source": lanes.source,
-                        "markings": [{"kind": m.kind, "mean_t_m": round(m.mean_t_m, 3),
-                                      "coverage": round(m.coverage, 3)}
-                                     for m in lanes.markings],
-                        "deformation_regions": len(result["regions"]),
-                        "sections": len(result["sections"]),
-                        "seconds_analysis": {k: round(v, 3) for k, v in timers.items()}}
-            log = [f"prepare (read header, path, frame)  {t_prepare:9.2f} s",
-                   f"read, frame, bucket               {stats['seconds_read_frame_bucket']:9.2f} s",
-                   f"grid and write grids              {stats['seconds_grid_write']:9.2f} s"]
-            log += [f"{k:<35s}{v:9.2f} s" for k, v in timers.items()]
-            log.append(f"{'total':<35s}{time.perf_counter() - t0:9.2f} s")
-            (tmp / "log.txt").write_text("\n".join(log) + "\n", encoding="utf-8")
-            extra += ["log.txt", "profile_grid.tif"] + \
-                [f"profile_grid_pass_{p}.tif" for p in stats["pass_ids"]]
-        if with_summary:
-            write_reference(survey, tmp / "path.csv")
-            (tmp / "summary.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
-        rc = config.report
-        if analysis and with_summary and (rc.geopackage or rc.html):
-            from roadmetry.report.html import export_run
-
-            tw = time.perf_counter()
-            extra += export_run(tmp, geopackage=rc.geopackage, report=rc.html,
-                                map_cell_m=rc.map_cell_m)
-            with open(tmp / "log.txt", "a", encoding="utf-8") as fh:
-                fh.write(f"{'geopackage and report (after total)':<35s}"
-                         f"{time.perf_counter() - tw:9.2f} s\n")
-    names = ["grid.tif", "grid.csv", "config.yaml"] + \
-        (["path.csv", "summary.json"] if with_summary else []) + extra + \
-        [f"grid_pass_{p}.tif" for p in stats["pass_ids"]] + \
-        (["grid_passes.csv"] if stats["pass_ids"] else [])
-    return RunResult({n: out_dir / n for n in names}, summary)
-
-
 def frame_to_las(cloud, path_file, out, config: RoadmetryConfig, *, overwrite: bool = False,
-                 path_format=None, timestamps=None, columns=None, progress=None) -> RunResult:
+                 path_format=None, timestamps=None, columns=None, progress=None) -> FrameOutput:
     """Points inside the frame, written to LAS/LAZ with station_m and offset_m dimensions."""
-    check_output(out, overwrite=overwrite, inputs=_files(cloud, path_file))
+    check_output(out, overwrite=overwrite, inputs=input_files(cloud, path_file))
     survey = prepare(cloud, path_file, config, path_format=path_format, timestamps=timestamps,
                      columns=columns)
     config_out = Path(str(out) + ".config.yaml")
@@ -489,7 +449,7 @@ def frame_to_las(cloud, path_file, out, config: RoadmetryConfig, *, overwrite: b
         written = write_frame_points(survey, config, tmp, progress=progress,
                                      compress=str(out).lower().endswith(".laz"))
         tmp_config.write_text(dump_config(config), encoding="utf-8")
-    return RunResult({"points": Path(out), "config": config_out},
+    return FrameOutput({"points": Path(out), "config": config_out},
                      survey_summary(survey) | {"points_in_frame": written})
 
 
@@ -521,3 +481,29 @@ def write_frame_points(survey: Survey, config: RoadmetryConfig, path, *, compres
         if writer is not None:
             writer.close()
     return written
+
+
+def write_point_deviation(survey: Survey, grids: SurveyGrids, reference_m, stations_m,
+                          config: RoadmetryConfig, path) -> int:
+    """Every point in the frame with station_m, offset_m and deviation_m (z minus the
+    reference ``reference_m`` at ``stations_m`` x the grids' offsets, bilinear; NaN off the
+    lanes), in the input's CRS and units. With the passes aligned, each point is first
+    moved by its pass's correction."""
+    ref = reference_at(reference_m, stations_m, grids.t_m)  # built once, used for every chunk
+    corr = grids.alignment
+
+    def add(chunk, s, t):
+        z = chunk.z
+        if corr:  # a point of an aligned pass: moved as its pass's grids were
+            pid = pass_ids(chunk, survey, config.grid.pass_source)
+            t = np.array(t, dtype=float)
+            z = np.array(z, dtype=float)
+            for p, c in corr.items():
+                m = pid == p
+                if m.any():
+                    dt, dz, roll = c.at(s[m])
+                    t[m] = t[m] - dt
+                    z[m] = z[m] - dz - roll * t[m]
+        chunk.attrs["deviation_m"] = z - ref(s, t)
+
+    return write_frame_points(survey, config, path, compress=True, add=add)

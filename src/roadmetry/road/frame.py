@@ -491,3 +491,17 @@ def _forward(x, y, ox, oy, cell, nx, ny, table, items, tri, half_width, n_blocks
                 s_out[p] = bs
                 t_out[p] = bt
     return s_out, t_out
+
+
+def frame_for(path, fc) -> RoadFrame:
+    """The road frame along a :class:`~roadmetry.road.path.RoadPath` with the frame settings
+    ``fc`` (:class:`~roadmetry.config.FrameConfig`): ``interpolation`` ``auto`` is a
+    spline through a trajectory's poses and straight lines between a centreline's
+    vertices."""
+    interpolation = fc.interpolation
+    if interpolation == "auto":
+        interpolation = "spline" if path.kind == "trajectory" else "linear"
+    return RoadFrame.from_path(path.xy, half_width_m=fc.half_width_m,
+                               node_spacing_m=fc.node_spacing_m, interpolation=interpolation,
+                               lookup_cell_m=fc.lookup_cell_m)
+

@@ -24,7 +24,7 @@ from scipy.spatial.transform import Rotation
 from roadmetry.config import RoadmetryConfig, dump_config
 from roadmetry.errors import InputError
 from roadmetry.export import atomic_dir, check_output
-from roadmetry.pipeline.survey import build_frame
+from roadmetry.road.frame import frame_for
 from roadmetry.road.path import RoadPath, clean_path
 from roadmetry.scans import open_scans
 from roadmetry.scans.inertial import merge_imus, read_imu
@@ -137,7 +137,7 @@ def _frame_of(result, config: RoadmetryConfig):
                          reversal_angle_deg=p.reversal_angle_deg, turn_length_m=p.turn_length_m,
                          gap_distance_m=p.gap_distance_m, gap_time_s=p.gap_time_s,
                          min_pass_length_m=0.0)
-    return build_frame(cleaned.passes[0], config)
+    return frame_for(cleaned.passes[0], config.frame)
 
 
 def scan_paths(inputs) -> list[Path]:

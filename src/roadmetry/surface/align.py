@@ -38,8 +38,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from roadmetry.config import AlignConfig
 from roadmetry.measures.profiles import quiet
 from roadmetry.surface.deformation import running_median
+from roadmetry.surface.survey_grid import SurveyGrids
 
 
 @dataclass
@@ -285,3 +287,94 @@ def apply_counts(correction: PassCorrection, counts, stations_m, t_m):
     """A pass's cell counts moved with its grids (rounded; 0 where nothing lands)."""
     moved = apply(correction, np.asarray(counts, float), stations_m, t_m, heights=False)
     return np.rint(np.nan_to_num(moved)).astype(np.asarray(counts).dtype)
+
+
+def align_grids(grids: SurveyGrids, ac: AlignConfig) -> SurveyGrids:
+    """The grids with their passes aligned to one another (:func:`align_passes`): each
+    pass's 1 m and fine grids corrected, the combined heights re-formed from the aligned
+    passes. Unchanged with fewer than two passes or ``ac.enabled`` false."""
+    if not ac.enabled or len(grids.passes) < 2:
+        return grids
+    s, t = grids.stations_m, grids.t_m
+    ids = sorted(grids.passes)
+    zs = {p: grids.passes[p]["z_median_m"] for p in ids}
+    counts = {p: grids.passes[p]["count"] for p in ids}
+    corr = align_passes(zs, counts, s, t, window_m=ac.window_m, max_shift_m=ac.max_shift_m)
+    passes = {}
+    for p in ids:
+        st = dict(grids.passes[p])
+        st["z_median_m"] = apply(corr[p], zs[p], s, t)
+        if "z_robust_m" in st:
+            st["z_robust_m"] = apply(corr[p], st["z_robust_m"], s, t)
+        st["count"] = apply_counts(corr[p], counts[p], s, t)
+        if "intensity_mean" in st:
+            st["intensity_mean"] = apply(corr[p], st["intensity_mean"], s, t, heights=False)
+        passes[p] = st
+    stats = dict(grids.stats)
+    z_new, kept = consensus([passes[p]["z_median_m"] for p in ids],
+                            [passes[p]["count"] for p in ids], outlier_m=ac.outlier_m,
+                            masks=True)
+    for p, k in zip(ids, kept):  # what the others do not see (a vehicle) leaves the pass
+        for name in ("z_median_m", "z_robust_m"):
+            if name in passes[p]:
+                passes[p][name] = np.where(k, passes[p][name], np.nan)
+    # a cell no aligned pass covers has no height (the combined one would be misaligned)
+    stats["z_median_m"] = z_new
+    if all("z_robust_m" in passes[p] for p in ids):
+        stats["z_robust_m"] = consensus([passes[p]["z_robust_m"] for p in ids],
+                                        [passes[p]["count"] for p in ids])
+    else:
+        stats.pop("z_robust_m", None)
+    if "intensity_mean" in stats and all("intensity_mean" in passes[p] for p in ids):
+        i_new = consensus([passes[p]["intensity_mean"] for p in ids],
+                          [passes[p]["count"] for p in ids])
+        stats["intensity_mean"] = np.where(np.isfinite(i_new), i_new,
+                                           stats["intensity_mean"])
+    fine_z, fine_passes, fine_robust, fine_count = _aligned_fine(grids, corr, kept)
+    return SurveyGrids(stats, s, t, passes, fine_z, grids.fine_stations_m, fine_passes, corr,
+                       fine_robust, fine_count)
+
+
+def _aligned_fine(grids: SurveyGrids, corr: dict, kept: list):
+    """The fine grid re-formed from the aligned passes' fine grids (each pass's cells kept
+    where its 1 m cell is): (median, per pass, robust mean, count)."""
+    s, t = grids.stations_m, grids.t_m
+    ids = sorted(grids.passes)
+    fine_z, fine_passes = grids.fine_z, {}
+    fine_robust, fine_count = grids.fine_robust, grids.fine_count
+    if grids.fine_z is not None and set(grids.fine_passes) >= set(ids):
+        fs = grids.fine_stations_m
+        # which pass a fine cell may use is decided on its 1 m cell (a fine cell holds a
+        # few points, and their noise would pass for a vehicle)
+        ds = float(s[1] - s[0]) if len(s) > 1 else 1.0
+        parent = np.clip(np.floor((fs - (s[0] - ds / 2)) / ds).astype(int), 0, len(s) - 1)
+        for p, k in zip(ids, kept):
+            c_p, z_p, r_p = grids.fine_passes[p]
+            fine_passes[p] = (apply_counts(corr[p], c_p, fs, t),
+                              *(None if z is None else
+                                np.where(k[parent], apply(corr[p], z, fs, t), np.nan)
+                                for z in (z_p, r_p)))
+        counts = [fine_passes[p][0] for p in ids]
+        fine_z = consensus([fine_passes[p][1] for p in ids], counts)
+        fine_robust = consensus([fine_passes[p][2] for p in ids], counts) \
+            if all(fine_passes[p][2] is not None for p in ids) else None
+        fine_count = np.sum(counts, axis=0)
+    return fine_z, fine_passes, fine_robust, fine_count
+
+
+def alignment_summary(alignment: dict) -> dict:
+    """Per pass: the corrections' median and range, and the misfit to the other passes
+    before and after (median RMS over the windows, mm)."""
+    out = {}
+    for p, c in sorted(alignment.items()):
+        out[str(p)] = {
+            "dt_median_mm": round(1000 * float(np.median(c.dt_m)), 1),
+            "dt_range_mm": [round(1000 * float(c.dt_m.min()), 1),
+                            round(1000 * float(c.dt_m.max()), 1)],
+            "dz_median_mm": round(1000 * float(np.median(c.dz_m)), 1),
+            "dz_range_mm": [round(1000 * float(c.dz_m.min()), 1),
+                            round(1000 * float(c.dz_m.max()), 1)],
+            "roll_median_pct": round(100 * float(np.median(c.roll)), 3),
+            "rms_before_mm": round(1000 * float(np.nanmedian(c.rms_before_m)), 2),
+            "rms_after_mm": round(1000 * float(np.nanmedian(c.rms_after_m)), 2)}
+    return out

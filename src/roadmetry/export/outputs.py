@@ -1,0 +1,236 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""The run's measures as files: sections.csv, the section, transverse and longitudinal
+profiles (CSV, and an ERD per lane for ProVAL), lanes.csv, markings.geojson, the
+deformation regions (CSV and GeoJSON), pass_alignment.csv, and the deviation, height and
+density rasters of the road frame.
+
+Numbers are written with 3 decimals (heights of the longitudinal profiles with 5, profile
+heights in mm with 2); an empty field is a value that could not be measured.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import shapely
+
+from roadmetry.condition.sections import COLUMNS, RANKED, SectionTable
+from roadmetry.export.grid import GridTiffWriter
+from roadmetry.io.profile import Profile, write_erd
+from roadmetry.measures.profiles import LongitudinalProfiles, TransverseProfiles
+from roadmetry.road.frame import RoadFrame
+from roadmetry.surface.grid import SurfaceGrid
+from roadmetry.surface.lanes import LaneLayout
+from roadmetry.surface.survey_grid import SurveyGrids, spec_of
+
+
+def format_value(v, decimals: int = 3) -> str:
+    """A table value as the CSV files write it: empty for None and NaN, integers as they
+    are, numbers with ``decimals`` decimals.
+
+    >>> format_value(1.23456), format_value(float("nan")), format_value(7), format_value("a")
+    ('1.235', '', '7', 'a')
+    """
+    if isinstance(v, str):
+        return v
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return ""
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    return f"{float(v):.{decimals}f}"
+
+
+def write_alignment(alignment: dict, path: Path) -> None:
+    """pass_alignment.csv: every pass's corrections per window centre."""
+    f = format_value
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write("pass,s_m,dt_mm,dz_mm,roll_pct,rms_before_mm,rms_after_mm,sharpness\n")
+        for p, c in sorted(alignment.items()):
+            for i in range(len(c.s_m)):
+                fh.write(f"{p},{c.s_m[i]:.2f},{1000 * c.dt_m[i]:.2f},{1000 * c.dz_m[i]:.2f},"
+                         f"{100 * c.roll[i]:.4f},{f(1000 * c.rms_before_m[i])},"
+                         f"{f(1000 * c.rms_after_m[i])},{f(c.sharpness[i])}\n")
+
+
+def write_sections(table: SectionTable, path: Path) -> None:
+    """sections.csv: a row per lane section, the :data:`~roadmetry.condition.sections.COLUMNS`
+    and the ranks."""
+    cols = list(COLUMNS) + [f"rank_{n}" for n in RANKED]
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(",".join(cols) + "\n")
+        for r in table.rows:
+            fh.write(",".join(format_value(r[c]) for c in cols) + "\n")
+
+
+def write_section_profiles(table: SectionTable, t_m, folder: Path) -> list[str]:
+    """section_profiles.csv (each section's smoothed profile) and, with passes,
+    section_profiles_passes.csv (each pass's profile of each section)."""
+    with open(folder / "section_profiles.csv", "w", encoding="utf-8") as fh:
+        fh.write("section_m,lane,s_start_m,s_end_m,t_m,height_mm\n")
+        for r, prof in zip(table.rows, table.profiles):
+            if prof is None:
+                continue
+            for tt, zz in zip(*prof):
+                fh.write(f"{r['section_m']:g},{r['lane']},{r['s_start_m']:.3f},"
+                         f"{r['s_end_m']:.3f},{tt:.3f},{1000 * zz:.2f}\n")
+    if not any(table.pass_profiles):
+        return ["section_profiles.csv"]
+    with open(folder / "section_profiles_passes.csv", "w", encoding="utf-8") as fh:
+        fh.write("section_m,lane,s_start_m,s_end_m,pass,t_m,height_mm\n")
+        for r, by_pass in zip(table.rows, table.pass_profiles):
+            lo, hi = r["t_right_m"], r["t_left_m"]
+            tt = t_m[(t_m >= lo) & (t_m <= hi)]
+            for p, q in by_pass:
+                for ti, zi in zip(tt, q):
+                    if np.isfinite(zi):
+                        fh.write(f"{r['section_m']:g},{r['lane']},{r['s_start_m']:.3f},"
+                                 f"{r['s_end_m']:.3f},{p},{ti:.3f},{1000 * zi:.2f}\n")
+    return ["section_profiles.csv", "section_profiles_passes.csv"]
+
+
+def write_transverse(profiles: TransverseProfiles, s_m, t_m, path: Path) -> None:
+    """transverse_profiles.csv: every lane's profile at every station, with the passes'
+    mean, standard deviation and count."""
+    f = format_value
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write("s_m,lane,t_m,height_mm,pass_mean_mm,pass_std_mm,pass_count\n")
+        for k, rel in enumerate(profiles.relative):
+            passes = [rp[k] for rp in profiles.relative_pass.values()]
+            stack = np.array(passes) if passes else None
+            for i in range(len(s_m)):
+                ok = np.isfinite(rel[i])
+                if not ok.any():
+                    continue
+                for j in np.flatnonzero(ok):
+                    if stack is not None:
+                        v = stack[:, i, j]
+                        v = v[np.isfinite(v)]
+                        mean = f(1000 * v.mean()) if v.size else ""
+                        std = f(1000 * v.std(ddof=1)) if v.size > 1 else ""
+                        n = str(v.size)
+                    else:
+                        mean, std, n = f(1000 * rel[i, j]), "", "1"
+                    fh.write(f"{s_m[i]:.3f},{k + 1},{t_m[j]:.3f},{1000 * rel[i, j]:.2f},{mean},"
+                             f"{std},{n}\n")
+
+
+def write_longitudinal(profiles: LongitudinalProfiles, n_lanes: int, folder: Path) -> list[str]:
+    """longitudinal_profiles.csv and longitudinal_lane<k>.erd (right wheel path first);
+    nothing without profiles."""
+    if not profiles.tracks:
+        return []
+    fs = profiles.stations_m
+    written = []
+    with open(folder / "longitudinal_profiles.csv", "w", encoding="utf-8") as fh:
+        fh.write("s_m,lane,right_t_m,right_z_m,left_t_m,left_z_m\n")
+        for k in range(n_lanes):
+            (tr, zr), (tl, zl) = profiles.tracks[(k, "right")], profiles.tracks[(k, "left")]
+            for i in range(len(fs)):
+                fh.write(f"{fs[i]:.3f},{k + 1},{tr[i]:.3f},{format_value(zr[i], 5)},"
+                         f"{tl[i]:.3f},{format_value(zl[i], 5)}\n")
+            write_erd(folder / f"longitudinal_lane{k + 1}.erd",
+                      Profile(fs, (zr, zl), ("right", "left")),
+                      title=f"roadmetry lane {k + 1} wheel paths")
+            written.append(f"longitudinal_lane{k + 1}.erd")
+    return written + ["longitudinal_profiles.csv"]
+
+
+def write_lanes(lanes: LaneLayout, s_m, path: Path) -> None:
+    """lanes.csv: every lane edge's offset at every station."""
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write("s_m," + ",".join(f"edge_{e}_t_m" for e in range(lanes.edges_m.shape[1]))
+                 + "\n")
+        for i in range(len(s_m)):
+            fh.write(f"{s_m[i]:.3f}," + ",".join(f"{v:.3f}" for v in lanes.edges_m[i]) + "\n")
+
+
+def world_coordinates(frame: RoadFrame, xy_unit_m: float):
+    """A function of road-frame (s, t) giving [x, y] pairs on the map in the survey CRS's
+    units; cell outlines reaching half a cell past the frame's ends and sides are clamped
+    in."""
+    def world(ss, tt):
+        ss = np.clip(np.asarray(ss, dtype=float), 0.0, frame.length_m)
+        tt = np.clip(np.asarray(tt, dtype=float), -frame.half_width_m, frame.half_width_m)
+        x, y = frame.to_world(ss, tt)
+        return np.column_stack([x / xy_unit_m, y / xy_unit_m]).tolist()
+    return world
+
+
+def write_markings(lanes: LaneLayout, s_m, world, crs, path: Path) -> None:
+    """markings.geojson: each marking found, as a line on the map."""
+    features = []
+    for m_id, m in enumerate(lanes.markings, start=1):
+        ok = np.isfinite(m.t_m)
+        features.append({"type": "Feature", "properties": {
+            "id": m_id, "kind": m.kind, "coverage": round(m.coverage, 3),
+            "s_start_m": m.s_start_m, "s_end_m": m.s_end_m, "mean_t_m": round(m.mean_t_m, 3)},
+            "geometry": {"type": "LineString", "coordinates": world(s_m[ok], m.t_m[ok])}})
+    _geojson(path, features, crs)
+
+
+def write_regions(regions, world, crs, folder: Path) -> list[str]:
+    """deformation_regions.csv (measures and extent in the road frame) and
+    deformation_regions.geojson (outlines on the map)."""
+    features = []
+    with open(folder / "deformation_regions.csv", "w", encoding="utf-8") as fh:
+        fh.write("id,kind,area_m2,max_depth_mm,mean_depth_mm,volume_m3,s_m,t_m,length_m,"
+                 "width_m,s_min_m,s_max_m,t_min_m,t_max_m\n")
+        for r in regions:
+            b = r.polygon.bounds
+            fh.write(f"{r.id},{r.kind},{r.area_m2:.3f},{r.max_depth_mm:.2f},"
+                     f"{r.mean_depth_mm:.2f},{r.volume_m3:.5f},{r.s_m:.2f},{r.t_m:.3f},"
+                     f"{r.length_m:.2f},{r.width_m:.2f},{b[0]:.2f},{b[2]:.2f},{b[1]:.3f},"
+                     f"{b[3]:.3f}\n")
+            features.append({"type": "Feature", "properties": {
+                "id": r.id, "kind": r.kind, "area_m2": round(r.area_m2, 3),
+                "max_depth_mm": round(r.max_depth_mm, 2), "mean_depth_mm":
+                    round(r.mean_depth_mm, 2), "volume_m3": round(r.volume_m3, 5),
+                "s_m": round(r.s_m, 2), "t_m": round(r.t_m, 3)},
+                "geometry": _world_geometry(r.polygon, world)})
+    _geojson(folder / "deformation_regions.geojson", features, crs)
+    return ["deformation_regions.csv", "deformation_regions.geojson"]
+
+
+def write_frame_rasters(grids: SurveyGrids, deviation_stations_m, reference_m, deviation_m,
+                        folder: Path) -> list[str]:
+    """deviation.tif (deviation and reference), height.tif (the fine grid's heights, or
+    the 1 m grid's) and density.tif (points per m2 of the 1 m grid), in the road frame
+    (put on the map by :func:`roadmetry.export.gpkg.write_map_rasters`)."""
+    t = grids.t_m
+    spec = spec_of(deviation_stations_m, t)
+    with GridTiffWriter(folder / "deviation.tif", spec, ("deviation_m", "reference_m")) as w:
+        w.write(SurfaceGrid(spec, {"deviation_m": deviation_m, "reference_m": reference_m}))
+    with GridTiffWriter(folder / "height.tif", spec, ("height_m",)) as w:
+        z_f = grids.fine_z if grids.fine_z is not None else grids.stats["z_median_m"]
+        w.write(SurfaceGrid(spec, {"height_m": z_f}))
+    g_spec = spec_of(grids.stations_m, t)
+    with GridTiffWriter(folder / "density.tif", g_spec, ("points_per_m2",)) as w:
+        area = g_spec.cell_s_m * g_spec.cell_t_m
+        w.write(SurfaceGrid(g_spec, {"points_per_m2": grids.stats["count"] / area}))
+    return ["deviation.tif", "height.tif", "density.tif"]
+
+
+def _world_geometry(poly, world):
+    """A region's outline from (s, t) onto the map, as valid GeoJSON geometry."""
+    polys = list(poly.geoms) if hasattr(poly, "geoms") else [poly]
+    mapped = []
+    for p in polys:
+        rings = [world(*np.asarray(p.exterior.coords).T)] + \
+            [world(*np.asarray(r.coords).T) for r in p.interiors]
+        mapped.append(shapely.make_valid(shapely.Polygon(rings[0], rings[1:])))
+    geom = shapely.make_valid(shapely.union_all(mapped))
+    if geom.geom_type not in ("Polygon", "MultiPolygon"):  # drop slivers of lower dimension
+        parts = [g for g in getattr(geom, "geoms", [geom]) if g.geom_type == "Polygon"]
+        for g in getattr(geom, "geoms", []):
+            parts += [q for q in getattr(g, "geoms", []) if q.geom_type == "Polygon"]
+        geom = shapely.MultiPolygon(parts) if len(parts) != 1 else parts[0]
+    return shapely.geometry.mapping(geom)
+
+
+def _geojson(path, features, crs):
+    doc = {"type": "FeatureCollection", "features": features}
+    if crs:
+        doc["crs"] = {"type": "name", "properties": {"name": crs.to_string()}}
+    path.write_text(json.dumps(doc), encoding="utf-8")
