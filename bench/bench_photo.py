@@ -43,7 +43,7 @@ HERE = Path(__file__).resolve().parent
 
 def speed(backend="numba", device="cpu"):
     from roadmetry.photo import mvs
-    from roadmetry.simulate.imagery import (_moving_world, gcp_targets, plan_cameras,
+    from roadmetry.simulate.imagery import (moving_world, gcp_targets, plan_cameras,
                                             render)
     from roadmetry.simulate.presets import preset
 
@@ -56,7 +56,7 @@ def speed(backend="numba", device="cpu"):
     imgs = {}
     t0 = time.perf_counter()
     for k in [ref] + nb:
-        world = _moving_world(sc, sc.obstacles, times[k], sc.flight.traffic_m_s)
+        world = moving_world(sc, sc.obstacles, times[k], sc.flight.traffic_m_s)
         imgs[k] = render(sc, cams[k], sc.flight, world, colours, gcp_targets(sc, sc.flight),
                          rng)[0]
     t_render = (time.perf_counter() - t0) / (1 + len(nb))
@@ -215,7 +215,7 @@ def detector(epochs: int):
         _small("drone-study-178", seed, 320, folder)
     val = base / "val-street-1"
     _small("photo-street", 1, 480, val)
-    test = base / "test-street-0"  # the survey of tests/test_photo.py
+    test = base / "test-street-0"  # the survey of tests/photo/test_photo.py
     if not (test / "truth" / "truth.json").exists():
         sc = photo_street_short(0)
         test.mkdir(parents=True, exist_ok=True)

@@ -190,11 +190,14 @@ def compare(a: Path, b: Path) -> list[str]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("cases", nargs="*", default=list(CASES), choices=list(CASES))
+    ap.add_argument("cases", nargs="*", help=f"of {', '.join(CASES)} (default: all)")
     ap.add_argument("--ref", required=True, help="the git revision to compare against")
     ap.add_argument("--work", type=Path, default=ROOT / "bench" / "out" / "unchanged",
                     help="where the outputs go (the reference's are kept and reused)")
     args = ap.parse_args()
+    unknown = [c for c in args.cases if c not in CASES]
+    if unknown:
+        ap.error(f"unknown case(s) {', '.join(unknown)}; choose from {', '.join(CASES)}")
     rev = subprocess.run(["git", "rev-parse", "--short", args.ref], cwd=ROOT, check=True,
                          capture_output=True, text=True).stdout.strip()
     bad = 0
@@ -203,7 +206,7 @@ def main() -> int:
         subprocess.run(["git", "worktree", "add", "--detach", str(tree), rev], cwd=ROOT,
                        check=True, capture_output=True)
         try:
-            for name in args.cases:
+            for name in args.cases or list(CASES):
                 ref_out = args.work / f"ref-{rev}" / name
                 if not (ref_out / ".done").exists():
                     run_case(tree / "src", name, ref_out)

@@ -23,10 +23,11 @@ def report(folder: Annotated[Path, typer.Argument(help="a finished `roadmetry ru
     """
     from rich.console import Console
 
+    from roadmetry.export.view import open_run
     from roadmetry.report.html import export_run
 
     with reported_errors():
-        written = export_run(folder, map_cell_m=map_cell, overwrite=overwrite)
+        written = export_run(open_run(folder), folder, map_cell_m=map_cell, overwrite=overwrite)
     Console().print(f"wrote {len(written)} files into {folder}: " + ", ".join(written))
 
 

@@ -1,9 +1,10 @@
 # SPDX-License-Identifier: BSD-3-Clause
-"""A finished run on the map: one GeoPackage per survey, and rasters in the survey's CRS.
+"""A run on the map: one GeoPackage per survey, and rasters in the survey's CRS.
 
-Everything here reads a run's folder (``summary.json``, ``path.csv``, ``sections.csv``,
-the GeoJSON and CSV outputs, the rasters), so a finished run can be exported again
-(``roadmetry report OUTDIR``). Geometry comes back to the map through the inverse of the
+Everything here takes a :class:`~roadmetry.export.view.RunView`: the run just computed,
+seen from memory, or a finished run folder read back (``roadmetry report OUTDIR``): its
+summary, the tables of sections.csv and the profiles, the GeoJSON features and the
+road-frame rasters. Geometry comes back to the map through the inverse of the
 road frame (its nodes and normals in ``path.csv``) and is written in the survey's CRS
 (:data:`LAYERS` lists what the GeoPackage holds); a survey without a CRS is written in a
 local engineering CRS, with a warning.
@@ -11,24 +12,18 @@ local engineering CRS, with a warning.
 
 from __future__ import annotations
 
-import csv
-import json
 import warnings
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pyogrio.raw
 import rasterio
 import shapely
-from pyproj import CRS
 from rasterio.transform import Affine
 
-from roadmetry.errors import InputError
+from roadmetry.condition.classes import CONDITIONS, condition
 from roadmetry.export.files import atomic_file
-from roadmetry.export.grid import read_grid_tiff
-from roadmetry.measures.mci import rating
-from roadmetry.road.frame import RoadFrame
+from roadmetry.export.view import RunView
 
 #: The GeoPackage's layers: name, geometry, what it holds.
 LAYERS = (
@@ -43,82 +38,7 @@ LAYERS = (
     ("layer_styles", None, "the QGIS style of `sections`: coloured by condition"),
 )
 
-#: Condition classes of a section from its MCI (the rating thresholds of roadmetry.measures.mci),
-#: with the colours the style and the report give them.
-CONDITIONS = (("good", "MCI above 5", "26,150,65"), ("watch", "MCI 4 to 5", "166,217,106"),
-              ("repair", "MCI 3 to 4", "253,174,97"),
-              ("repair urgently", "MCI 3 or less", "215,25,28"),
-              ("not measured", "no MCI", "160,160,160"))
-
-LOCAL_CRS_WKT = ('ENGCRS["roadmetry local survey frame",EDATUM["survey site"],'
-                 'CS[Cartesian,2],AXIS["easting (X)",east,ORDER[1],LENGTHUNIT["metre",1]],'
-                 'AXIS["northing (Y)",north,ORDER[2],LENGTHUNIT["metre",1]]]')
-
-
-@dataclass
-class RunFolder:
-    """A finished run: its folder, summary, frame (metres) and CRS."""
-
-    folder: Path
-    summary: dict
-    frame: RoadFrame
-    xy_unit_m: float
-    crs: object | None  # pyproj.CRS
-
-    def world(self, s, t):
-        """Road (s, t) in metres -> map (x, y) in the CRS's units; clamped into the frame
-        (cell outlines reach half a cell past its ends and sides)."""
-        f = self.frame
-        s = np.clip(np.asarray(s, dtype=float), 0.0, f.length_m)
-        t = np.clip(np.asarray(t, dtype=float), -f.half_width_m, f.half_width_m)
-        x, y = f.to_world(s.ravel(), t.ravel())
-        return (x / self.xy_unit_m).reshape(s.shape), (y / self.xy_unit_m).reshape(s.shape)
-
-    def read_csv(self, name) -> list[dict]:
-        with open(self.folder / name, encoding="utf-8") as fh:
-            return list(csv.DictReader(fh))
-
-    def crs_wkt(self) -> str:
-        return self.crs.to_wkt() if self.crs is not None else LOCAL_CRS_WKT
-
-
-def open_run(folder) -> RunFolder:
-    """The finished run in ``folder``; InputError naming what is missing otherwise."""
-    folder = Path(folder)
-    need = [n for n in ("summary.json", "path.csv", "sections.csv") if not (folder / n).exists()]
-    if need:
-        raise InputError(f"{folder}: not a finished `roadmetry run` folder ({', '.join(need)} "
-                         "missing); run `roadmetry run CLOUD -o " + str(folder) + "` first")
-    summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
-    table = np.loadtxt(folder / "path.csv", delimiter=",", skiprows=1, ndmin=2)
-    unit = float(summary.get("xy_unit_m", 1.0))
-    normals = table[:, 3:5] / np.hypot(table[:, 3], table[:, 4])[:, None]
-    frame = RoadFrame.from_nodes(table[:, 1:3] * unit, normals, table[:, 0],
-                                 half_width_m=float(summary["half_width_m"]))
-    if summary.get("crs_wkt"):
-        crs = CRS.from_wkt(summary["crs_wkt"])
-    elif summary.get("crs") and summary["crs"] != "none":
-        crs = CRS.from_user_input(summary["crs"])
-    else:
-        crs = None
-    return RunFolder(folder, summary, frame, unit, crs)
-
-
-def csv_float(v) -> float:
-    """A value read from a run's CSV as a float; NaN for a blank or a non-number."""
-    try:
-        return float(v)
-    except (TypeError, ValueError):
-        return np.nan
-
-
-def condition(mci_value) -> str:
-    """A section's condition class (:data:`CONDITIONS`) from its MCI."""
-    v = csv_float(mci_value)
-    return rating(v) if np.isfinite(v) else "not measured"
-
-
-def section_polygon(run: RunFolder, s0, s1, t0, t1, step_m: float = 1.0):
+def section_polygon(run: RunView, s0, s1, t0, t1, step_m: float = 1.0):
     """The map outline of the road-frame rectangle [s0, s1] x [t0, t1]: its long sides
     sampled every ``step_m`` so that it follows the road's curves."""
     n = max(2, int(np.ceil((s1 - s0) / step_m)) + 1)
@@ -163,11 +83,11 @@ def _qml() -> str:
             "</categories><symbols>" + "".join(syms) + "</symbols></renderer-v2></qgis>")
 
 
-def write_geopackage(run: RunFolder, path) -> list[str]:
+def write_geopackage(run: RunView, path) -> list[str]:
     """Write the GeoPackage of :data:`LAYERS` to ``path`` (a new file: written under a
     temporary name, then renamed). Returns the layers written."""
     if run.crs is None:
-        warnings.warn(f"{run.summary.get('cloud', run.folder)}: the survey has no CRS; the "
+        warnings.warn(f"{run.summary.get('cloud', run.source)}: the survey has no CRS; the "
                       "GeoPackage and map rasters are in a local engineering CRS (metres). "
                       "Give the cloud's CRS with --set read.crs=EPSG:... to place them on the "
                       "map", stacklevel=2)
@@ -175,7 +95,7 @@ def write_geopackage(run: RunFolder, path) -> list[str]:
         return _fill_geopackage(run, tmp)
 
 
-def _fill_geopackage(run: RunFolder, tmp: Path) -> list[str]:
+def _fill_geopackage(run: RunView, tmp: Path) -> list[str]:
     crs = run.crs_wkt()
     written = []
 
@@ -195,8 +115,7 @@ def _fill_geopackage(run: RunFolder, tmp: Path) -> list[str]:
         written.append(layer)
 
     s = run.summary
-    cfg = (run.folder / "config.yaml").read_text(encoding="utf-8") \
-        if (run.folder / "config.yaml").exists() else ""
+    cfg = run.config_text
     meta = {"software": s.get("software", ""), "cloud": str(s.get("cloud", "")),
             "path": str(s.get("path", "")), "format": s.get("format", ""),
             "points": str(s.get("points", "")), "passes": str(len(s.get("pass_ids", [])) or
@@ -213,7 +132,7 @@ def _fill_geopackage(run: RunFolder, tmp: Path) -> list[str]:
     table("path", [{"length_m": f"{f.length_m:.3f}"}], geometry=shapely.to_wkb([line]),
           geometry_type="LineString")
 
-    rows = run.read_csv("sections.csv")
+    rows = run.table("sections.csv") or []
     polys = [section_polygon(run, float(r["s_start_m"]), float(r["s_end_m"]),
                              float(r["t_right_m"]), float(r["t_left_m"])) for r in rows]
     table("sections", rows, geometry=shapely.to_wkb(polys) if rows else None,
@@ -224,8 +143,7 @@ def _fill_geopackage(run: RunFolder, tmp: Path) -> list[str]:
     for layer, fname, gtype in (("deformation_regions", "deformation_regions.geojson",
                                  "MultiPolygon"), ("markings", "markings.geojson",
                                                    "LineString")):
-        p = run.folder / fname
-        feats = json.loads(p.read_text(encoding="utf-8"))["features"] if p.exists() else []
+        feats = run.feature_list(fname)
         if not feats:
             continue
         props = [{k: ("" if v is None else str(v)) for k, v in ft["properties"].items()}
@@ -235,8 +153,9 @@ def _fill_geopackage(run: RunFolder, tmp: Path) -> list[str]:
 
     for layer, fname in (("transverse_profiles", "transverse_profiles.csv"),
                          ("longitudinal_profiles", "longitudinal_profiles.csv")):
-        if (run.folder / fname).exists():
-            table(layer, run.read_csv(fname))
+        rows = run.table(fname)
+        if rows is not None:
+            table(layer, rows)
 
     style = {"f_table_catalog": "", "f_table_schema": "", "f_table_name": "sections",
              "f_geometry_column": "geom", "styleName": "condition",
@@ -247,9 +166,9 @@ def _fill_geopackage(run: RunFolder, tmp: Path) -> list[str]:
     return written
 
 
-def write_map_rasters(run: RunFolder, folder, *, cell_m: float = 0.25) -> list[str]:
-    """height_map.tif, deviation_map.tif and density_map.tif: the road-frame rasters
-    (``height.tif``, ``deviation.tif``, ``density.tif``) resampled into the survey's CRS
+def write_map_rasters(run: RunView, folder, *, cell_m: float = 0.25) -> list[str]:
+    """height_map.tif, deviation_map.tif and density_map.tif in ``folder``: the road-frame
+    rasters (``height.tif``, ``deviation.tif``, ``density.tif``) resampled into the survey's CRS
     on a ``cell_m`` grid (in the CRS's units x ``xy_unit_m``); each map cell takes the
     road-frame cell its centre falls in (nearest: the values stay measured ones)."""
 
@@ -280,12 +199,11 @@ def write_map_rasters(run: RunFolder, folder, *, cell_m: float = 0.25) -> list[s
         s_, t_, ok = f.to_road(gx.ravel() * run.xy_unit_m, gy.ravel() * run.xy_unit_m)
         s_map[rows] = np.where(ok, s_, np.nan).reshape(gx.shape)
         t_map[rows] = np.where(ok, t_, np.nan).reshape(gx.shape)
-    crs = run.crs.to_wkt() if run.crs is not None else LOCAL_CRS_WKT
+    crs = run.crs_wkt()
     for name in ("height", "deviation", "density"):
-        src = folder / f"{name}.tif"
-        if not src.exists():
+        g = run.raster(f"{name}.tif")
+        if g is None:
             continue
-        g = read_grid_tiff(src)
         band = next(iter(g.stats))
         values = g.stats[band]
         sp = g.spec

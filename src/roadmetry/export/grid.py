@@ -31,8 +31,7 @@ class GridTiffWriter:
         self.names = names
         profile = dict(driver="GTiff", width=spec.n_s, height=spec.n_t, count=len(names),
                        dtype="float32", nodata=np.nan, compress="deflate", predictor=3,
-                       transform=Affine(spec.cell_s_m, 0.0, spec.s0_m, 0.0, -spec.cell_t_m,
-                                        spec.t0_m + spec.n_t * spec.cell_t_m))
+                       transform=tiff_transform(spec))
         if spec.n_s >= 256 and spec.n_t >= 16:
             profile.update(tiled=True, blockxsize=256, blockysize=16 * (min(spec.n_t, 256) // 16))
         self._ds = rasterio.open(path, "w", **profile)
@@ -95,11 +94,36 @@ class GridOutputs:
             self.csv_pass.close()
 
 
+def tiff_transform(spec: GridSpec) -> Affine:
+    """The geotransform of a grid's GeoTIFF: (column, row) -> (s, t), row 0 at t = +W."""
+    return Affine(spec.cell_s_m, 0.0, spec.s0_m, 0.0, -spec.cell_t_m,
+                  spec.t0_m + spec.n_t * spec.cell_t_m)
+
+
+def spec_of_tiff(tr: Affine, width: int, height: int) -> GridSpec:
+    """The GridSpec of a grid GeoTIFF's geotransform (the inverse of :func:`tiff_transform`)."""
+    return GridSpec(tr.c, tr.a, width, tr.f + tr.e * height, -tr.e, height)
+
+
+def stored(band: np.ndarray, name: str) -> np.ndarray:
+    """A band as its GeoTIFF holds it, read back: float32 values as float64, an empty
+    cell NaN; ``count`` whole, 0 for an empty cell."""
+    b = band.astype(np.float32)
+    if name == "count":
+        return np.nan_to_num(np.where(b > 0, b, np.nan), nan=0.0).astype(np.int32)
+    return b.astype(np.float64)
+
+
+def stored_grid(grid: SurfaceGrid) -> SurfaceGrid:
+    """``grid`` as :func:`read_grid_tiff` gives it back from its GeoTIFF."""
+    spec = spec_of_tiff(tiff_transform(grid.spec), grid.spec.n_s, grid.spec.n_t)
+    return SurfaceGrid(spec, {n: stored(b, n) for n, b in grid.stats.items()})
+
+
 def read_grid_tiff(path) -> SurfaceGrid:
     """Read a grid GeoTIFF written by :class:`GridTiffWriter` back into a SurfaceGrid."""
     with rasterio.open(path) as ds:
-        tr = ds.transform
-        spec = GridSpec(tr.c, tr.a, ds.width, tr.f + tr.e * ds.height, -tr.e, ds.height)
+        spec = spec_of_tiff(ds.transform, ds.width, ds.height)
         stats = {}
         for k, name in enumerate(ds.descriptions, start=1):
             band = ds.read(k).astype(np.float64)[::-1].T

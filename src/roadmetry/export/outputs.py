@@ -42,60 +42,78 @@ def format_value(v, decimals: int = 3) -> str:
     return f"{float(v):.{decimals}f}"
 
 
-def write_alignment(alignment: dict, path: Path) -> None:
+def write_table(path: Path, table) -> None:
+    """A (header, rows) table as CSV (every field already formatted)."""
+    header, rows = table
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(",".join(header) + "\n")
+        for row in rows:
+            fh.write(",".join(row) + "\n")
+
+
+def as_dicts(table) -> list[dict]:
+    """A (header, rows) table as the rows a CSV reader gives: one dict of strings a row."""
+    header, rows = table
+    return [dict(zip(header, row)) for row in rows]
+
+
+def alignment_table(alignment: dict):
     """pass_alignment.csv: every pass's corrections per window centre."""
     f = format_value
-    with open(path, "w", encoding="utf-8") as fh:
-        fh.write("pass,s_m,dt_mm,dz_mm,roll_pct,rms_before_mm,rms_after_mm,sharpness\n")
-        for p, c in sorted(alignment.items()):
-            for i in range(len(c.s_m)):
-                fh.write(f"{p},{c.s_m[i]:.2f},{1000 * c.dt_m[i]:.2f},{1000 * c.dz_m[i]:.2f},"
-                         f"{100 * c.roll[i]:.4f},{f(1000 * c.rms_before_m[i])},"
-                         f"{f(1000 * c.rms_after_m[i])},{f(c.sharpness[i])}\n")
+    header = ["pass", "s_m", "dt_mm", "dz_mm", "roll_pct", "rms_before_mm", "rms_after_mm",
+              "sharpness"]
+    rows = ([str(p), f"{c.s_m[i]:.2f}", f"{1000 * c.dt_m[i]:.2f}", f"{1000 * c.dz_m[i]:.2f}",
+             f"{100 * c.roll[i]:.4f}", f(1000 * c.rms_before_m[i]), f(1000 * c.rms_after_m[i]),
+             f(c.sharpness[i])]
+            for p, c in sorted(alignment.items()) for i in range(len(c.s_m)))
+    return header, rows
 
 
-def write_sections(table: SectionTable, path: Path) -> None:
+def sections_table(table: SectionTable):
     """sections.csv: a row per lane section, the :data:`~roadmetry.condition.sections.COLUMNS`
     and the ranks."""
     cols = list(COLUMNS) + [f"rank_{n}" for n in RANKED]
-    with open(path, "w", encoding="utf-8") as fh:
-        fh.write(",".join(cols) + "\n")
-        for r in table.rows:
-            fh.write(",".join(format_value(r[c]) for c in cols) + "\n")
+    return cols, ([format_value(r[c]) for c in cols] for r in table.rows)
 
 
-def write_section_profiles(table: SectionTable, t_m, folder: Path) -> list[str]:
-    """section_profiles.csv (each section's smoothed profile) and, with passes,
-    section_profiles_passes.csv (each pass's profile of each section)."""
-    with open(folder / "section_profiles.csv", "w", encoding="utf-8") as fh:
-        fh.write("section_m,lane,s_start_m,s_end_m,t_m,height_mm\n")
-        for r, prof in zip(table.rows, table.profiles):
-            if prof is None:
-                continue
-            for tt, zz in zip(*prof):
-                fh.write(f"{r['section_m']:g},{r['lane']},{r['s_start_m']:.3f},"
-                         f"{r['s_end_m']:.3f},{tt:.3f},{1000 * zz:.2f}\n")
+def _section_fields(r) -> list[str]:
+    return [f"{r['section_m']:g}", str(r["lane"]), f"{r['s_start_m']:.3f}", f"{r['s_end_m']:.3f}"]
+
+
+def section_profiles_table(table: SectionTable):
+    """section_profiles.csv: each section's smoothed profile (mm) inside its lane."""
+    header = ["section_m", "lane", "s_start_m", "s_end_m", "t_m", "height_mm"]
+    rows = (_section_fields(r) + [f"{tt:.3f}", f"{1000 * zz:.2f}"]
+            for r, prof in zip(table.rows, table.profiles) if prof is not None
+            for tt, zz in zip(*prof))
+    return header, rows
+
+
+def section_passes_table(table: SectionTable, t_m):
+    """section_profiles_passes.csv: each pass's profile of each section; None without
+    passes."""
     if not any(table.pass_profiles):
-        return ["section_profiles.csv"]
-    with open(folder / "section_profiles_passes.csv", "w", encoding="utf-8") as fh:
-        fh.write("section_m,lane,s_start_m,s_end_m,pass,t_m,height_mm\n")
+        return None
+    header = ["section_m", "lane", "s_start_m", "s_end_m", "pass", "t_m", "height_mm"]
+
+    def rows():
         for r, by_pass in zip(table.rows, table.pass_profiles):
             lo, hi = r["t_right_m"], r["t_left_m"]
             tt = t_m[(t_m >= lo) & (t_m <= hi)]
             for p, q in by_pass:
                 for ti, zi in zip(tt, q):
                     if np.isfinite(zi):
-                        fh.write(f"{r['section_m']:g},{r['lane']},{r['s_start_m']:.3f},"
-                                 f"{r['s_end_m']:.3f},{p},{ti:.3f},{1000 * zi:.2f}\n")
-    return ["section_profiles.csv", "section_profiles_passes.csv"]
+                        yield _section_fields(r) + [str(p), f"{ti:.3f}", f"{1000 * zi:.2f}"]
+    return header, rows()
 
 
-def write_transverse(profiles: TransverseProfiles, s_m, t_m, path: Path) -> None:
+def transverse_table(profiles: TransverseProfiles, s_m, t_m):
     """transverse_profiles.csv: every lane's profile at every station, with the passes'
     mean, standard deviation and count."""
+    header = ["s_m", "lane", "t_m", "height_mm", "pass_mean_mm", "pass_std_mm", "pass_count"]
     f = format_value
-    with open(path, "w", encoding="utf-8") as fh:
-        fh.write("s_m,lane,t_m,height_mm,pass_mean_mm,pass_std_mm,pass_count\n")
+
+    def rows():
         for k, rel in enumerate(profiles.relative):
             passes = [rp[k] for rp in profiles.relative_pass.values()]
             stack = np.array(passes) if passes else None
@@ -112,38 +130,59 @@ def write_transverse(profiles: TransverseProfiles, s_m, t_m, path: Path) -> None
                         n = str(v.size)
                     else:
                         mean, std, n = f(1000 * rel[i, j]), "", "1"
-                    fh.write(f"{s_m[i]:.3f},{k + 1},{t_m[j]:.3f},{1000 * rel[i, j]:.2f},{mean},"
-                             f"{std},{n}\n")
+                    yield [f"{s_m[i]:.3f}", str(k + 1), f"{t_m[j]:.3f}",
+                           f"{1000 * rel[i, j]:.2f}", mean, std, n]
+    return header, rows()
 
 
-def write_longitudinal(profiles: LongitudinalProfiles, n_lanes: int, folder: Path) -> list[str]:
-    """longitudinal_profiles.csv and longitudinal_lane<k>.erd (right wheel path first);
-    nothing without profiles."""
+def longitudinal_table(profiles: LongitudinalProfiles, n_lanes: int):
+    """longitudinal_profiles.csv: both wheel paths' offsets and heights of every lane at
+    every station; None without profiles."""
     if not profiles.tracks:
-        return []
+        return None
     fs = profiles.stations_m
-    written = []
-    with open(folder / "longitudinal_profiles.csv", "w", encoding="utf-8") as fh:
-        fh.write("s_m,lane,right_t_m,right_z_m,left_t_m,left_z_m\n")
+    header = ["s_m", "lane", "right_t_m", "right_z_m", "left_t_m", "left_z_m"]
+
+    def rows():
         for k in range(n_lanes):
             (tr, zr), (tl, zl) = profiles.tracks[(k, "right")], profiles.tracks[(k, "left")]
             for i in range(len(fs)):
-                fh.write(f"{fs[i]:.3f},{k + 1},{tr[i]:.3f},{format_value(zr[i], 5)},"
-                         f"{tl[i]:.3f},{format_value(zl[i], 5)}\n")
-            write_erd(folder / f"longitudinal_lane{k + 1}.erd",
-                      Profile(fs, (zr, zl), ("right", "left")),
-                      title=f"roadmetry lane {k + 1} wheel paths")
-            written.append(f"longitudinal_lane{k + 1}.erd")
-    return written + ["longitudinal_profiles.csv"]
+                yield [f"{fs[i]:.3f}", str(k + 1), f"{tr[i]:.3f}", format_value(zr[i], 5),
+                       f"{tl[i]:.3f}", format_value(zl[i], 5)]
+    return header, rows()
 
 
-def write_lanes(lanes: LaneLayout, s_m, path: Path) -> None:
+def write_erds(profiles: LongitudinalProfiles, n_lanes: int, folder: Path) -> list[str]:
+    """longitudinal_lane<k>.erd: each lane's wheel paths for ProVAL (right first)."""
+    written = []
+    for k in range(n_lanes):
+        (_, zr), (_, zl) = profiles.tracks[(k, "right")], profiles.tracks[(k, "left")]
+        write_erd(folder / f"longitudinal_lane{k + 1}.erd",
+                  Profile(profiles.stations_m, (zr, zl), ("right", "left")),
+                  title=f"roadmetry lane {k + 1} wheel paths")
+        written.append(f"longitudinal_lane{k + 1}.erd")
+    return written
+
+
+def lanes_table(lanes: LaneLayout, s_m):
     """lanes.csv: every lane edge's offset at every station."""
-    with open(path, "w", encoding="utf-8") as fh:
-        fh.write("s_m," + ",".join(f"edge_{e}_t_m" for e in range(lanes.edges_m.shape[1]))
-                 + "\n")
-        for i in range(len(s_m)):
-            fh.write(f"{s_m[i]:.3f}," + ",".join(f"{v:.3f}" for v in lanes.edges_m[i]) + "\n")
+    header = ["s_m"] + [f"edge_{e}_t_m" for e in range(lanes.edges_m.shape[1])]
+    return header, ([f"{s_m[i]:.3f}"] + [f"{v:.3f}" for v in lanes.edges_m[i]]
+                    for i in range(len(s_m)))
+
+
+def regions_table(regions):
+    """deformation_regions.csv: each region's measures and extent in the road frame."""
+    header = ["id", "kind", "area_m2", "max_depth_mm", "mean_depth_mm", "volume_m3", "s_m",
+              "t_m", "length_m", "width_m", "s_min_m", "s_max_m", "t_min_m", "t_max_m"]
+
+    def row(r):
+        b = r.polygon.bounds
+        return [str(r.id), str(r.kind), f"{r.area_m2:.3f}", f"{r.max_depth_mm:.2f}",
+                f"{r.mean_depth_mm:.2f}", f"{r.volume_m3:.5f}", f"{r.s_m:.2f}", f"{r.t_m:.3f}",
+                f"{r.length_m:.2f}", f"{r.width_m:.2f}", f"{b[0]:.2f}", f"{b[2]:.2f}",
+                f"{b[1]:.3f}", f"{b[3]:.3f}"]
+    return header, (row(r) for r in regions)
 
 
 def world_coordinates(frame: RoadFrame, xy_unit_m: float):
@@ -158,7 +197,7 @@ def world_coordinates(frame: RoadFrame, xy_unit_m: float):
     return world
 
 
-def write_markings(lanes: LaneLayout, s_m, world, crs, path: Path) -> None:
+def marking_features(lanes: LaneLayout, s_m, world) -> list[dict]:
     """markings.geojson: each marking found, as a line on the map."""
     features = []
     for m_id, m in enumerate(lanes.markings, start=1):
@@ -167,49 +206,46 @@ def write_markings(lanes: LaneLayout, s_m, world, crs, path: Path) -> None:
             "id": m_id, "kind": m.kind, "coverage": round(m.coverage, 3),
             "s_start_m": m.s_start_m, "s_end_m": m.s_end_m, "mean_t_m": round(m.mean_t_m, 3)},
             "geometry": {"type": "LineString", "coordinates": world(s_m[ok], m.t_m[ok])}})
-    _geojson(path, features, crs)
+    return features
 
 
-def write_regions(regions, world, crs, folder: Path) -> list[str]:
-    """deformation_regions.csv (measures and extent in the road frame) and
-    deformation_regions.geojson (outlines on the map)."""
-    features = []
-    with open(folder / "deformation_regions.csv", "w", encoding="utf-8") as fh:
-        fh.write("id,kind,area_m2,max_depth_mm,mean_depth_mm,volume_m3,s_m,t_m,length_m,"
-                 "width_m,s_min_m,s_max_m,t_min_m,t_max_m\n")
-        for r in regions:
-            b = r.polygon.bounds
-            fh.write(f"{r.id},{r.kind},{r.area_m2:.3f},{r.max_depth_mm:.2f},"
-                     f"{r.mean_depth_mm:.2f},{r.volume_m3:.5f},{r.s_m:.2f},{r.t_m:.3f},"
-                     f"{r.length_m:.2f},{r.width_m:.2f},{b[0]:.2f},{b[2]:.2f},{b[1]:.3f},"
-                     f"{b[3]:.3f}\n")
-            features.append({"type": "Feature", "properties": {
-                "id": r.id, "kind": r.kind, "area_m2": round(r.area_m2, 3),
-                "max_depth_mm": round(r.max_depth_mm, 2), "mean_depth_mm":
-                    round(r.mean_depth_mm, 2), "volume_m3": round(r.volume_m3, 5),
-                "s_m": round(r.s_m, 2), "t_m": round(r.t_m, 3)},
-                "geometry": _world_geometry(r.polygon, world)})
-    _geojson(folder / "deformation_regions.geojson", features, crs)
-    return ["deformation_regions.csv", "deformation_regions.geojson"]
+def region_features(regions, world) -> list[dict]:
+    """deformation_regions.geojson: each region's outline on the map with its measures."""
+    return [{"type": "Feature", "properties": {
+        "id": r.id, "kind": r.kind, "area_m2": round(r.area_m2, 3),
+        "max_depth_mm": round(r.max_depth_mm, 2), "mean_depth_mm": round(r.mean_depth_mm, 2),
+        "volume_m3": round(r.volume_m3, 5), "s_m": round(r.s_m, 2), "t_m": round(r.t_m, 3)},
+        "geometry": _world_geometry(r.polygon, world)} for r in regions]
 
 
-def write_frame_rasters(grids: SurveyGrids, deviation_stations_m, reference_m, deviation_m,
-                        folder: Path) -> list[str]:
+def write_features(path: Path, features: list[dict], crs) -> None:
+    """A GeoJSON FeatureCollection, naming ``crs`` (a pyproj CRS) where there is one."""
+    doc = {"type": "FeatureCollection", "features": features}
+    if crs:
+        doc["crs"] = {"type": "name", "properties": {"name": crs.to_string()}}
+    path.write_text(json.dumps(doc), encoding="utf-8")
+
+
+def frame_rasters(grids: SurveyGrids, deviation_stations_m, reference_m,
+                  deviation_m) -> dict[str, SurfaceGrid]:
     """deviation.tif (deviation and reference), height.tif (the fine grid's heights, or
     the 1 m grid's) and density.tif (points per m2 of the 1 m grid), in the road frame
     (put on the map by :func:`roadmetry.export.gpkg.write_map_rasters`)."""
     t = grids.t_m
     spec = spec_of(deviation_stations_m, t)
-    with GridTiffWriter(folder / "deviation.tif", spec, ("deviation_m", "reference_m")) as w:
-        w.write(SurfaceGrid(spec, {"deviation_m": deviation_m, "reference_m": reference_m}))
-    with GridTiffWriter(folder / "height.tif", spec, ("height_m",)) as w:
-        z_f = grids.fine_z if grids.fine_z is not None else grids.stats["z_median_m"]
-        w.write(SurfaceGrid(spec, {"height_m": z_f}))
+    z_f = grids.fine_z if grids.fine_z is not None else grids.stats["z_median_m"]
     g_spec = spec_of(grids.stations_m, t)
-    with GridTiffWriter(folder / "density.tif", g_spec, ("points_per_m2",)) as w:
-        area = g_spec.cell_s_m * g_spec.cell_t_m
-        w.write(SurfaceGrid(g_spec, {"points_per_m2": grids.stats["count"] / area}))
-    return ["deviation.tif", "height.tif", "density.tif"]
+    area = g_spec.cell_s_m * g_spec.cell_t_m
+    return {"deviation.tif": SurfaceGrid(spec, {"deviation_m": deviation_m,
+                                                "reference_m": reference_m}),
+            "height.tif": SurfaceGrid(spec, {"height_m": z_f}),
+            "density.tif": SurfaceGrid(g_spec, {"points_per_m2": grids.stats["count"] / area})}
+
+
+def write_raster(path: Path, grid: SurfaceGrid) -> None:
+    """A road-frame raster as a GeoTIFF (:class:`~roadmetry.export.grid.GridTiffWriter`)."""
+    with GridTiffWriter(path, grid.spec, grid.names) as w:
+        w.write(grid)
 
 
 def _world_geometry(poly, world):
@@ -227,10 +263,3 @@ def _world_geometry(poly, world):
             parts += [q for q in getattr(g, "geoms", []) if q.geom_type == "Polygon"]
         geom = shapely.MultiPolygon(parts) if len(parts) != 1 else parts[0]
     return shapely.geometry.mapping(geom)
-
-
-def _geojson(path, features, crs):
-    doc = {"type": "FeatureCollection", "features": features}
-    if crs:
-        doc["crs"] = {"type": "name", "properties": {"name": crs.to_string()}}
-    path.write_text(json.dumps(doc), encoding="utf-8")

@@ -31,10 +31,12 @@ import pyogrio.raw
 import shapely
 from pyproj import CRS
 
+from roadmetry.condition.classes import as_float as _num
+from roadmetry.condition.classes import condition
 from roadmetry.errors import InputError
 from roadmetry.export.files import atomic_file
-from roadmetry.export.gpkg import condition, open_run, section_polygon
-from roadmetry.export.gpkg import csv_float as _num
+from roadmetry.export.gpkg import section_polygon
+from roadmetry.export.view import open_run
 from roadmetry.network.compare import compare_transverse, read_our_profiles
 
 #: Measures kept per section (all numeric columns of sections.csv are; these trend).
@@ -112,7 +114,7 @@ def add_survey(db, run_folder, *, road: str, date: str, max_shift_m: float = 5.0
     if not road.strip():
         raise InputError("--road: give the road's name")
     run = open_run(run_folder)
-    ours = read_our_profiles(run.folder)
+    ours = read_our_profiles(Path(run_folder))
     crs = run.crs_wkt()
     with open_store(db) as store:
         state = store.state(road)
@@ -145,7 +147,7 @@ def add_survey(db, run_folder, *, road: str, date: str, max_shift_m: float = 5.0
                "passes": int(len(run.summary.get("pass_ids", [])) or 1),
                "station_offset_m": round(offset, 3)}
         new_sections, new_geoms = [], []
-        for r in run.read_csv("sections.csv"):
+        for r in run.table("sections.csv"):
             sec = {"survey_id": sid, "road": road, "date": day.isoformat()}
             for k, v in r.items():
                 sec[k] = v if k == "flags" else _num(v)

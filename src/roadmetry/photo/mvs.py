@@ -29,7 +29,7 @@ That band is itself swept coarse to fine (``guide=2``, the default; the cascade 
 learned MVS networks after MVSNet): every second surface on the images shrunk twice each
 way, then at full size only the surfaces within ``+-guide_band_m`` (1.5 cm) of those
 heights, at the full sweep's step. On the rendered surveys it keeps the heights of the
-sweep over every surface at full size in less than half the time (tests/test_photo.py,
+sweep over every surface at full size in less than half the time (tests/photo/test_photo.py,
 bench/RESULTS.md).
 
 The estimator is pluggable: :data:`ESTIMATORS` maps a name to a function with

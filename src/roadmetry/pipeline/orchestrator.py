@@ -28,6 +28,8 @@ from pathlib import Path
 from roadmetry.config import RoadmetryConfig, dump_config
 from roadmetry.export import atomic_dir, check_output
 from roadmetry.export import outputs as out
+from roadmetry.export.grid import stored_grid
+from roadmetry.export.view import RunView, crs_of, recorded_frame
 from roadmetry.io import CloudReader
 from roadmetry.photo.images import is_image_folder
 from roadmetry.photo.job import run_photo
@@ -184,7 +186,8 @@ def run_survey(cloud, path, out_dir, config: RoadmetryConfig, *, overwrite: bool
         rc = config.report
         if analysis and with_summary and (rc.geopackage or rc.html):
             tw = time.perf_counter()
-            extra += export_run(tmp, geopackage=rc.geopackage, report=rc.html,
+            extra += export_run(memory_view(result, dump_config(config)), tmp,
+                                geopackage=rc.geopackage, report=rc.html,
                                 map_cell_m=rc.map_cell_m)
             with open(tmp / "log.txt", "a", encoding="utf-8") as fh:
                 fh.write(f"{'geopackage and report (after total)':<35s}"
@@ -236,26 +239,70 @@ def write_measures(found: Analysis, grids: SurveyGrids, survey: Survey,
                    folder: Path) -> list[str]:
     """The analysis's files (:mod:`roadmetry.export.outputs`); returns their names."""
     written = []
-    if grids.alignment:
-        out.write_alignment(grids.alignment, folder / "pass_alignment.csv")
-        written.append("pass_alignment.csv")
-    out.write_sections(found.sections, folder / "sections.csv")
-    written.append("sections.csv")
-    s, t = grids.stations_m, grids.t_m
-    written += out.write_section_profiles(found.sections, t, folder)
-    out.write_transverse(found.transverse, s, t, folder / "transverse_profiles.csv")
-    written.append("transverse_profiles.csv")
-    written += out.write_longitudinal(found.longitudinal, found.lanes.n_lanes, folder)
-    out.write_lanes(found.lanes, s, folder / "lanes.csv")
-    written.append("lanes.csv")
-    world = out.world_coordinates(survey.frame, survey.info.xy_unit_m)
-    out.write_markings(found.lanes, s, world, survey.info.crs, folder / "markings.geojson")
-    written.append("markings.geojson")
-    written += out.write_regions(found.regions, world, survey.info.crs, folder)
-    written += out.write_frame_rasters(grids, found.deviation_stations_m,
-                                       found.deviation.reference_m,
-                                       found.deviation.deviation_m, folder)
+    for name, table in measure_tables(found, grids).items():
+        if table is not None:
+            out.write_table(folder / name, table)
+            written.append(name)
+    if found.longitudinal.tracks:
+        written += out.write_erds(found.longitudinal, found.lanes.n_lanes, folder)
+    for name, feats in measure_features(found, grids, survey).items():
+        out.write_features(folder / name, feats, survey.info.crs)
+        written.append(name)
+    for name, grid in frame_rasters(found, grids).items():
+        out.write_raster(folder / name, grid)
+        written.append(name)
     return written
+
+
+def measure_tables(found: Analysis, grids: SurveyGrids) -> dict:
+    """The analysis's tables by file name, each (header, rows) or None where the run has
+    none, in the order they are written."""
+    s, t = grids.stations_m, grids.t_m
+    return {"pass_alignment.csv": out.alignment_table(grids.alignment)
+            if grids.alignment else None,
+            "sections.csv": out.sections_table(found.sections),
+            "section_profiles.csv": out.section_profiles_table(found.sections),
+            "section_profiles_passes.csv": out.section_passes_table(found.sections, t),
+            "transverse_profiles.csv": out.transverse_table(found.transverse, s, t),
+            "longitudinal_profiles.csv": out.longitudinal_table(found.longitudinal,
+                                                                found.lanes.n_lanes),
+            "lanes.csv": out.lanes_table(found.lanes, s),
+            "deformation_regions.csv": out.regions_table(found.regions)}
+
+
+def measure_features(found: Analysis, grids: SurveyGrids, survey: Survey) -> dict:
+    """The markings and deformation regions on the map, by GeoJSON file name."""
+    world = out.world_coordinates(survey.frame, survey.info.xy_unit_m)
+    return {"markings.geojson": out.marking_features(found.lanes, grids.stations_m, world),
+            "deformation_regions.geojson": out.region_features(found.regions, world)}
+
+
+def frame_rasters(found: Analysis, grids: SurveyGrids) -> dict:
+    """The road-frame rasters of the analysis by file name."""
+    return out.frame_rasters(grids, found.deviation_stations_m, found.deviation.reference_m,
+                             found.deviation.deviation_m)
+
+
+def memory_view(result: RunResult, config_text: str) -> RunView:
+    """The run in ``result`` as the GeoPackage and the report take it, from memory: its
+    tables, features and rasters built by the same functions that write its files, the
+    summary as summary.json holds it and the frame as path.csv records it."""
+    survey, grids, found = result.survey, result.grids, result.analysis
+    unit = survey.info.xy_unit_m
+    summary = json.loads(json.dumps(result.summary))
+    view = RunView(summary, recorded_frame(survey.frame, unit), unit, crs_of(summary),
+                   config_text, survey.reader.path)
+    for name in measure_tables(found, grids):
+        view.tables[name] = lambda name=name: _rows(measure_tables(found, grids)[name])
+    for name in ("markings.geojson", "deformation_regions.geojson"):
+        view.features[name] = lambda name=name: measure_features(found, grids, survey)[name]
+    for name in frame_rasters(found, grids):
+        view.rasters[name] = lambda name=name: stored_grid(frame_rasters(found, grids)[name])
+    return view
+
+
+def _rows(table):
+    return None if table is None else out.as_dicts(table)
 
 
 def analysis_summary(found: Analysis, grids: SurveyGrids) -> dict:

@@ -22,6 +22,8 @@ from roadmetry.errors import ConfigError, CRSError, PathError
 from roadmetry.export import atomic_file, check_output
 from roadmetry.export.grid import GridOutputs, GridTiffWriter
 from roadmetry.export.las import STANDARD, FrameLasWriter
+from roadmetry.export.outputs import write_table
+from roadmetry.export.view import path_table
 from roadmetry.io import CloudReader, iter_points, open_cloud
 from roadmetry.io.crs import crs_label, crs_units_m, same_crs
 from roadmetry.road.centreline import derive_centreline, occupancy
@@ -409,11 +411,7 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
 
 def write_reference(survey: Survey, path: Path) -> None:
     """The frame's nodes: station and world coordinates in the survey CRS's units."""
-    f = survey.frame
-    xy = f.nodes / survey.info.xy_unit_m
-    table = np.column_stack([f.station_m, xy, f.normals])
-    np.savetxt(path, table, delimiter=",", fmt=["%.4f", "%.4f", "%.4f", "%.6f", "%.6f"],
-               header="s_m,x,y,normal_x,normal_y", comments="")
+    write_table(path, path_table(survey.frame, survey.info.xy_unit_m))
 
 
 def survey_summary(survey: Survey) -> dict:

@@ -2,7 +2,8 @@
 """The survey report: one self-contained HTML file (opens offline: figures embedded as
 PNG, no scripts or styles fetched from anywhere) and the same figures as PNG files.
 
-Drawn from a finished run's folder (:func:`roadmetry.export.gpkg.open_run`):
+Drawn from a :class:`~roadmetry.export.view.RunView`: the run just computed, or a
+finished run's folder read back (:func:`roadmetry.export.view.open_run`):
 
 * the map: the path and every 10 m lane section coloured by condition (MCI rating), the
   deformation regions outlined, in the survey's CRS (no basemap);
@@ -22,7 +23,6 @@ from __future__ import annotations
 import base64
 import html
 import io
-import json
 from pathlib import Path
 
 import matplotlib
@@ -31,19 +31,12 @@ import numpy as np
 import shapely
 from matplotlib.patches import Rectangle
 
+from roadmetry.condition.classes import CONDITIONS, condition
+from roadmetry.condition.classes import as_float as _f
 from roadmetry.errors import OutputError
 from roadmetry.export.files import atomic_file
-from roadmetry.export.gpkg import (
-    CONDITIONS,
-    RunFolder,
-    condition,
-    open_run,
-    section_polygon,
-    write_geopackage,
-    write_map_rasters,
-)
-from roadmetry.export.gpkg import csv_float as _f
-from roadmetry.export.grid import read_grid_tiff
+from roadmetry.export.gpkg import section_polygon, write_geopackage, write_map_rasters
+from roadmetry.export.view import RunView
 
 #: The figures, in the report's order: file name and caption.
 FIGURES = (
@@ -75,7 +68,7 @@ def _save(fig, path: Path) -> bytes:
     return data
 
 
-def figure_map(run: RunFolder, sections, path: Path) -> bytes:
+def figure_map(run: RunView, sections, path: Path) -> bytes:
 
     fig, ax = plt.subplots(figsize=(9, 7))
     f = run.frame
@@ -89,13 +82,11 @@ def figure_map(run: RunFolder, sections, path: Path) -> bytes:
             if g.geom_type == "Polygon":
                 px, py = g.exterior.xy
                 ax.fill(px, py, color=_rgb(condition(r.get("mci"))), lw=0)
-    p = run.folder / "deformation_regions.geojson"
-    if p.exists():
-        for ft in json.loads(p.read_text(encoding="utf-8"))["features"]:
-            g = shapely.geometry.shape(ft["geometry"])
-            for part in getattr(g, "geoms", [g]):
-                px, py = part.exterior.xy
-                ax.plot(px, py, color="k", lw=0.6)
+    for ft in run.feature_list("deformation_regions.geojson"):
+        g = shapely.geometry.shape(ft["geometry"])
+        for part in getattr(g, "geoms", [g]):
+            px, py = part.exterior.xy
+            ax.plot(px, py, color="k", lw=0.6)
     for name, label, _ in CONDITIONS:
         ax.fill([], [], color=_rgb(name), label=f"{name} ({label})")
     ax.set_aspect("equal")
@@ -133,13 +124,14 @@ def figure_along(sections, path: Path) -> bytes:
     return _save(fig, path)
 
 
-def _profiles(run: RunFolder):
+def _profiles(run: RunView):
     """Per (section start, lane) of the 10 m sections: {'mean': (t, mm), pass: (t, mm)}."""
     out: dict = {}
     for name, key in (("section_profiles.csv", None), ("section_profiles_passes.csv", "pass")):
-        if not (run.folder / name).exists():
+        rows = run.table(name)
+        if rows is None:
             continue
-        for r in run.read_csv(name):
+        for r in rows:
             if _f(r["section_m"]) != 10.0:
                 continue
             k = (_f(r["s_start_m"]), int(_f(r["lane"])))
@@ -150,7 +142,7 @@ def _profiles(run: RunFolder):
     return out
 
 
-def figure_transverse(run: RunFolder, sections, path: Path) -> bytes:
+def figure_transverse(run: RunView, sections, path: Path) -> bytes:
     ten = [r for r in sections if _f(r["section_m"]) == 10.0 and np.isfinite(_f(r["rut_max_mm"]))]
     prof = _profiles(run)
     ten.sort(key=lambda r: _f(r["rut_max_mm"]))
@@ -173,20 +165,18 @@ def figure_transverse(run: RunFolder, sections, path: Path) -> bytes:
     return _save(fig, path)
 
 
-def figure_deviation(run: RunFolder, path: Path) -> bytes:
+def figure_deviation(run: RunView, path: Path) -> bytes:
 
     fig, ax = plt.subplots(figsize=(12, 3.8))
-    p = run.folder / "deviation.tif"
-    if p.exists():
-        g = read_grid_tiff(p)
+    g = run.raster("deviation.tif")
+    if g is not None:
         dev = 1000 * g.stats["deviation_m"]
         sp = g.spec
         im = ax.imshow(dev.T, origin="lower", aspect="auto", cmap="RdBu", vmin=-30, vmax=30,
                        extent=(sp.s0_m, sp.s0_m + sp.n_s * sp.cell_s_m, sp.t0_m,
                                sp.t0_m + sp.n_t * sp.cell_t_m), interpolation="nearest")
         fig.colorbar(im, ax=ax, label="deviation, mm (negative: below the reference)")
-        rows = run.read_csv("deformation_regions.csv") \
-            if (run.folder / "deformation_regions.csv").exists() else []
+        rows = run.table("deformation_regions.csv") or []
         for r in rows:
             if "s_min_m" in r:
                 s0, s1, t0, t1 = (_f(r[k]) for k in ("s_min_m", "s_max_m", "t_min_m",
@@ -199,9 +189,9 @@ def figure_deviation(run: RunFolder, path: Path) -> bytes:
         if rows:
             ax.plot([], [], color="k", lw=0.7, label="deformation regions (bounding boxes)")
             ax.legend(fontsize=7, loc="upper right")
-        lanes = run.folder / "lanes.csv"
-        if lanes.exists():
-            table = np.loadtxt(lanes, delimiter=",", skiprows=1, ndmin=2)
+        lanes = run.table("lanes.csv")
+        if lanes:
+            table = np.array([[float(v) for v in r.values()] for r in lanes], ndmin=2)
             for e in table[:, 1:].T:
                 ax.plot(table[:, 0], e, color="0.2", lw=0.4, ls=":")
             lo, hi = np.nanmin(table[:, 1:]), np.nanmax(table[:, 1:])
@@ -211,12 +201,11 @@ def figure_deviation(run: RunFolder, path: Path) -> bytes:
     return _save(fig, path)
 
 
-def figure_compare(run: RunFolder, path: Path) -> bytes | None:
+def figure_compare(run: RunView, path: Path) -> bytes | None:
     """The scatter of a comparison with a reference survey, if ``compare/`` holds one."""
-    src = run.folder / "compare" / "heights.csv"
-    if not src.exists():
+    rows = run.table("compare/heights.csv")
+    if rows is None:
         return None
-    rows = run.read_csv("compare/heights.csv")
     ref = np.array([_f(r["reference_mm"]) for r in rows])
     ours = np.array([_f(r["ours_mm"]) for r in rows])
     fig, ax = plt.subplots(figsize=(5, 5))
@@ -298,12 +287,12 @@ LOADED_SCRIPT = ("<script>window.addEventListener('load',function(){var im=docum
                  "</script>")
 
 
-def write_report(run: RunFolder, out_html, figures_dir) -> list[str]:
+def write_report(run: RunView, out_html, figures_dir) -> list[str]:
     """Render the figures (PNG into ``figures_dir``) and the HTML page ``out_html``."""
     matplotlib.use("Agg")
     figures_dir = Path(figures_dir)
     figures_dir.mkdir(parents=True, exist_ok=True)
-    sections = run.read_csv("sections.csv")
+    sections = run.table("sections.csv") or []
     images = {}
     images["map.png"] = figure_map(run, sections, figures_dir / "map.png")
     images["along.png"] = figure_along(sections, figures_dir / "along.png")
@@ -317,8 +306,7 @@ def write_report(run: RunFolder, out_html, figures_dir) -> list[str]:
                 f'{data}"><figcaption>{html.escape(caption)}</figcaption></figure>')
 
     s = run.summary
-    cfg = (run.folder / "config.yaml").read_text(encoding="utf-8") \
-        if (run.folder / "config.yaml").exists() else ""
+    cfg = run.config_text
     crs = s.get("crs") if s.get("crs") not in (None, "none") else "none (local)"
     facts = [("software", s.get("software", "")), ("cloud", s.get("cloud", "")),
              ("points", s.get("points", "")), ("CRS", crs),
@@ -357,12 +345,12 @@ EXPORTS = ("survey.gpkg", "height_map.tif", "deviation_map.tif", "density_map.ti
            "report.html")
 
 
-def export_run(folder, *, geopackage: bool = True, report: bool = True,
+def export_run(run: RunView, folder, *, geopackage: bool = True, report: bool = True,
                map_cell_m: float = 0.25, overwrite: bool = False) -> list[str]:
-    """The GeoPackage, the map rasters and the report of the finished run in ``folder``
-    (``roadmetry report OUTDIR``); refuses to replace them without ``overwrite``."""
+    """The GeoPackage, the map rasters and the report of ``run`` into ``folder`` (the run's
+    folder: ``roadmetry report OUTDIR`` passes ``open_run(OUTDIR)``); refuses to replace
+    them without ``overwrite``."""
     folder = Path(folder)
-    run = open_run(folder)
     there = [n for n in EXPORTS + ("figures",) if (folder / n).exists()]
     if there and not overwrite:
         raise OutputError(f"{folder}: {', '.join(there)} already there; add --overwrite to "

@@ -52,7 +52,7 @@ from roadmetry.photo.camera import Camera, look_down, write_cameras
 from roadmetry.photo.exif import exif_of
 from roadmetry.photo.flight import plan_flight
 from roadmetry.simulate.objects import KINDS, cast, place
-from roadmetry.simulate.sensors import RGB, _station_of
+from roadmetry.simulate.sensors import RGB, station_of
 from roadmetry.simulate.surface import MARKING
 
 GCP_KIND = 250  # material code of a target's black quarters (white: MARKING)
@@ -153,7 +153,7 @@ def gcp_targets(scenario, flight: Flight) -> list[tuple[str, float, float]]:
 def world_to_frame(alignment, length_m, x, y):
     """(s, t) of world points: nearest station on a 0.25 m table, then two projections
     on the alignment's tangent there."""
-    s = _station_of(alignment, x, y, length_m, beyond_m=20.0)
+    s = station_of(alignment, x, y, length_m, beyond_m=20.0)
     for _ in range(2):
         qx, qy, h = alignment.point(s)
         dx, dy = x - qx, y - qy
@@ -250,7 +250,7 @@ def grain(s, t, gsd_m, seed):
     return out
 
 
-def _moving_world(scenario, obstacles, time_s, speed):
+def moving_world(scenario, obstacles, time_s, speed):
     """The obstacles at ``time_s``: moving vehicles (pass_id > 0) driven along their lane
     (with the road's direction right of the centre, against it left), on the road's
     length cyclically; all on pass 0 so the caster sees them."""
@@ -411,7 +411,7 @@ def write_images(scenario, folder: Path, flight: Flight) -> dict:
     gps = [cam.C + gps_rng.normal(0, 1, 3) * (sig_h, sig_h, sig_v) for cam in cams]
     exifs = _exifs(scenario.crs, cams, gps)
     for cam, when, exif in zip(cams, times, exifs):
-        world = _moving_world(scenario, scenario.obstacles, when, flight.traffic_m_s) \
+        world = moving_world(scenario, scenario.obstacles, when, flight.traffic_m_s) \
             if scenario.obstacles else np.zeros((0, 12))
         img, depth, vehicle = render(scenario, cam, flight, world, colours, gcps, rng)
         Image.fromarray(img).save(folder / "images" / f"{cam.name}.png", exif=exif)

@@ -30,7 +30,7 @@ import numpy as np
 import shapely
 
 from roadmetry.road.frame import RoadFrame
-from roadmetry.simulate.imagery import _moving_world, plan_cameras, world_to_frame
+from roadmetry.simulate.imagery import moving_world, plan_cameras, world_to_frame
 from roadmetry.simulate.objects import footprint_mask, place
 
 
@@ -287,7 +287,7 @@ def photo_cloud(scenario, cloud, *, cell_m: float = 0.05) -> dict:
     if moving:
         _, _, times = plan_cameras(scenario, fl)
         for when in times:
-            w = _moving_world(scenario, scenario.obstacles, when, fl.traffic_m_s)[moving]
+            w = moving_world(scenario, scenario.obstacles, when, fl.traffic_m_s)[moving]
             under_moving |= footprint_mask(w, cx, cy)
     under_moving &= open_cells
     under_parked = footprint_mask(world, cx, cy)

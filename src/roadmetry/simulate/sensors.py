@@ -116,7 +116,7 @@ def mobile_mapping(surface, alignment, *, length_m: float, spacing_m: float = 0.
         keep = ~footprint_mask(world, x, y, pass_id=pass_id)
         s, x, y, z, codes = s[keep], x[keep], y[keep], z[keep], codes[keep]
         ox, oy, oz, rows = sample_surfaces(world, spacing_m, rng, pass_id=pass_id)
-        near = _station_of(alignment, ox, oy, length_m)
+        near = station_of(alignment, ox, oy, length_m)
         inside = (near >= 0) & (near <= length_m)
         noise = rng.normal(0.0, noise_mm / 1000.0, inside.sum())
         s = np.concatenate([s, near[inside]])
@@ -131,7 +131,7 @@ def mobile_mapping(surface, alignment, *, length_m: float, spacing_m: float = 0.
     return PointChunk(x, y, z, attrs)
 
 
-def _station_of(alignment, x, y, length_m, *, beyond_m: float = 5.0):
+def station_of(alignment, x, y, length_m, *, beyond_m: float = 5.0):
     """Station of world points (nearest alignment point, 0.25 m resolution, the line
     carried ``beyond_m`` past both ends)."""
     st = np.arange(-beyond_m, length_m + beyond_m, 0.25)

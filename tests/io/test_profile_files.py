@@ -1,6 +1,5 @@
 """Profile files: ERD (LTPP layout) and CSV read and written, IRI unchanged through them."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,7 +8,9 @@ from roadmetry.errors import InputError
 from roadmetry.io.profile import Profile, read_erd, read_profile, write_erd, write_profile_csv
 from roadmetry.measures.iri import iri
 
-PROFILE_1 = Path(__file__).parent / "data" / "profiles" / "profile_1.txt"
+from conftest import DATA
+
+PROFILE_1 = DATA / "profiles" / "profile_1.txt"
 
 LTPP_LAYOUT = """ERDFILEV2.00
       3,      6,     -1,      1,      5,       0.0250,     -1,

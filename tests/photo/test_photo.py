@@ -10,7 +10,6 @@ overlap), a parked car on the right edge and two driving ones, painted targets e
 (trained on other rendered surveys, see its PROVENANCE.txt); the SfM route has no masks
 (fusion's checks alone)."""
 
-from pathlib import Path
 
 import json
 
@@ -26,8 +25,10 @@ from roadmetry.simulate.presets import photo_street_short
 from roadmetry.simulate.run import write_survey
 from roadmetry.simulate.score import photo_cloud
 
+from conftest import DATA
+
 PIL = pytest.importorskip("PIL.Image")
-DETECTOR = Path(__file__).parent / "data" / "detector" / "vehicles-yolov8n.pt"
+DETECTOR = DATA / "detector" / "vehicles-yolov8n.pt"
 
 
 def scenario():
@@ -277,7 +278,7 @@ def test_sfm_poses_georeferenced_by_ground_control(survey, photo_sfm):
     assert summary["sfm"]["focal_px"] == pytest.approx(3000.0, rel=1e-6)
     assert summary["sfm"]["pairing"] == "exhaustive"  # 15 images: under 50
     # then adjusted with the three GCPs held fixed (a similarity fits three exactly: the
-    # adjustment moves little here; tests/test_sfm_gcp.py shows it moving a model)
+    # adjustment moves little here; tests/photo/test_sfm_gcp.py shows it moving a model)
     assert summary["sfm"]["gcp_bundle"]["points"] == 3
     assert summary["sfm"]["gcp_bundle"]["termination"] == "CONVERGENCE"
     assert summary["sfm"]["gcp_bundle"]["gcp_rmse_m"] < 0.002
