@@ -10,10 +10,6 @@ import typer
 
 from roadmetry.cli.options import Overwrite, reported_errors
 
-_T = ("t_m", "t", "offset", "offset_m")
-_Z = ("z_m", "z", "z_mean_m", "height", "height_m", "elevation")
-_S = ("s_m", "s", "station", "station_m")
-
 
 def rut(profile: Annotated[Path, typer.Argument(help="CSV of transverse profiles: offset and "
                                                 "height columns, optionally a station column "
@@ -47,24 +43,11 @@ def rut(profile: Annotated[Path, typer.Argument(help="CSV of transverse profiles
 
     from roadmetry.errors import ConfigError, InputError
     from roadmetry.export import atomic_file, check_output
-    from roadmetry.io.crs import unit_factor
-    from roadmetry.measures.rutting import (
-        cross_slope_pct,
-        five_point_rut,
-        straightedge_rut,
-        three_point_rut,
-        wire_rut,
-    )
-
-    methods = {"wire": wire_rut, "mlit": wire_rut, "r48": five_point_rut,
-               "3point": three_point_rut,
-               "straightedge": lambda t, z, lane: straightedge_rut(t, z, lane,
-                                                                   length_m=straightedge)}
+    from roadmetry.io.profile import read_transverse_csv
+    from roadmetry.measures.rutting import RUT_TABLE_COLUMNS, rut_method, rut_table
 
     with reported_errors():
-        if method not in methods:
-            raise ConfigError(f"--method {method!r}: use wire, straightedge, r48, 3point or "
-                              "mlit")
+        rut_method(method, straightedge_m=straightedge)  # refused before any work
         lanes = []
         for item in lane:
             a, sep, b = item.partition(":")
@@ -75,45 +58,14 @@ def rut(profile: Annotated[Path, typer.Argument(help="CSV of transverse profiles
                                   ) from None
         if output is not None:
             check_output(output, overwrite=overwrite, inputs=(profile,))
-        if not profile.exists():
-            raise InputError(f"{profile}: no such profile file; check the path")
-        header = profile.read_text(encoding="utf-8").splitlines()[0].split(",")
-        names = [h.strip().lower() for h in header]
-
-        def column(options, what):
-            for o in options:
-                if o in names:
-                    return names.index(o)
-            if what == "station":
-                return None
-            raise InputError(f"{profile}: no {what} column (one of {', '.join(options)})")
-
-        ti, zi, si = column(_T, "offset"), column(_Z, "height"), column(_S, "station")
-        table = np.loadtxt(profile, delimiter=",", skiprows=1, ndmin=2)
-        stations = table[:, si] if si is not None else np.zeros(len(table))
-        z_all = table[:, zi] * unit_factor(height_units)
-        rows = []
-        for s in np.unique(stations):
-            sel = stations == s
-            for t0, t1 in lanes:
-                try:
-                    r = methods[method](table[sel, ti], z_all[sel], (t0, t1))
-                    slope = cross_slope_pct(table[sel, ti], z_all[sel], (t0, t1))
-                except InputError:
-                    continue  # too few heights in this lane at this station
-                rows.append([s, t0, t1, r.low.depth_mm, r.high.depth_mm, r.depth_mm,
-                             r.low.width_m, r.high.width_m, r.low.area_mm_m, r.high.area_mm_m,
-                             r.low.heave_mm, r.high.heave_mm, slope])
-        if not rows:
+        stations, t, z = read_transverse_csv(profile, height_units=height_units)
+        out = rut_table(stations, t, z, lanes, method=method, straightedge_m=straightedge)
+        if not len(out):
             raise InputError(f"{profile}: no lane holds 3 or more valid heights; check --lane")
-        cols = ["s_m", "lane_t0_m", "lane_t1_m", "rut_low_mm", "rut_high_mm", "rut_mm",
-                "width_low_m", "width_high_m", "area_low_mm_m", "area_high_mm_m",
-                "heave_low_mm", "heave_high_mm", "cross_slope_pct"]
-        out = np.array(rows)
         if output is not None:
             with atomic_file(output, overwrite=overwrite) as tmp:
-                np.savetxt(tmp, out, delimiter=",", header=",".join(cols), comments="",
-                           fmt="%.4f")
+                np.savetxt(tmp, out, delimiter=",", header=",".join(RUT_TABLE_COLUMNS),
+                           comments="", fmt="%.4f")
     view = Table(title=f"rut depth ({method}) of {profile}: {len(out)} lane profiles")
     for name in ("s_m", "lane", "rut_mm", "rut_low_mm", "rut_high_mm", "cross_slope_pct"):
         view.add_column(name, justify="right")

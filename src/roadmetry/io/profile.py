@@ -182,3 +182,36 @@ def write_profile_csv(path, profile: Profile):
                               for n in profile.names]
     np.savetxt(path, np.column_stack([profile.distance_m, *profile.tracks]), delimiter=",",
                header=",".join(names), comments="", fmt="%.6f")
+
+
+#: Column names of a transverse profile CSV (case aside): offset, height, station.
+OFFSET_COLUMNS = ("t_m", "t", "offset", "offset_m")
+HEIGHT_COLUMNS = ("z_m", "z", "z_mean_m", "height", "height_m", "elevation")
+STATION_COLUMNS = ("s_m", "s", "station", "station_m")
+
+
+def read_transverse_csv(path, *, height_units: str = "m"):
+    """Transverse profiles from a CSV with offset and height columns and, for several
+    profiles, a station column (found by name: :data:`OFFSET_COLUMNS`,
+    :data:`HEIGHT_COLUMNS`, :data:`STATION_COLUMNS`; e.g. a run's grid.csv): (stations,
+    offsets, heights in metres); stations 0 without a station column."""
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: no such profile file; check the path")
+    header = path.read_text(encoding="utf-8").splitlines()[0].split(",")
+    names = [h.strip().lower() for h in header]
+
+    def column(options, what):
+        for o in options:
+            if o in names:
+                return names.index(o)
+        if what == "station":
+            return None
+        raise InputError(f"{path}: no {what} column (one of {', '.join(options)})")
+
+    ti, zi = column(OFFSET_COLUMNS, "offset"), column(HEIGHT_COLUMNS, "height")
+    si = column(STATION_COLUMNS, "station")
+    table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    stations = table[:, si] if si is not None else np.zeros(len(table))
+    return stations, table[:, ti], table[:, zi] * unit_factor(height_units)
+

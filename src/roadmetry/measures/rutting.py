@@ -50,7 +50,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from roadmetry.errors import InputError
+from roadmetry.errors import ConfigError, InputError
 
 #: Default straightedge length, m (FHWA-RD-01-024, LTPP rut indices).
 STRAIGHTEDGE_M = 1.8
@@ -356,3 +356,45 @@ def mlit_rut(t, z, lane) -> float:
     either side of them, between the lane's limits (see the module docstring).
     """
     return wire_rut(t, z, lane).depth_mm
+
+
+#: The columns of :func:`rut_table`: per station and lane, both wheel paths' depth, width,
+#: area and heave, the lane's depth and its cross slope.
+RUT_TABLE_COLUMNS = ("s_m", "lane_t0_m", "lane_t1_m", "rut_low_mm", "rut_high_mm", "rut_mm",
+                     "width_low_m", "width_high_m", "area_low_mm_m", "area_high_mm_m",
+                     "heave_low_mm", "heave_high_mm", "cross_slope_pct")
+
+
+def rut_method(method: str, *, straightedge_m: float = STRAIGHTEDGE_M):
+    """The rut depth function ``f(t, z, lane) -> LaneRut`` of ``method``: ``wire`` (taut
+    wire, AASHTO R 87), ``straightedge`` (``straightedge_m`` long), ``r48`` (5-point
+    bar), ``3point`` or ``mlit`` (the deeper wheel path of the wire)."""
+    methods = {"wire": wire_rut, "mlit": wire_rut, "r48": five_point_rut,
+               "3point": three_point_rut,
+               "straightedge": lambda t, z, lane: straightedge_rut(t, z, lane,
+                                                                   length_m=straightedge_m)}
+    if method not in methods:
+        raise ConfigError(f"--method {method!r}: use wire, straightedge, r48, 3point or mlit")
+    return methods[method]
+
+
+def rut_table(stations, t, z, lanes, *, method: str = "wire",
+              straightedge_m: float = STRAIGHTEDGE_M) -> np.ndarray:
+    """Rut depth and cross slope of every transverse profile (the points of one station
+    each) in every lane ``(t0, t1)``: one row of :data:`RUT_TABLE_COLUMNS` per station and
+    lane with 3 or more valid heights (none: an empty (0, 13) array)."""
+    f = rut_method(method, straightedge_m=straightedge_m)
+    rows = []
+    for s in np.unique(stations):
+        sel = stations == s
+        for t0, t1 in lanes:
+            try:
+                r = f(t[sel], z[sel], (t0, t1))
+                slope = cross_slope_pct(t[sel], z[sel], (t0, t1))
+            except InputError:
+                continue  # too few heights in this lane at this station
+            rows.append([s, t0, t1, r.low.depth_mm, r.high.depth_mm, r.depth_mm,
+                         r.low.width_m, r.high.width_m, r.low.area_mm_m, r.high.area_mm_m,
+                         r.low.heave_mm, r.high.heave_mm, slope])
+    return np.array(rows) if rows else np.zeros((0, len(RUT_TABLE_COLUMNS)))
+

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import laspy
 import numpy as np
+import shapely
 from scipy.spatial import cKDTree
 
 from roadmetry.config import RoadmetryConfig, dump_config
@@ -40,8 +41,10 @@ from roadmetry.export import atomic_dir, check_output
 from roadmetry.photo import detect, fusion, mvs
 from roadmetry.photo.camera import read_cameras, write_cameras
 from roadmetry.photo.exif import user_crs
-from roadmetry.photo.flight import check_survey
+from roadmetry.photo.flight import check_survey, footprint
 from roadmetry.photo.images import list_images, read_gcps, read_image
+from roadmetry.photo.mvs_torch import device_of
+from roadmetry.photo.sfm import reconstruct
 
 
 def road_path(cameras, strips, extend_m: float = 0.0) -> np.ndarray:
@@ -119,8 +122,6 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
     gcp = read_gcps(gcps) if gcps else {}
     backend = pc.backend or ("torch" if pc.device == "cuda" else "numba")
     if backend == "torch":  # refused now, not after the SfM
-        from roadmetry.photo.mvs_torch import device_of
-
         device_of(pc.device)
     masker = detect.masker(config, masks=masks, detector=detector)  # refused now too
     imgs = [read_image(f) for f in files]
@@ -128,27 +129,8 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
     vehicle = [masker(f.name, im) if masker else None for f, im in zip(files, imgs)]
     timers["masks"] = time.perf_counter() - tick
     tick = time.perf_counter()
-    if poses is not None:
-        cams = read_cameras(poses)
-        by_name = {c.name: c for c in cams}
-        known = {Path(n).stem: c for n, c in by_name.items()}
-        missing = [f.name for f in files if f.name not in by_name and f.stem not in known]
-        if missing:
-            raise InputError(f"{poses}: no pose for {len(missing)} image(s), e.g. {missing[0]}; "
-                             "the camera file must name every image")
-        cams = [by_name.get(f.name) or known[f.stem] for f in files]
-        source = "camera file"
-    else:
-        from roadmetry.photo.sfm import reconstruct
-
-        obs = Path(gcps).parent / "gcp_observations.csv" if gcps else None
-        cams, sfm_info = reconstruct(files, config, gcps=gcp,
-                                     observations=obs if obs and obs.exists() else None,
-                                     crs=crs, masks=vehicle)
-        if crs is None and sfm_info.get("crs"):
-            crs = sfm_info["crs"]  # the UTM zone the EXIF GPS was put into
-        source = f"SfM ({sfm_info['pairing']}), georeferenced by " \
-            f"{sfm_info['georeferenced_by']}"
+    cams, source, sfm_info, crs = camera_poses(files, config, poses=poses, gcp=gcp,
+                                               gcps=gcps, crs=crs, masks=vehicle)
     timers["poses"] = time.perf_counter() - tick
     for f, im, c in zip(files, imgs, cams):
         if im.shape[:2] != (c.height, c.width):
@@ -160,63 +142,13 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
     z_ground = float(np.median(gcp_pts[:, 2])) if len(gcp_pts) else None
 
     tick = time.perf_counter()
-    f = pc.depth_scale  # depth maps on images shrunk f times each way, their cameras scaled
-    dcams = [mvs.scaled(c, f) for c in cams] if f > 1 else cams
-    dimgs = [mvs.shrink_image(im, f) for im in imgs] if f > 1 else imgs
-    dveh = [None if m is None else mvs.shrink_mask(m, f) for m in vehicle]
-    maps, rows = [], []
-    for i, (cam, im) in enumerate(zip(dcams, dimgs)):
-        guess = z_ground if z_ground is not None else cam.C[2] - pc.height_m
-        nb = mvs.neighbours(dcams, i, count=pc.neighbours, ground_z=guess,
-                            min_overlap=pc.min_overlap)
-        if not nb:
-            raise InputError(f"{files[i]}: no other image overlaps it by "
-                             f"{pc.min_overlap:.0%}; fly with 75 % forward and 60 % side "
-                             "overlap, or remove it")
-        base, base_src = None, "coarse sweep"
-        if len(gcp_pts) >= 3:
-            import shapely
-
-            from roadmetry.photo.flight import footprint
-
-            foot = footprint(cam, guess).buffer(2.0)
-            under = [p for p in gcp_pts if foot.contains(shapely.Point(p[0], p[1]))]
-            if len(under) >= 3:
-                base, base_src = mvs.base_plane(np.array(under)), "ground control"
-        estimate = mvs.ESTIMATORS[pc.estimator]
-        dm = estimate(cam, im, [dcams[k] for k in nb], [dimgs[k] for k in nb], base=base,
-                      z_guess=guess, band_m=pc.band_m, planes=pc.planes, window=pc.window,
-                      aggregate=pc.aggregate, best_of=pc.best_of,
-                      min_confidence=pc.min_confidence, min_texture=pc.min_texture,
-                      guide=pc.guide, guide_band_m=pc.guide_band_m, backend=backend,
-                      device=pc.device)
-        if dveh[i] is not None:
-            dm.z[dveh[i]] = np.nan
-        maps.append((dm, nb))
-        good = np.isfinite(dm.z)
-        rows.append({"image": files[i].name, "strip": int(strips[i]),
-                     "matched_pct": round(100 * float(good.mean()), 2),
-                     "median_confidence": round(float(np.median(dm.confidence[good])), 3)
-                     if good.any() else "", "neighbours": " ".join(files[k].name for k in nb),
-                     "base": base_src, "masked_pct": round(100 * float(vehicle[i].mean()), 2)
-                     if vehicle[i] is not None else ""})
-        if progress:
-            progress(i + 1, len(cams))
+    maps, dimgs, rows = depth_maps(files, cams, imgs, vehicle, pc, strips=strips,
+                                   gcp_pts=gcp_pts, z_ground=z_ground, backend=backend,
+                                   progress=progress)
     timers["depth_maps"] = time.perf_counter() - tick
 
     tick = time.perf_counter()
-    pool = fusion.CellPool(pc.resolution_m)
-    kept = total = 0
-    for i, (dm, nb) in enumerate(maps):
-        X, _, rgb, weight = fusion.map_points(dm, dimgs[i])
-        cnt, seen = fusion.consistent(X, [maps[k][0] for k in nb],
-                                      tolerance_m=pc.tolerance_m)
-        ok = (cnt >= np.minimum(pc.min_views, seen)) & (cnt >= 1)
-        kept += int(ok.sum())
-        total += len(ok)
-        rows[i]["consistent_pct"] = round(100 * float(ok.mean()), 2) if len(ok) else 0.0
-        pool.add(X[ok], rgb[ok], weight[ok])
-    xyz, rgb, count = pool.points()
+    xyz, rgb, count, kept, total = fuse(maps, dimgs, rows, pc)
     timers["fusion"] = time.perf_counter() - tick
     if len(xyz) == 0:
         raise InputError(f"{images}: no pavement point agreed across views; check the poses "
@@ -252,6 +184,104 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
                                                 encoding="utf-8")
         (tmp / "config.yaml").write_text(dump_config(config), encoding="utf-8")
     return summary
+
+
+def camera_poses(files, config: RoadmetryConfig, *, poses=None, gcp=None, gcps=None,
+                 crs=None, masks=None):
+    """Every image's camera: from the camera file ``poses``, else by SfM georeferenced by
+    the ground control ``gcp`` (read from ``gcps``, with its gcp_observations.csv beside
+    it where there is one) or the images' GPS. Returns (cameras in the images' order,
+    where they came from, the SfM's summary or None, the CRS: the SfM's UTM zone where
+    none was given and the GPS gave one)."""
+    if poses is not None:
+        cams = read_cameras(poses)
+        by_name = {c.name: c for c in cams}
+        known = {Path(n).stem: c for n, c in by_name.items()}
+        missing = [f.name for f in files if f.name not in by_name and f.stem not in known]
+        if missing:
+            raise InputError(f"{poses}: no pose for {len(missing)} image(s), e.g. {missing[0]}; "
+                             "the camera file must name every image")
+        return [by_name.get(f.name) or known[f.stem] for f in files], "camera file", None, crs
+    obs = Path(gcps).parent / "gcp_observations.csv" if gcps else None
+    cams, sfm_info = reconstruct(files, config, gcps=gcp or {},
+                                 observations=obs if obs and obs.exists() else None,
+                                 crs=crs, masks=masks)
+    if crs is None and sfm_info.get("crs"):
+        crs = sfm_info["crs"]  # the UTM zone the EXIF GPS was put into
+    source = f"SfM ({sfm_info['pairing']}), georeferenced by {sfm_info['georeferenced_by']}"
+    return cams, source, sfm_info, crs
+
+
+def depth_maps(files, cams, imgs, vehicle, pc, *, strips, gcp_pts, z_ground, backend,
+               progress=None):
+    """A depth map of every image against its neighbours (``pc``: the photo settings), on
+    the images shrunk ``pc.depth_scale`` times; vehicles masked out. Returns the maps with
+    their neighbours, the images they were taken on, and a quality row per image."""
+    f = pc.depth_scale  # depth maps on images shrunk f times each way, their cameras scaled
+    dcams = [mvs.scaled(c, f) for c in cams] if f > 1 else cams
+    dimgs = [mvs.shrink_image(im, f) for im in imgs] if f > 1 else imgs
+    dveh = [None if m is None else mvs.shrink_mask(m, f) for m in vehicle]
+    maps, rows = [], []
+    for i, (cam, im) in enumerate(zip(dcams, dimgs)):
+        guess = z_ground if z_ground is not None else cam.C[2] - pc.height_m
+        nb = mvs.neighbours(dcams, i, count=pc.neighbours, ground_z=guess,
+                            min_overlap=pc.min_overlap)
+        if not nb:
+            raise InputError(f"{files[i]}: no other image overlaps it by "
+                             f"{pc.min_overlap:.0%}; fly with 75 % forward and 60 % side "
+                             "overlap, or remove it")
+        base, base_src = _ground_plane(cam, guess, gcp_pts)
+        estimate = mvs.ESTIMATORS[pc.estimator]
+        dm = estimate(cam, im, [dcams[k] for k in nb], [dimgs[k] for k in nb], base=base,
+                      z_guess=guess, band_m=pc.band_m, planes=pc.planes, window=pc.window,
+                      aggregate=pc.aggregate, best_of=pc.best_of,
+                      min_confidence=pc.min_confidence, min_texture=pc.min_texture,
+                      guide=pc.guide, guide_band_m=pc.guide_band_m, backend=backend,
+                      device=pc.device)
+        if dveh[i] is not None:
+            dm.z[dveh[i]] = np.nan
+        maps.append((dm, nb))
+        good = np.isfinite(dm.z)
+        rows.append({"image": files[i].name, "strip": int(strips[i]),
+                     "matched_pct": round(100 * float(good.mean()), 2),
+                     "median_confidence": round(float(np.median(dm.confidence[good])), 3)
+                     if good.any() else "", "neighbours": " ".join(files[k].name for k in nb),
+                     "base": base_src, "masked_pct": round(100 * float(vehicle[i].mean()), 2)
+                     if vehicle[i] is not None else ""})
+        if progress:
+            progress(i + 1, len(cams))
+    return maps, dimgs, rows
+
+
+def _ground_plane(cam, guess: float, gcp_pts):
+    """The plane of the ground control under the image's footprint (three points or more
+    within 2 m of it) as the sweep's base, else None: (base, where it came from)."""
+    if len(gcp_pts) < 3:
+        return None, "coarse sweep"
+    foot = footprint(cam, guess).buffer(2.0)
+    under = [p for p in gcp_pts if foot.contains(shapely.Point(p[0], p[1]))]
+    if len(under) >= 3:
+        return mvs.base_plane(np.array(under)), "ground control"
+    return None, "coarse sweep"
+
+
+def fuse(maps, dimgs, rows, pc):
+    """The depth maps' points kept where enough other views agree, pooled into cells of
+    ``pc.resolution_m``: (xyz, rgb, views per point, pixels kept, pixels). Each image's
+    quality row gets its consistent share."""
+    pool = fusion.CellPool(pc.resolution_m)
+    kept = total = 0
+    for i, (dm, nb) in enumerate(maps):
+        X, _, rgb, weight = fusion.map_points(dm, dimgs[i])
+        cnt, seen = fusion.consistent(X, [maps[k][0] for k in nb],
+                                      tolerance_m=pc.tolerance_m)
+        ok = (cnt >= np.minimum(pc.min_views, seen)) & (cnt >= 1)
+        kept += int(ok.sum())
+        total += len(ok)
+        rows[i]["consistent_pct"] = round(100 * float(ok.mean()), 2) if len(ok) else 0.0
+        pool.add(X[ok], rgb[ok], weight[ok])
+    xyz, rgb, count = pool.points()
+    return xyz, rgb, count, kept, total
 
 
 def write_cloud(path: Path, xyz, rgb, count, *, crs=None) -> None:

@@ -165,65 +165,8 @@ def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=N
                          "GCP file: the targets found in the images are told apart by the "
                          f"image GPS, and there is none to use; {hint}, or give the "
                          "observations")
-    with tempfile.TemporaryDirectory(dir=work) as tmp:
-        tmp = Path(tmp)
-        db = tmp / "database.db"
-        reader = pycolmap.ImageReaderOptions()
-        first = _size(files[0])
-        if focal and not pc.refine_focal:
-            reader.camera_model = "PINHOLE"
-            reader.camera_params = f"{focal},{focal},{first[0] / 2},{first[1] / 2}"
-        else:
-            reader.camera_model = "SIMPLE_RADIAL"
-            if focal:
-                reader.camera_params = f"{focal},{first[0] / 2},{first[1] / 2},0"
-        if masks is not None and any(m is not None for m in masks):
-            _write_masks(tmp / "masks", names, masks)
-            reader.mask_path = str(tmp / "masks")
-        tick = time.perf_counter()
-        ext = pycolmap.FeatureExtractionOptions()
-        ext.num_threads = 2
-        ext.use_gpu = False
-        ext.sift.max_num_features = 8192
-        pycolmap.extract_features(db, folder, image_names=names,
-                                  camera_mode=pycolmap.CameraMode.SINGLE,
-                                  reader_options=reader, extraction_options=ext,
-                                  device=pycolmap.Device.cpu)
-        seconds = {"features": time.perf_counter() - tick}
-        tick = time.perf_counter()
-        if positions:
-            _write_priors(pycolmap, db, positions)
-        match = pycolmap.FeatureMatchingOptions()
-        match.num_threads = 2
-        match.use_gpu = False
-        if len(files) <= pc.max_exhaustive:
-            pycolmap.match_exhaustive(db, matching_options=match, device=pycolmap.Device.cpu)
-            pairing = "exhaustive"
-        else:
-            seq = pycolmap.SequentialPairingOptions()
-            seq.overlap = 10
-            pycolmap.match_sequential(db, matching_options=match, pairing_options=seq,
-                                      device=pycolmap.Device.cpu)
-            pairing = "sequential"
-            if positions:
-                sp = pycolmap.SpatialPairingOptions()
-                sp.max_num_neighbors = 20
-                pycolmap.match_spatial(db, matching_options=match, pairing_options=sp,
-                                       device=pycolmap.Device.cpu)
-                pairing = "sequential + spatial (GPS)"
-        seconds["matching"] = time.perf_counter() - tick
-        tick = time.perf_counter()
-        opts = pycolmap.IncrementalPipelineOptions()
-        opts.num_threads = 2
-        opts.random_seed = 0
-        opts.multiple_models = False
-        if focal and not pc.refine_focal:
-            opts.ba_refine_focal_length = False
-            opts.ba_refine_principal_point = False
-            opts.ba_refine_extra_params = False
-        (tmp / "sparse").mkdir()
-        recs = pycolmap.incremental_mapping(db, folder, tmp / "sparse", opts)
-        seconds["mapping"] = time.perf_counter() - tick
+    recs, pairing, seconds = _sparse_models(pycolmap, files, pc, focal=focal,
+                                            positions=positions, masks=masks, work=work)
     if not recs:
         raise InputError(f"{folder}: no two images could be matched; the images need "
                          "overlap (75 % forward, 60 % side) and texture")
@@ -246,20 +189,7 @@ def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=N
     if gcps and not obs and pc.detect_targets:
         obs = _found_targets(cams, files, gcps, positions, pc, info)
     tri = _triangulated(cams, obs)
-    if len(tri) >= 3:
-        src = np.array(list(tri.values()))
-        dst = np.array([gcps[n] for n in tri])
-        info["georeferenced_by"] = f"{len(tri)} ground control points"
-    else:
-        common = [n for n in cams if n in positions]
-        if len(common) < 3:
-            raise InputError(f"{folder}: the model cannot be placed in the world: give three "
-                             "or more ground control points seen in two images each "
-                             "(--gcp, with gcp_observations.csv or targets found in the "
-                             "images) or image GPS (EXIF or gps.csv)")
-        src = np.array([cams[n].C for n in common])
-        dst = np.array([positions[n] for n in common])
-        info["georeferenced_by"] = f"GPS of {len(common)} images"
+    src, dst = _control(cams, tri, gcps, positions, info, folder)
     s, R, t = similarity(src, dst)
     res = dst - (s * src @ R.T + t)
     info["georef_rmse_m"] = float(np.sqrt(np.mean(np.sum(res ** 2, axis=1))))
@@ -272,6 +202,101 @@ def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=N
     out = [world[f.name] for f in files if f.name in world]
     info["unregistered"] = [f.name for f in files if f.name not in cams]
     return out, info
+
+
+def _control(cams, tri, gcps, positions, info, folder):
+    """The model's points and their world positions the model is placed by: the ground
+    control triangulated in the model (three or more), else the images' GPS."""
+    if len(tri) >= 3:
+        info["georeferenced_by"] = f"{len(tri)} ground control points"
+        return np.array(list(tri.values())), np.array([gcps[n] for n in tri])
+    common = [n for n in cams if n in positions]
+    if len(common) < 3:
+        raise InputError(f"{folder}: the model cannot be placed in the world: give three "
+                         "or more ground control points seen in two images each "
+                         "(--gcp, with gcp_observations.csv or targets found in the "
+                         "images) or image GPS (EXIF or gps.csv)")
+    info["georeferenced_by"] = f"GPS of {len(common)} images"
+    return np.array([cams[n].C for n in common]), np.array([positions[n] for n in common])
+
+
+def _sparse_models(pycolmap, files, pc, *, focal, positions, masks, work):
+    """pycolmap's SIFT features, matching (exhaustive up to ``pc.max_exhaustive`` images,
+    else sequential, and spatial with GPS priors) and incremental mapping of ``files``, in
+    a scratch folder: (the models, the pairing, seconds per stage)."""
+    folder = files[0].parent
+    names = [f.name for f in files]
+    with tempfile.TemporaryDirectory(dir=work) as tmp:
+        tmp = Path(tmp)
+        db = tmp / "database.db"
+        reader = _reader_options(pycolmap, files[0], focal, refine_focal=pc.refine_focal)
+        if masks is not None and any(m is not None for m in masks):
+            _write_masks(tmp / "masks", names, masks)
+            reader.mask_path = str(tmp / "masks")
+        tick = time.perf_counter()
+        ext = pycolmap.FeatureExtractionOptions()
+        ext.num_threads = 2
+        ext.use_gpu = False
+        ext.sift.max_num_features = 8192
+        pycolmap.extract_features(db, folder, image_names=names,
+                                  camera_mode=pycolmap.CameraMode.SINGLE,
+                                  reader_options=reader, extraction_options=ext,
+                                  device=pycolmap.Device.cpu)
+        seconds = {"features": time.perf_counter() - tick}
+        tick = time.perf_counter()
+        if positions:
+            _write_priors(pycolmap, db, positions)
+        pairing = _match(pycolmap, db, len(files), pc.max_exhaustive, gps=bool(positions))
+        seconds["matching"] = time.perf_counter() - tick
+        tick = time.perf_counter()
+        opts = pycolmap.IncrementalPipelineOptions()
+        opts.num_threads = 2
+        opts.random_seed = 0
+        opts.multiple_models = False
+        if focal and not pc.refine_focal:
+            opts.ba_refine_focal_length = False
+            opts.ba_refine_principal_point = False
+            opts.ba_refine_extra_params = False
+        (tmp / "sparse").mkdir()
+        recs = pycolmap.incremental_mapping(db, folder, tmp / "sparse", opts)
+        seconds["mapping"] = time.perf_counter() - tick
+    return recs, pairing, seconds
+
+
+def _reader_options(pycolmap, first_file, focal, *, refine_focal: bool):
+    """The camera model: a pinhole of the known focal length, or a simple radial one
+    (self-calibrated, or refined from the known focal length)."""
+    reader = pycolmap.ImageReaderOptions()
+    first = _size(first_file)
+    if focal and not refine_focal:
+        reader.camera_model = "PINHOLE"
+        reader.camera_params = f"{focal},{focal},{first[0] / 2},{first[1] / 2}"
+    else:
+        reader.camera_model = "SIMPLE_RADIAL"
+        if focal:
+            reader.camera_params = f"{focal},{first[0] / 2},{first[1] / 2},0"
+    return reader
+
+
+def _match(pycolmap, db, n_images: int, max_exhaustive: int, *, gps: bool) -> str:
+    """Match the features in ``db``; returns how the pairs were chosen."""
+    match = pycolmap.FeatureMatchingOptions()
+    match.num_threads = 2
+    match.use_gpu = False
+    if n_images <= max_exhaustive:
+        pycolmap.match_exhaustive(db, matching_options=match, device=pycolmap.Device.cpu)
+        return "exhaustive"
+    seq = pycolmap.SequentialPairingOptions()
+    seq.overlap = 10
+    pycolmap.match_sequential(db, matching_options=match, pairing_options=seq,
+                              device=pycolmap.Device.cpu)
+    if not gps:
+        return "sequential"
+    sp = pycolmap.SpatialPairingOptions()
+    sp.max_num_neighbors = 20
+    pycolmap.match_spatial(db, matching_options=match, pairing_options=sp,
+                           device=pycolmap.Device.cpu)
+    return "sequential + spatial (GPS)"
 
 
 def _cameras(rec, offset=(0.0, 0.0, 0.0)):
