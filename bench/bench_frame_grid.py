@@ -81,8 +81,8 @@ def _config(threads, **grid):
 def case_corridor(points: int, threads: int, shuffled: bool = False) -> dict:
     from roadmetry.io.base import PointChunk
     from roadmetry.io.memory import ArrayReader
-    from roadmetry.road.path import RoadPath
     from roadmetry.pipeline.survey import grid_survey, prepare
+    from roadmetry.road.path import RoadPath
 
     x, y, z, inten, _, poses = corridor(points, shuffled=shuffled)
     reader = ArrayReader(PointChunk(x, y, z, {"intensity": inten}))
@@ -132,8 +132,8 @@ def make_laz(points: int, path: Path) -> None:
 
 
 def case_laz(points: int, threads: int) -> dict:
-    from roadmetry.road.path import RoadPath
     from roadmetry.pipeline.survey import grid_survey, prepare
+    from roadmetry.road.path import RoadPath
 
     f = DATA / f"corridor_{points // 1_000_000}M.laz"
     poses_fn, _, _ = road(points)
@@ -159,9 +159,9 @@ def case_roadmetry_raster(points: int, threads: int) -> dict:
     """
     import numba
 
-    from roadmetry.surface.grid import GridSpec, grid_points
     from roadmetry.io import open_cloud
     from roadmetry.road.windows import WindowStore, map_windows
+    from roadmetry.surface.grid import GridSpec, grid_points
 
     numba.set_num_threads(threads)
     f = DATA / f"straight_{points // 1_000_000}M.ply"

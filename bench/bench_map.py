@@ -79,9 +79,9 @@ def without_gnss(sim: Path, cfg) -> None:
     """The odometry alone (no GNSS), then levelled by the IMU: each pass rigidly fitted to
     its true trajectory; the largest position error, its height part, and the largest tilt
     of a pose (the simulated sensor is level: every tilt is the odometry's error)."""
+    from roadmetry.scans import open_scans
     from roadmetry.scans.inertial import Orientation, level_by_gravity, read_imu
     from roadmetry.scans.mapping import odometry, umeyama
-    from roadmetry.scans import open_scans
 
     for folder in sorted((sim / "scans").iterdir()):
         imu = sim / "trajectories" / f"{folder.name}_imu.txt"

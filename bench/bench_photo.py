@@ -43,8 +43,7 @@ HERE = Path(__file__).resolve().parent
 
 def speed(backend="numba", device="cpu"):
     from roadmetry.photo import mvs
-    from roadmetry.simulate.imagery import (moving_world, gcp_targets, plan_cameras,
-                                            render)
+    from roadmetry.simulate.imagery import gcp_targets, moving_world, plan_cameras, render
     from roadmetry.simulate.presets import preset
 
     sc = preset("drone-study-178")

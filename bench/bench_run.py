@@ -28,8 +28,7 @@ DATA = HERE / "data"
 
 def scenario():
     from roadmetry.simulate.alignment import Alignment, arc, straight
-    from roadmetry.simulate.surface import (ISO8608_GD0, Depression, RoadSurface, Rut,
-                                            VerticalCurve)
+    from roadmetry.simulate.surface import ISO8608_GD0, Depression, RoadSurface, Rut, VerticalCurve
 
     road = Alignment([straight(300.0), arc(200.0, 500.0), arc(200.0, -500.0), straight(300.0)],
                      start=(500000.0, 5000000.0))

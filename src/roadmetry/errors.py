@@ -1,6 +1,8 @@
 # SPDX-License-Identifier: BSD-3-Clause
 """Exceptions. Each message names the input or parameter, the problem and the fix."""
 
+import importlib
+
 
 class RoadmetryError(Exception):
     """Root of all roadmetry errors."""
@@ -36,8 +38,6 @@ class MissingExtraError(RoadmetryError, ImportError):
 
 def require(module: str, extra: str):
     """Import an optional dependency or fail naming the extra that provides it."""
-    import importlib
-
     try:
         return importlib.import_module(module)
     except ImportError as exc:  # pragma: no cover - depends on the environment

@@ -8,9 +8,9 @@ import laspy
 import numpy as np
 import pytest
 import yaml
+from conftest import AMSTERDAM, AMSTERDAM_PATH, AUTZEN
 from typer.testing import CliRunner
 
-from conftest import AMSTERDAM, AMSTERDAM_PATH, AUTZEN
 from roadmetry.cli import app
 from roadmetry.config import RoadmetryConfig
 
@@ -59,8 +59,8 @@ def test_frame_writes_station_and_offset(tmp_path):
     assert result.exit_code == 0, result.output
     las = laspy.read(out)
     assert {"station_m", "offset_m", "label"} <= set(las.point_format.dimension_names)
-    from roadmetry.pipeline.survey import build_frame, load_path
     from roadmetry.io import open_cloud
+    from roadmetry.pipeline.survey import build_frame, load_path
 
     cfg = RoadmetryConfig()
     info = open_cloud(AMSTERDAM, crs="EPSG:7415").info()

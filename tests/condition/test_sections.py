@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from roadmetry.condition.sections import distress_level_pct, dh_m, rank
+from roadmetry.condition.sections import dh_m, distress_level_pct, rank
 
 # SfM study, Table 5: sections of 1000, 200, 250 and 300 m; the volumes dv (m3) and the
 # levels of distress (%) as published; the surface areas follow from the road widths

@@ -5,12 +5,11 @@ import struct
 import laspy
 import numpy as np
 import pytest
-
 from conftest import AMSTERDAM, AUTZEN, POTHOLE, VLP16_PCD
+
 from roadmetry.errors import CRSError, FormatError, InputError
 from roadmetry.io import iter_points, open_cloud
 from roadmetry.io.crs import unit_factor
-
 
 # ----------------------------------------------------------------------------- real files
 

@@ -3,12 +3,11 @@
 
 import numpy as np
 import pytest
+from conftest import DATA
 
 from roadmetry.errors import InputError
 from roadmetry.io.profile import Profile, read_erd, read_profile, write_erd, write_profile_csv
 from roadmetry.measures.iri import iri
-
-from conftest import DATA
 
 PROFILE_1 = DATA / "profiles" / "profile_1.txt"
 

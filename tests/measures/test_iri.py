@@ -5,13 +5,20 @@ import re
 
 import numpy as np
 import pytest
-
 from conftest import DATA
+
 from roadmetry.errors import InputError
+from roadmetry.measures.iri import (
+    IN_PER_MI_PER_M_PER_KM,
+    IriMeter,
+    base_samples,
+    continuous_iri,
+    iri,
+    quarter_car_matrices,
+    resample_profile,
+    track_iri,
+)
 from roadmetry.testing import quarter_car_sinusoid_iri
-from roadmetry.measures.iri import (IN_PER_MI_PER_M_PER_KM, IriMeter, base_samples,
-                           continuous_iri, iri, quarter_car_matrices, resample_profile,
-                           track_iri)
 
 TABLES = DATA / "reference" / "golden_car_tables.txt"
 PROFILE_1 = DATA / "profiles" / "profile_1.txt"

@@ -4,8 +4,7 @@
 import numpy as np
 import pytest
 
-from roadmetry.measures.iri import less_noise
-from roadmetry.measures.iri import iri
+from roadmetry.measures.iri import iri, less_noise
 from roadmetry.measures.profiles import longitudinal, longitudinal_noise, point_values
 
 T = np.arange(-0.5, 0.5, 0.05) + 0.025  # 20 cells of 5 cm across

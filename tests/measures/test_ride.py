@@ -4,8 +4,13 @@ import numpy as np
 import pytest
 
 from roadmetry.errors import ConfigError, InputError
-from roadmetry.measures.ride import (butterworth, iso8608_class, moving_average, profile_psd,
-                            rolling_straightedge)
+from roadmetry.measures.ride import (
+    butterworth,
+    iso8608_class,
+    moving_average,
+    profile_psd,
+    rolling_straightedge,
+)
 
 DX = 0.05
 X = np.arange(0, 2000, DX)

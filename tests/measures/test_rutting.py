@@ -4,9 +4,16 @@ import numpy as np
 import pytest
 
 from roadmetry.errors import InputError
-from roadmetry.measures.rutting import (cancel_cross_slope, cross_slope_pct, five_point_rut,
-                               mlit_rut, straightedge_rut, three_point_rut, upper_envelope,
-                               wire_rut)
+from roadmetry.measures.rutting import (
+    cancel_cross_slope,
+    cross_slope_pct,
+    five_point_rut,
+    mlit_rut,
+    straightedge_rut,
+    three_point_rut,
+    upper_envelope,
+    wire_rut,
+)
 
 LANE = (0.0, 3.5)
 T = np.round(np.arange(0.0, 3.5 + 1e-9, 0.01), 6)  # 1 cm across a 3.5 m lane

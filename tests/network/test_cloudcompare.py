@@ -8,13 +8,13 @@ import json
 import laspy
 import numpy as np
 import pytest
+from conftest import DATA
 from scipy.spatial.transform import Rotation
 from typer.testing import CliRunner
 
-from conftest import DATA
 from roadmetry.cli import app
-from roadmetry.network.cloudcompare import density_per_cm2, distances, icp, read_xyz
 from roadmetry.errors import InputError
+from roadmetry.network.cloudcompare import density_per_cm2, distances, icp, read_xyz
 
 CAST = DATA / "pothole-casts" / "model3_model_1.ply"
 

@@ -5,9 +5,9 @@ import json
 
 import numpy as np
 import pytest
+from conftest import simulated_run
 from typer.testing import CliRunner
 
-from conftest import simulated_run
 from roadmetry.cli import app
 from roadmetry.network.compare import iri_filtered, profile_agreement, stats
 from roadmetry.simulate.presets import preset

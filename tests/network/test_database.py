@@ -10,9 +10,9 @@ from dataclasses import replace
 import numpy as np
 import pyogrio
 import pytest
+from conftest import simulated_run
 from typer.testing import CliRunner
 
-from conftest import simulated_run
 from roadmetry.cli import app
 from roadmetry.network.database import rank
 from roadmetry.simulate.presets import preset

@@ -6,9 +6,8 @@ of a model scored against the renderer's truth, and `roadmetry train-detector`.
 The survey: the photo-street preset at 15 mm GSD in 480 x 320 px images (3 strips over
 stations 8-22 m), rendered once for the module."""
 
-from dataclasses import replace
-
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest

@@ -16,6 +16,7 @@ import json
 import laspy
 import numpy as np
 import pytest
+from conftest import DATA
 from typer.testing import CliRunner
 
 from roadmetry.cli import app
@@ -24,8 +25,6 @@ from roadmetry.simulate.imagery import world_to_frame
 from roadmetry.simulate.presets import photo_street_short
 from roadmetry.simulate.run import write_survey
 from roadmetry.simulate.score import photo_cloud
-
-from conftest import DATA
 
 PIL = pytest.importorskip("PIL.Image")
 DETECTOR = DATA / "detector" / "vehicles-yolov8n.pt"
@@ -415,7 +414,7 @@ def test_torch_sweep_is_the_numba_sweep(survey):
     small = [mvs.scaled(c, 2) for c in cams]  # 700 x 466: a quarter of the work
 
     def img(k):
-        return mvs._shrink(mvs.grey(read_image(sim / "images" / f"{cams[k].name}.png")), 2)
+        return mvs.shrink(mvs.grey(read_image(sim / "images" / f"{cams[k].name}.png")), 2)
 
     maps = {be: mvs.sweep(small[ref], img(ref), [small[k] for k in nb], [img(k) for k in nb],
                           z_guess=cams[ref].C[2] - 15.0, backend=be)

@@ -9,10 +9,21 @@ from typer.testing import CliRunner
 from roadmetry.cli import app
 from roadmetry.errors import ConfigError, InputError
 from roadmetry.photo import mvs
-from roadmetry.photo.camera import (Camera, look_down, quaternion_of, read_cameras,
-                                    rotation_of, write_cameras)
-from roadmetry.photo.flight import (check_survey, distance_for_gsd_m, gsd_mm, pixel_size_mm,
-                                    plan_flight)
+from roadmetry.photo.camera import (
+    Camera,
+    look_down,
+    quaternion_of,
+    read_cameras,
+    rotation_of,
+    write_cameras,
+)
+from roadmetry.photo.flight import (
+    check_survey,
+    distance_for_gsd_m,
+    gsd_mm,
+    pixel_size_mm,
+    plan_flight,
+)
 
 
 def test_sfm_study_eq2_object_distance():
@@ -101,7 +112,7 @@ def test_quaternions_and_camera_file_round_trip(tmp_path):
 def test_window_sums_and_best_of_are_exact(rng):
     a = rng.normal(size=(2, 13, 17)).astype(np.float32)
     out = np.empty_like(a)
-    mvs._window_sums(a, 2, out)
+    mvs.window_means(a, 2, out)
     for c in range(2):
         for i in (0, 6, 12):
             for j in (0, 8, 16):
@@ -109,7 +120,7 @@ def test_window_sums_and_best_of_are_exact(rng):
                 assert out[c, i, j] == pytest.approx(win.mean(), abs=1e-5)
     s = rng.random((5, 7, 9)).astype(np.float32)
     best = np.empty((7, 9), np.float32)
-    mvs._best_of(s, 2, best)
+    mvs.mean_of_best(s, 2, best)
     np.testing.assert_allclose(best, np.sort(s, axis=0)[-2:].mean(axis=0), atol=1e-6)
 
 
@@ -218,11 +229,11 @@ def test_image_positions_match_images_named_without_extension(tmp_path):
 def test_feature_masks_for_colmap_one_per_image(tmp_path):
     from PIL import Image
 
-    from roadmetry.photo.sfm import _write_masks
+    from roadmetry.photo.sfm import write_masks
 
     m = np.zeros((6, 8), bool)
     m[1:3, 2:5] = True
-    _write_masks(tmp_path / "masks", ["a.png", "b.jpg"], [m, None])
+    write_masks(tmp_path / "masks", ["a.png", "b.jpg"], [m, None])
     a = np.asarray(Image.open(tmp_path / "masks" / "a.png.png"))
     b = np.asarray(Image.open(tmp_path / "masks" / "b.jpg.png"))
     # COLMAP takes no feature where the mask is 0; an image without a mask file is skipped

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: BSD-3-Clause
-"""The bundle adjustment on ground control (roadmetry.photo.sfm._adjust_on_gcps) on a
+"""The bundle adjustment on ground control (roadmetry.photo.sfm.adjust_on_gcps) on a
 model built from exact observations: placed in the world by a wrong similarity, the
 fixed GCPs bring its cameras back to the true poses."""
 
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from roadmetry.photo.camera import Camera, look_down
-from roadmetry.photo.sfm import _adjust_on_gcps, _cameras
+from roadmetry.photo.sfm import adjust_on_gcps, model_cameras
 
 pycolmap = pytest.importorskip("pycolmap")
 
@@ -75,7 +75,7 @@ def test_fixed_ground_control_pulls_a_misplaced_model_onto_the_truth():
     assert np.abs(placed).max() > 0.05  # where the similarity alone leaves the cameras
     ties = rec.num_points3D()
     info = {}
-    world = _adjust_on_gcps(pycolmap, rec, obs, gcps, (1.002, R, t), refine=False,
+    world = adjust_on_gcps(pycolmap, rec, obs, gcps, (1.002, R, t), refine=False,
                             info=info)
     err = np.array([world[c.name].C - c.C for c in cams])
     assert np.abs(err).max() < 1e-4  # m: from 5-10 cm off to the true centres
@@ -84,5 +84,5 @@ def test_fixed_ground_control_pulls_a_misplaced_model_onto_the_truth():
     assert info["gcp_bundle"]["gcp_rmse_m"] < 1e-4
     assert rec.num_points3D() == ties  # the GCP points are out of the model again
     # the cameras read back from the model (about the GCPs' mean) are the same ones
-    back = _cameras(rec, np.mean(list(gcps.values()), axis=0))
+    back = model_cameras(rec, np.mean(list(gcps.values()), axis=0))
     assert np.allclose(back[cams[3].name].C, world[cams[3].name].C)

@@ -58,9 +58,8 @@ def test_an_observation_off_by_pixels_is_dropped_before_it_moves_the_point():
     # geometry) of one target, one of them found 4.7 px off (a target half hidden): the
     # point from all four moves by centimetres in height, yet reprojects within 3 px of
     # each; judged against the other three, the bad one is 4.7 px off and goes
-    from roadmetry.photo.camera import Camera, look_down
-    from roadmetry.photo.camera import triangulate
-    from roadmetry.photo.targets import _consistent
+    from roadmetry.photo.camera import Camera, look_down, triangulate
+    from roadmetry.photo.targets import consistent_point
 
     base = Camera(1280, 860, 3000.0, 3000.0, 640.0, 430.0)
     cams = [base.with_pose(look_down(0.0), [x, y, 15.0]) for x, y in
@@ -71,9 +70,9 @@ def test_an_observation_off_by_pixels_is_dropped_before_it_moves_the_point():
     P = triangulate(cams, [(o[2], o[3]) for o in obs])
     assert abs(P[2] - X[2]) > 0.01  # m: what the bad observation does to the point
     assert max(np.hypot(*(cams[o[0]].project(P[None])[0][0] - (o[2], o[3]))) for o in obs) < 3
-    got, kept = _consistent(cams, obs)
+    got, kept = consistent_point(cams, obs)
     assert [o[0] for o in kept] == [0, 1, 2]
     np.testing.assert_allclose(got, X, atol=1e-6)
     # four good ones stay
     good = [(k, "GCP03", *c.project(X[None])[0][0]) for k, c in enumerate(cams)]
-    assert len(_consistent(cams, good)[1]) == 4
+    assert len(consistent_point(cams, good)[1]) == 4

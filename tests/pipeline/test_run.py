@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 import shapely
+from conftest import AMSTERDAM, AMSTERDAM_PATH, simulated_run
 from typer.testing import CliRunner
 
-from conftest import AMSTERDAM, AMSTERDAM_PATH, simulated_run
 from roadmetry.cli import app
 from roadmetry.io.profile import read_profile
 from roadmetry.measures.iri import iri

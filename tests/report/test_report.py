@@ -13,13 +13,13 @@ import pyogrio.raw
 import pytest
 import rasterio
 import shapely
+from conftest import simulated_run
 from typer.testing import CliRunner
 
-from conftest import simulated_run
 from roadmetry.cli import app
 from roadmetry.export.gpkg import LAYERS
-from roadmetry.export.view import open_run
 from roadmetry.export.grid import read_grid_tiff
+from roadmetry.export.view import open_run
 from roadmetry.simulate.presets import preset
 
 runner = CliRunner()

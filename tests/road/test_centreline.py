@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from roadmetry.road.centreline import derive_centreline, occupancy
 from roadmetry.errors import PathError
+from roadmetry.road.centreline import derive_centreline, occupancy
 from roadmetry.road.frame import RoadFrame
 
 

@@ -6,8 +6,14 @@ import numpy as np
 import pytest
 
 from roadmetry.errors import PathError
-from roadmetry.road.path import (RoadPath, assign_passes, clean_path, read_path, reversal_splits,
-                            thin_poses)
+from roadmetry.road.path import (
+    RoadPath,
+    assign_passes,
+    clean_path,
+    read_path,
+    reversal_splits,
+    thin_poses,
+)
 
 
 def _tum(path, t, xy, z=None):

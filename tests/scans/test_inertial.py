@@ -8,10 +8,16 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from roadmetry.errors import InputError
-from roadmetry.scans.inertial import (GRAVITY_M_S2, Orientation, gravity_up, in_sensor_axes,
-                                level_by_gravity, read_imu)
-from roadmetry.scans.mapping import PassMap
 from roadmetry.scans import Imu
+from roadmetry.scans.inertial import (
+    GRAVITY_M_S2,
+    Orientation,
+    gravity_up,
+    in_sensor_axes,
+    level_by_gravity,
+    read_imu,
+)
+from roadmetry.scans.mapping import PassMap
 
 
 def _imu(t, gyro, accel):
@@ -163,10 +169,10 @@ def test_bag_imu_topic(tmp_path):
 
 
 def test_simulated_imu_against_its_drive():
+    from conftest import DATA
+
     from roadmetry.simulate.lidar import ImuModel, LidarModel, imu_samples
     from roadmetry.simulate.presets import from_yaml
-
-    from conftest import DATA
 
     sc = from_yaml(DATA / "scenarios" / "mapping-street.yaml")
     model = LidarModel(wander_m=0.0)  # the drive follows its lane exactly

@@ -16,10 +16,10 @@ from typer.testing import CliRunner
 from roadmetry.cli import app
 from roadmetry.config import load_config
 from roadmetry.errors import InputError
-from roadmetry.scans.ground import above_road, csf_ground, ray_ground, sensor_height
 from roadmetry.geometry import umeyama
-from roadmetry.scans.mapping import PassMap, georeference
 from roadmetry.scans import Track
+from roadmetry.scans.ground import above_road, csf_ground, ray_ground, sensor_height
+from roadmetry.scans.mapping import PassMap, georeference
 
 pytest.importorskip("kiss_icp")
 
@@ -279,9 +279,9 @@ def test_gnss_in_another_time_base_is_refused(street, tmp_path):
 def test_odometry_without_gnss_levelled_by_the_imu(street):
     """Without GNSS, KISS-ICP alone tilts by degrees over the pass; the IMU's gravity holds
     the tilt to a tenth of a degree and halves the climb it caused."""
+    from roadmetry.scans import open_scans
     from roadmetry.scans.inertial import Orientation, level_by_gravity, read_imu
     from roadmetry.scans.mapping import odometry
-    from roadmetry.scans import open_scans
 
     _, sim, _, _, _ = street
     cfg = load_config().mapping

@@ -81,9 +81,9 @@ def _pcap(path, payloads, *, cut: int = 0):
 def _bag_packets():
     from rosbags.highlevel import AnyReader
 
-    from roadmetry.scans.rosbag import _typestore
+    from roadmetry.scans.rosbag import typestore
 
-    with AnyReader([BAG], default_typestore=_typestore()) as r:
+    with AnyReader([BAG], default_typestore=typestore()) as r:
         for conn, _, raw in r.messages():
             for p in r.deserialize(raw, conn.msgtype).packets:
                 yield p.stamp.sec + p.stamp.nanosec * 1e-9, bytes(p.data)

@@ -6,12 +6,30 @@ import pytest
 
 from roadmetry.simulate.alignment import Alignment, straight
 from roadmetry.simulate.lidar import LidarModel, drive
-from roadmetry.simulate.objects import (KINDS, Obstacle, cast, footprint_mask, place,
-                                        random_clutter, sample_surfaces, top_height)
+from roadmetry.simulate.objects import (
+    KINDS,
+    Obstacle,
+    cast,
+    footprint_mask,
+    place,
+    random_clutter,
+    sample_surfaces,
+    top_height,
+)
 from roadmetry.simulate.presets import PRESETS, random_cracks
 from roadmetry.simulate.sensors import drone_cloud, mobile_mapping
-from roadmetry.simulate.surface import (CURB, MARKING, PATCH, SIDEWALK, VERGE, Crack, Patch,
-                                        RoadSurface, VerticalCurve, _local_sum)
+from roadmetry.simulate.surface import (
+    CURB,
+    MARKING,
+    PATCH,
+    SIDEWALK,
+    VERGE,
+    Crack,
+    Patch,
+    RoadSurface,
+    VerticalCurve,
+    local_sum,
+)
 from roadmetry.simulate.truth import crack_truth
 
 ROAD = Alignment([straight(100.0)])
@@ -64,7 +82,7 @@ def test_local_evaluation_equals_the_direct_sum():
     cracks = random_cracks(rng, [(-3.5, 0.0), (0.0, 3.5)], 100.0, alligator=1)
     s, t = rng.uniform(0, 100, 50_000), rng.uniform(-3.5, 3.5, 50_000)
     direct = sum(c.height(s, t) for c in cracks)
-    local = _local_sum(cracks, s, t, lambda c: (min(p[0] for p in c.points) - 0.01,
+    local = local_sum(cracks, s, t, lambda c: (min(p[0] for p in c.points) - 0.01,
                                                 max(p[0] for p in c.points) + 0.01))
     np.testing.assert_array_equal(local, direct)
 

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from roadmetry.surface.align import align_passes, consensus, match_window, shift_rows
 from roadmetry.cli import app
 from roadmetry.road.path import read_path
 from roadmetry.simulate.presets import from_yaml
 from roadmetry.simulate.run import write_survey
 from roadmetry.simulate.score import score
+from roadmetry.surface.align import align_passes, consensus, match_window, shift_rows
 
 T = -4.0 + 0.05 * (np.arange(160) + 0.5)
 

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from roadmetry.export.grid import GridTiffWriter, read_grid_tiff, write_grid_csv
-from roadmetry.surface.grid import Z_STATS, GridSpec, grid_points
 from roadmetry.road.windows import WindowStore
+from roadmetry.surface.grid import Z_STATS, GridSpec, grid_points
 
 
 def _points(rng, n=60_000, length=30.0, half=2.0):

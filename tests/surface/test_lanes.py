@@ -3,8 +3,14 @@
 import numpy as np
 import pytest
 
-from roadmetry.surface.lanes import (contrast, curbs, find_lanes, fit_offset, lanes_from_markings,
-                             observations)
+from roadmetry.surface.lanes import (
+    contrast,
+    curbs,
+    find_lanes,
+    fit_offset,
+    lanes_from_markings,
+    observations,
+)
 
 S = np.arange(0.5, 300.0, 1.0)  # 1 m stations
 T = np.round(np.arange(-7.975, 8.0, 0.05), 3)  # 5 cm across

@@ -4,10 +4,17 @@ regions on synthetic surfaces with known answers."""
 import numpy as np
 import pytest
 
-from roadmetry.surface.deformation import find_regions
-from roadmetry.surface.reference import (level_rotation, quadric_fit, quadric_height, ransac_plane,
-                                 road_reference, sunken_cells, tall_cells)
 from roadmetry.simulate.surface import Depression, RoadSurface, Rut, VerticalCurve
+from roadmetry.surface.deformation import find_regions
+from roadmetry.surface.reference import (
+    level_rotation,
+    quadric_fit,
+    quadric_height,
+    ransac_plane,
+    road_reference,
+    sunken_cells,
+    tall_cells,
+)
 
 
 def test_ransac_plane_ignores_outliers_and_levels_the_road():

@@ -10,7 +10,7 @@ from pathlib import Path
 import laspy
 import numpy as np
 
-from roadmetry.errors import FormatError
+from roadmetry.errors import CRSError, FormatError
 from roadmetry.io.base import DEFAULT_CHUNK_POINTS, CloudInfo, CloudReader, PointChunk
 from roadmetry.io.crs import crs_label, resolve_units, same_crs
 
@@ -82,8 +82,6 @@ class LasReader(CloudReader):
                               ) from None
         if file_crs is not None and self.user_crs is not None and not same_crs(file_crs,
                                                                                self.user_crs):
-            from roadmetry.errors import CRSError
-
             raise CRSError(f"{self.path}: the file's CRS is {crs_label(file_crs)} but --crs says "
                            f"{crs_label(self.user_crs)}; drop --crs or fix the file's CRS record")
         return file_crs if file_crs is not None else self.user_crs

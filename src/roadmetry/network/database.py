@@ -119,8 +119,6 @@ def add_survey(db, run_folder, *, road: str, date: str, max_shift_m: float = 5.0
     with open_store(db) as store:
         state = store.state(road)
         if state["crs"]:
-            from pyproj import CRS
-
             if not CRS.from_user_input(state["crs"]).equals(CRS.from_wkt(crs)):
                 raise InputError(f"{run_folder}: its CRS ({run.summary.get('crs')}) is not the "
                                  "database's; reproject the survey (--set read.crs=...) or use "

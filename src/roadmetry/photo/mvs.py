@@ -42,6 +42,7 @@ and the scores either side of it are kept (five float arrays of the image size).
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import partial
 
 import numba
 import numpy as np
@@ -101,7 +102,7 @@ def base_plane(points, *, iterations: int = 5):
 
 
 @numba.njit(parallel=True, cache=True)
-def _window_sums(a, r, out):
+def window_means(a, r, out):
     """Mean of ``a`` (k, h, w) over (2r+1)^2 windows clipped at the borders, per layer:
     running sums along rows, then down blocks of columns (read row by row), each in
     parallel."""
@@ -233,7 +234,7 @@ def _ncc_plane(rays, C, base, delta, P, k1, k2, cx, cy, fx, fy, img, ref, mi, vi
 
 
 @numba.njit(parallel=True, cache=True)
-def _best_of(scores, k, out):
+def mean_of_best(scores, k, out):
     """Mean of the k largest of scores (n, h, w) per pixel."""
     n, h, w = scores.shape
     for i in numba.prange(h):
@@ -330,8 +331,6 @@ def sweep(ref_cam, ref_img, cams, imgs, *, base=None, z_guess=None, band_m: floa
     (:mod:`roadmetry.photo.mvs_torch`, on ``device``: the same maths batched, for a
     GPU)."""
     if backend == "torch":
-        from functools import partial
-
         from roadmetry.photo.mvs_torch import device_of, sweep_volume
 
         device_of(device)
@@ -340,7 +339,7 @@ def sweep(ref_cam, ref_img, cams, imgs, *, base=None, z_guess=None, band_m: floa
         if device != "cpu":
             raise ConfigError(f"the numba backend runs on the CPU, not on {device}; use the "
                               "torch backend (photo.backend: torch) for a GPU")
-        sweeper = _sweep
+        sweeper = sweep_planes
     else:
         raise ConfigError(f"sweep backend {backend!r}: use numba or torch")
     if not cams:
@@ -392,7 +391,7 @@ def _coarse_base(ref_cam, ref, cams, nimg, centre, band_m, planes, best_of, min_
     sref, sr, srays = _shrunk_view(ref_cam, ref, f)
     hh, ww = sr.shape
     around = _plane_heights(centre, sref.C, srays)
-    z, conf, _, _ = (sweeper or _sweep)(sref, sr, srays, small, [_shrink(im, f) for im in nimg],
+    z, conf, _, _ = (sweeper or sweep_planes)(sref, sr, srays, small, [shrink(im, f) for im in nimg],
                                         around, np.linspace(-band_m, band_m, planes), 5, 3,
                                         best_of)
     good = np.isfinite(z) & (conf >= min_confidence)
@@ -434,7 +433,7 @@ def _guided_base(ref_cam, ref, cams, nimg, base_map, g, deltas, window, aggregat
     h, w = ref.shape
     sbase = _blocks(base_map, g).mean(axis=(1, 3))  # float64: heights in the world
     z, conf, _, texture = sweeper(sref, sr, srays, [scaled(c, g) for c in cams],
-                                  [_shrink(im, g) for im in nimg], sbase, deltas, window,
+                                  [shrink(im, g) for im in nimg], sbase, deltas, window,
                                   aggregate, best_of)
     good = np.isfinite(z) & (conf >= min_confidence) & (texture >= min_texture)
     if good.sum() < 50:
@@ -454,7 +453,7 @@ def pixel_rays(cam, h: int, w: int) -> np.ndarray:
 
 def _shrunk_view(cam, img, f: int):
     """(camera, grey image, pixel rays) of ``img`` shrunk ``f`` times each way."""
-    small = _shrink(img, f)
+    small = shrink(img, f)
     sc = scaled(cam, f)
     return sc, small, pixel_rays(sc, *small.shape)
 
@@ -477,7 +476,7 @@ def _blocks(a, f: int) -> np.ndarray:
     return a[:h, :w].reshape(h // f, f, w // f, f, *a.shape[2:])
 
 
-def _shrink(img, f: int):
+def shrink(img, f: int):
     return np.ascontiguousarray(_blocks(img, f).mean(axis=(1, 3)), dtype=np.float32)
 
 
@@ -499,12 +498,12 @@ def shrink_mask(mask, f: int) -> np.ndarray:
     return m if f == 1 else _blocks(m, f).any(axis=(1, 3))
 
 
-def _sweep(ref_cam, ref, rays, cams, nimg, base, deltas, window, aggregate, best_of):
+def sweep_planes(ref_cam, ref, rays, cams, nimg, base, deltas, window, aggregate, best_of):
     h, w = ref.shape
     r = window // 2
     two = np.empty((2, h, w), np.float32)
     pair = np.stack([ref, ref * ref]).astype(np.float32)
-    _window_sums(pair, r, two)
+    window_means(pair, r, two)
     mi, vi = two[0].copy(), two[1] - two[0] * two[0]
     best = np.full((h, w), -np.inf, np.float32)
     best_k = np.full((h, w), -1, np.int64)
@@ -524,9 +523,9 @@ def _sweep(ref_cam, ref, rays, cams, nimg, base, deltas, window, aggregate, best
             P = np.hstack([cam.R, cam.t[:, None]])
             _ncc_plane(rays, C, base_arr, float(delta), P, cam.k1, cam.k2, cam.cx, cam.cy,
                        cam.fx, cam.fy, img, ref, mi, vi, r, tmp, inside, scores[q])
-        _best_of(scores, k_best, combined[0])
+        mean_of_best(scores, k_best, combined[0])
         if aggregate > 1:
-            _window_sums(combined, aggregate // 2, agg)
+            window_means(combined, aggregate // 2, agg)
         else:
             agg[:] = combined
         _track(agg[0], k, best, best_k, prev, minus, plus)

@@ -6,7 +6,7 @@ Per batch of ``chunk`` surfaces every reference ray is cut by them (float64), pr
 into each neighbour, the neighbour read bilinearly (``grid_sample``, corners aligned:
 pixel centres at whole coordinates, as the CPU backend reads them; zero outside), the
 NCC of each window from box filters (``avg_pool2d`` without the padding counted: the
-windows clipped at the borders, as :func:`roadmetry.photo.mvs._window_sums`), -1 where
+windows clipped at the borders, as :func:`roadmetry.photo.mvs.window_means`), -1 where
 the pixel's own sample lies within ``window // 2 + 1`` pixels of the neighbour's border;
 the ``best_of`` best neighbours averaged (``topk``), aggregated by one more box filter, and
 the running winner kept with the scores either side of it (the first of equal scores wins,
@@ -35,7 +35,7 @@ def device_of(name: str):
 
 def sweep_volume(ref_cam, ref, rays, cams, nimg, base, deltas, window, aggregate, best_of, *,
                  device: str = "cpu", chunk: int = 8):
-    """(z, confidence, sharpness, texture) as :func:`roadmetry.photo.mvs._sweep` gives
+    """(z, confidence, sharpness, texture) as :func:`roadmetry.photo.mvs.sweep_planes` gives
     them, computed with torch on ``device``."""
     torch = require("torch", "gpu")
     import torch.nn.functional as F

@@ -127,7 +127,7 @@ def camera_and_positions(files, config, *, gps=None, crs=None, need_crs=False):
     return focal, focal_src, exif.positions(exifs, where), "EXIF GPS", where
 
 
-def _write_masks(folder: Path, names, masks) -> None:
+def write_masks(folder: Path, names, masks) -> None:
     """COLMAP's feature masks: ``NAME.png`` beside each image's name, 0 where no
     feature may be taken (every image gets one: COLMAP skips an image whose mask is
     missing)."""
@@ -171,7 +171,7 @@ def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=N
         raise InputError(f"{folder}: no two images could be matched; the images need "
                          "overlap (75 % forward, 60 % side) and texture")
     rec = max(recs.values(), key=lambda r: r.num_reg_images())
-    cams = _cameras(rec)
+    cams = model_cameras(rec)
     registered = len(cams)
     if registered < max(2, 0.5 * len(files)):
         raise InputError(f"{folder}: only {registered} of {len(files)} images registered; "
@@ -195,7 +195,7 @@ def reconstruct(files, config, *, gcps=None, observations=None, gps=None, work=N
     info["georef_rmse_m"] = float(np.sqrt(np.mean(np.sum(res ** 2, axis=1))))
     info["scale"] = float(s)
     if len(tri) >= 3 and pc.gcp_bundle:
-        world = _adjust_on_gcps(pycolmap, rec, obs, {n: gcps[n] for n in tri}, (s, R, t),
+        world = adjust_on_gcps(pycolmap, rec, obs, {n: gcps[n] for n in tri}, (s, R, t),
                                 refine=bool(pc.refine_focal or not focal), info=info)
     else:
         world = {n: c.with_pose(c.R @ R.T, s * R @ c.C + t) for n, c in cams.items()}
@@ -231,7 +231,7 @@ def _sparse_models(pycolmap, files, pc, *, focal, positions, masks, work):
         db = tmp / "database.db"
         reader = _reader_options(pycolmap, files[0], focal, refine_focal=pc.refine_focal)
         if masks is not None and any(m is not None for m in masks):
-            _write_masks(tmp / "masks", names, masks)
+            write_masks(tmp / "masks", names, masks)
             reader.mask_path = str(tmp / "masks")
         tick = time.perf_counter()
         ext = pycolmap.FeatureExtractionOptions()
@@ -299,7 +299,7 @@ def _match(pycolmap, db, n_images: int, max_exhaustive: int, *, gps: bool) -> st
     return "sequential + spatial (GPS)"
 
 
-def _cameras(rec, offset=(0.0, 0.0, 0.0)):
+def model_cameras(rec, offset=(0.0, 0.0, 0.0)):
     """:class:`Camera` by image name of a pycolmap model's registered images, their
     centres shifted by ``offset``."""
     cams = {}
@@ -320,13 +320,13 @@ def _cameras(rec, offset=(0.0, 0.0, 0.0)):
     return cams
 
 
-def _adjust_on_gcps(pycolmap, rec, obs, gcps, sim, *, refine: bool, info: dict):
+def adjust_on_gcps(pycolmap, rec, obs, gcps, sim, *, refine: bool, info: dict):
     """Cameras in the world (by image name) from a bundle adjustment of the model, placed
     by the similarity ``sim`` (s, R, t), with the ground control as fixed points observed
     in the images (``obs``: image, name, u, v): a similarity moves the model as a whole,
     the fixed GCPs also hold it where it has drifted out of shape between them (a long
     survey). The observations must be sound: the adjustment pulls the model onto a wrong
-    one (found targets are checked, :func:`roadmetry.photo.targets._consistent`; clicked
+    one (found targets are checked, :func:`roadmetry.photo.targets.consistent_point`; clicked
     ones are taken as they are). Computed about the GCPs' mean (the
     world's large coordinates out of the solver); the GCP points are removed from the
     model after. ``info`` gets the GCPs' residual (triangulated from the adjusted
@@ -360,7 +360,7 @@ def _adjust_on_gcps(pycolmap, rec, obs, gcps, sim, *, refine: bool, info: dict):
     summary = pycolmap.create_default_bundle_adjuster(opts, config, rec).solve()
     for pid in added:
         rec.delete_point3D(pid)
-    world = _cameras(rec, origin)
+    world = model_cameras(rec, origin)
     tri = {n: X for n, X in _triangulated(world, obs).items() if n in gcps}
     res = np.array([tri[n] - gcps[n] for n in tri])
     info["gcp_bundle"] = {"points": len(added),

@@ -211,7 +211,7 @@ def observe(cams, greys, gcps: dict, *, size_m: float, search_m: float = 2.0,
         obs = [o for o in obs if seen[(o[0], o[2], o[3])] == 1]
         tri = {}
         for n in names:
-            X, keep = _consistent(work, [o for o in obs if o[1] == n])
+            X, keep = consistent_point(work, [o for o in obs if o[1] == n])
             obs = [o for o in obs if o[1] != n or o in keep]
             if X is not None:
                 tri[n] = X
@@ -224,7 +224,7 @@ def observe(cams, greys, gcps: dict, *, size_m: float, search_m: float = 2.0,
     return [(cams[o[0]].name, o[1], o[2], o[3]) for o in obs], total
 
 
-def _consistent(cams, mine, max_px: float = 3.0, loo_px: float = 1.0):
+def consistent_point(cams, mine, max_px: float = 3.0, loo_px: float = 1.0):
     """(point, observations): the point triangulated from the observations ``mine`` of
     one GCP, the worst dropped one by one (a candidate taken for the wrong target, a
     marking, a target half hidden) until every one lies within ``loo_px`` of the point

@@ -34,9 +34,10 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from roadmetry.config import RoadmetryConfig
 from roadmetry.errors import ConfigError, InputError
 from roadmetry.export import atomic_dir, check_output
-from roadmetry.photo.detect import mask_scores
+from roadmetry.photo.detect import mask_scores, yolo_masks
 
 CLASS = "vehicle"
 
@@ -173,9 +174,6 @@ def train_detector(surveys, out_dir: Path, *, val=None, data: Path | None = None
                    "validation": {"precision": round(p, 4), "recall": round(r, 4),
                                   "map50": round(map50, 4), "map50_95": round(map5095, 4)}}
         if val and surveys:
-            from roadmetry.config import RoadmetryConfig
-            from roadmetry.photo.detect import yolo_masks
-
             masker = yolo_masks(tmp / "detector.pt", RoadmetryConfig().photo, classes=(CLASS,),
                                 device=device)
             summary["masking"] = survey_mask_scores(masker, val)

@@ -18,7 +18,7 @@ import numpy as np
 
 from roadmetry import __version__
 from roadmetry.config import RoadmetryConfig, dump_config
-from roadmetry.errors import ConfigError, CRSError, PathError
+from roadmetry.errors import ConfigError, CRSError, InputError, PathError
 from roadmetry.export import atomic_file, check_output
 from roadmetry.export.grid import GridOutputs, GridTiffWriter
 from roadmetry.export.las import STANDARD, FrameLasWriter
@@ -139,15 +139,11 @@ def prepare(cloud, path_file, config: RoadmetryConfig, *, path_format=None, time
     reader = open_survey_cloud(cloud, config, columns=columns)
     info = reader.info()
     if info.point_count == 0:
-        from roadmetry.errors import InputError
-
         raise InputError(f"{reader.path}: the cloud holds no points; give a non-empty cloud")
     cleaned = load_path(path_file, info, config, path_format=path_format,
                         timestamps=timestamps, reader=reader)
     k = config.path.reference_pass
     if k >= len(cleaned.passes):
-        from roadmetry.errors import ConfigError
-
         raise ConfigError(f"path.reference_pass = {k}, but the path has {len(cleaned.passes)} "
                           "pass(es)")
     reference = cleaned.passes[k]

@@ -88,7 +88,7 @@ class CleanPath:
 # --------------------------------------------------------------------------- reading
 
 
-def _loadtxt(path: Path, what: str, **kwargs) -> np.ndarray:
+def load_table(path: Path, what: str, **kwargs) -> np.ndarray:
     try:
         return np.loadtxt(path, ndmin=2, comments="#", **kwargs)
     except ValueError as exc:
@@ -98,7 +98,7 @@ def _loadtxt(path: Path, what: str, **kwargs) -> np.ndarray:
 def read_tum(path) -> RoadPath:
     """TUM trajectory: ``t x y z qx qy qz qw`` per line."""
     path = Path(path)
-    a = _loadtxt(path, "TUM (t x y z qx qy qz qw)")
+    a = load_table(path, "TUM (t x y z qx qy qz qw)")
     if a.shape[1] != 8:
         raise PathError(f"{path}: TUM lines need 8 values (t x y z qx qy qz qw), found "
                         f"{a.shape[1]}; use --path-format csv for other layouts")
@@ -113,13 +113,13 @@ def read_kitti(path, timestamps=None) -> RoadPath:
     ``timestamps`` is a file with one time in seconds per line (KITTI ``times.txt``).
     """
     path = Path(path)
-    a = _loadtxt(path, "KITTI poses (12 values a line)")
+    a = load_table(path, "KITTI poses (12 values a line)")
     if a.shape[1] != 12:
         raise PathError(f"{path}: KITTI pose lines need 12 values (3x4 matrix), found {a.shape[1]}")
     m = a.reshape(-1, 3, 4)
     t = None
     if timestamps is not None:
-        t = _loadtxt(Path(timestamps), "timestamps (one a line)")[:, 0]
+        t = load_table(Path(timestamps), "timestamps (one a line)")[:, 0]
         if len(t) != len(m):
             raise PathError(f"{timestamps}: {len(t)} timestamps for {len(m)} poses in {path}; "
                             "give one timestamp per pose")
@@ -144,7 +144,7 @@ def read_csv_path(path) -> RoadPath:
     if "x" not in names or "y" not in names:
         raise PathError(f"{path}: a CSV path needs a header line naming the columns x and y "
                         f"(found {names})")
-    a = _loadtxt(path, "CSV path", delimiter=delimiter, skiprows=1)
+    a = load_table(path, "CSV path", delimiter=delimiter, skiprows=1)
     col = {n: a[:, i] for i, n in enumerate(names)}
     tname = next((n for n in _TIME_NAMES if n in col), None)
     rpy = None
@@ -212,7 +212,7 @@ def read_path(path, *, fmt: str | None = None, timestamps=None, layer=None) -> R
         elif suffix == ".csv":
             fmt = "csv"
         else:
-            a = _loadtxt(path, "a pose file")
+            a = load_table(path, "a pose file")
             fmt = {8: "tum", 12: "kitti"}.get(a.shape[1])
             if fmt is None:
                 raise PathError(f"{path}: {a.shape[1]} values a line is neither TUM (8) nor KITTI "

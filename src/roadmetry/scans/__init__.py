@@ -14,6 +14,9 @@ from pathlib import Path
 
 from roadmetry.errors import FormatError, InputError
 from roadmetry.scans.base import Imu, Scan, ScanSource, Track
+from roadmetry.scans.folder import ScanFolder
+from roadmetry.scans.pcap import open_pcap
+from roadmetry.scans.rosbag import RosbagSource
 
 __all__ = ["Imu", "Scan", "ScanSource", "Track", "open_scans", "is_scan_input"]
 
@@ -52,16 +55,10 @@ def open_scans(path, *, topic: str | None = None, meta=None, model: str | None =
     if not path.exists():
         raise InputError(f"{path}: no such file or folder; check the scan input")
     if path.is_dir() and (path / "metadata.yaml").exists() or path.suffix.lower() in BAG_SUFFIXES:
-        from roadmetry.scans.rosbag import RosbagSource
-
         return RosbagSource(path, topic=topic, model=model)
     if path.suffix.lower() in PCAP_SUFFIXES:
-        from roadmetry.scans.pcap import open_pcap
-
         return open_pcap(path, meta=meta, model=model)
     if path.is_dir():
-        from roadmetry.scans.folder import ScanFolder
-
         return ScanFolder(path, rate_hz=rate_hz)
     raise FormatError(f"{path}: not a scan recording; give a ROS bag, a ROS 2 bag folder, a "
                       "Velodyne/Ouster .pcap or a folder of .bin/.pcd/.ply scans")

@@ -24,9 +24,10 @@ from scipy.spatial.transform import Rotation
 from roadmetry.config import RoadmetryConfig, dump_config
 from roadmetry.errors import InputError
 from roadmetry.export import atomic_dir, check_output
+from roadmetry.io.crs import parse_crs
 from roadmetry.road.frame import frame_for
 from roadmetry.road.path import RoadPath, clean_path
-from roadmetry.scans import open_scans
+from roadmetry.scans import Track, open_scans
 from roadmetry.scans.inertial import merge_imus, read_imu
 from roadmetry.scans.mapping import classify, map_scans, merge_tracks, read_track, world_points
 
@@ -160,9 +161,6 @@ def map_inputs(inputs, config: RoadmetryConfig, *, gnss=(), imu=(), topic=None, 
     track = merge_tracks([read_track(g, time_offset_s=cfg.gnss_time_offset_s) for g in gnss]) \
         if gnss else None
     if track is not None and track.crs is None and config.read.crs:
-        from roadmetry.io.crs import parse_crs
-        from roadmetry.scans import Track
-
         track = Track(track.time_s, track.xyz, parse_crs(config.read.crs), track.source)
     inertial = merge_imus([read_imu(m) for m in imu]) if imu else None
     result = map_scans(sources, cfg, config.ground, track=track, imu=inertial,

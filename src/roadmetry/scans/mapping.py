@@ -36,7 +36,7 @@ from scipy.spatial.transform import Rotation
 from roadmetry.config import GroundConfig, MappingConfig
 from roadmetry.errors import InputError, require
 from roadmetry.geometry import cell_keys, turn, umeyama
-from roadmetry.road.path import _loadtxt, read_csv_path, read_kitti, reversal_splits
+from roadmetry.road.path import load_table, read_csv_path, read_kitti, reversal_splits
 from roadmetry.scans import inertial
 from roadmetry.scans.base import Scan, Track, track_at
 from roadmetry.scans.ground import above_road, csf_ground, ground_plane, ray_ground, sensor_height
@@ -265,8 +265,6 @@ def georeference(pm: PassMap, track: Track, cfg: MappingConfig) -> PassMap:
     corrected = poses.copy()
     largest = (0.0, 0.0)
     if len(at) >= 1:
-        from scipy.spatial.transform import Rotation
-
         at = np.asarray(at)
         d = np.clip(dist, at[0], at[-1])
         rv = np.column_stack([np.interp(d, at, np.asarray(turns)[:, k]) for k in range(3)])
@@ -473,7 +471,7 @@ def read_track(path, *, time_offset_s: float = 0.0) -> Track:
                              "CSV with t, x, y, z")
         t, xyz = rp.time_s, np.column_stack([rp.xy, rp.z])
     else:
-        a = _loadtxt(path, "a GNSS track (t x y z, TUM or KITTI)")
+        a = load_table(path, "a GNSS track (t x y z, TUM or KITTI)")
         if a.shape[1] == 12:  # KITTI 3 x 4 poses: their times in times.txt beside
             times = path.parent / "times.txt"
             if not times.exists():

@@ -14,6 +14,7 @@ from pyproj.aoi import AreaOfInterest
 from pyproj.database import query_utm_crs_info
 
 from roadmetry.errors import FormatError, InputError, require
+from roadmetry.scans import velodyne as vel
 from roadmetry.scans.base import Imu, Scan, ScanSource, Track
 
 POINTS = ("sensor_msgs/msg/PointCloud2", "velodyne_msgs/msg/VelodyneScan")
@@ -32,7 +33,7 @@ def _stamp(header) -> float:
     return header.stamp.sec + header.stamp.nanosec * 1e-9
 
 
-def _typestore():
+def typestore():
     stores = require("rosbags.typesys", "scans")
     store = stores.get_typestore(stores.Stores.ROS2_HUMBLE)
     types = {}
@@ -107,7 +108,7 @@ class RosbagSource(ScanSource):
     def __init__(self, path, *, topic: str | None = None, model: str | None = None):
         super().__init__(path)
         highlevel = require("rosbags.highlevel", "scans")
-        self._store = _typestore()
+        self._store = typestore()
         self._model = model
         try:
             with highlevel.AnyReader([self.path], default_typestore=self._store) as reader:
@@ -153,8 +154,6 @@ class RosbagSource(ScanSource):
                     continue
                 if not msg.packets:
                     continue
-                from roadmetry.scans import velodyne as vel
-
                 vd = vel.decoder_module()
                 if decoder is None:
                     model = vel.model_of(bytes(msg.packets[0].data), self.path, self._model)

@@ -46,6 +46,8 @@ from pathlib import Path
 
 import numba
 import numpy as np
+from pyproj import CRS, Transformer
+from scipy.ndimage import uniform_filter1d
 
 from roadmetry.errors import ConfigError
 from roadmetry.photo.camera import Camera, look_down, write_cameras
@@ -353,8 +355,6 @@ def render(scenario, camera: Camera, flight: Flight, world, colours, gcps, rng):
     img = rgb.reshape(h, q, w, q, 3).mean(axis=(1, 3))
     uu, vv = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
     if flight.blur_px > 0:
-        from scipy.ndimage import uniform_filter1d
-
         img = uniform_filter1d(img, max(1, int(round(flight.blur_px))), axis=0)
     r2 = ((uu - w / 2) ** 2 + (vv - h / 2) ** 2) / ((w / 2) ** 2 + (h / 2) ** 2)
     img = img * (1 - flight.vignetting * r2)[..., None]
@@ -375,8 +375,6 @@ def _exifs(crs, cams, gps):
     scenario has a CRS, the noisy GPS position as latitude, longitude and altitude."""
     lonlat = [(0.0, 0.0)] * len(cams)
     if crs:
-        from pyproj import CRS, Transformer
-
         tr = Transformer.from_crs(CRS.from_user_input(crs), CRS.from_epsg(4326),
                                   always_xy=True)
         lon, lat = tr.transform([g[0] for g in gps], [g[1] for g in gps])

@@ -23,6 +23,7 @@ photos replace the cloud: ``images/``, ``cameras_true.csv``, ``gps.csv``, ``gcps
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +34,7 @@ from pyproj import CRS
 from roadmetry.errors import ConfigError
 from roadmetry.export.grid import GridTiffWriter
 from roadmetry.io.base import PointChunk
+from roadmetry.simulate.imagery import write_images
 from roadmetry.simulate.lidar import PoseError, drive
 from roadmetry.simulate.objects import place
 from roadmetry.simulate.presets import Scenario
@@ -110,9 +112,6 @@ def write_survey(scenario: Scenario, folder: Path, *, seed: int, sensor: str | N
                              yellow_centre=sc.yellow_centre, seed=seed)
     crs = CRS.from_user_input(sc.crs) if sc.crs else None
     if sensor == "images":
-        from dataclasses import replace
-
-        from roadmetry.simulate.imagery import write_images
 
         images = write_images(sc, folder, replace(sc.flight, seed=seed))
         points = ()

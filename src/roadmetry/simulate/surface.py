@@ -266,18 +266,18 @@ class RoadSurface:
         return z
 
     def depressions_m(self, s, t):
-        return _local_sum(self.depressions, s, t,
+        return local_sum(self.depressions, s, t,
                           lambda d: (d.station_m - 1.5 * d.radius_m,
                                      d.station_m + 1.5 * d.radius_m))
 
     def patches_m(self, s, t):
-        return _local_sum(self.patches, s, t, lambda p: (p.s0_m, p.s1_m))
+        return local_sum(self.patches, s, t, lambda p: (p.s0_m, p.s1_m))
 
     def cracks_m(self, s, t):
         def reach(c):
             ps = [q[0] for q in c.points]
             return min(ps) - c.width_mm / 1000.0, max(ps) + c.width_mm / 1000.0
-        return _local_sum(self.cracks, s, t, reach)
+        return local_sum(self.cracks, s, t, reach)
 
     def roughness_m(self, s, t):
         shape = np.broadcast(np.asarray(s), np.asarray(t)).shape
@@ -367,7 +367,7 @@ class RoadSurface:
         return [(e[i], e[i + 1]) for i in range(len(e) - 1)]
 
 
-def _local_sum(features, s, t, station_range):
+def local_sum(features, s, t, station_range):
     """Sum of ``feature.height`` over features, each evaluated only at the points whose
     station lies in ``station_range(feature)`` (found in the points sorted by station)."""
     s = np.asarray(s, dtype=float)
