@@ -88,7 +88,6 @@ def write_survey(scenario: Scenario, folder: Path, *, seed: int, sensor: str | N
                  raw_scans: bool = False) -> dict:
     """Simulate ``scenario`` with ``sensor`` (``mms``, ``vlp16`` or ``drone``; None: the
     scenario's own) and write every file into ``folder`` (which must exist)."""
-
     sc = scenario
     sensor = sensor or sc.sensor
     if sensor not in SENSORS:
@@ -99,31 +98,51 @@ def write_survey(scenario: Scenario, folder: Path, *, seed: int, sensor: str | N
     truth_dir = folder / "truth"
     truth_dir.mkdir()
     world = place(sc.obstacles, sc.surface, sc.alignment)
-    if sensor == "mms":
-        points = mobile_mapping(sc.surface, sc.alignment, length_m=sc.length_m,
-                                spacing_m=sc.spacing_m, noise_mm=sc.noise_mm, seed=seed,
-                                world=world)
-    elif sensor == "vlp16":
-        points = lidar_passes(sc, folder, seed=seed, raw_scans=raw_scans,
-                              round_trips=sc.round_trips, world=world)
-    elif sensor == "drone":
-        points = drone_cloud(sc.surface, sc.alignment, length_m=sc.length_m,
-                             spacing_m=sc.spacing_m, noise_mm=sc.noise_mm, world=world,
-                             yellow_centre=sc.yellow_centre, seed=seed)
-    crs = CRS.from_user_input(sc.crs) if sc.crs else None
+    images = None
     if sensor == "images":
-
         images = write_images(sc, folder, replace(sc.flight, seed=seed))
         points = ()
     else:
-        images = None
+        points = _sensor_points(sc, sensor, folder, seed=seed, raw_scans=raw_scans,
+                                world=world)
+        crs = CRS.from_user_input(sc.crs) if sc.crs else None
         write_laz(points, folder / "cloud.laz", crs=crs,
                   offsets=(np.floor(points.x.min()), np.floor(points.y.min()), 0.0))
     s = np.arange(0.0, sc.length_m + 1e-9, 0.5)
     x, y = sc.alignment.to_world(s, np.zeros_like(s))
     np.savetxt(folder / "centreline.csv", np.column_stack([x, y]), delimiter=",",
                header="x,y", comments="", fmt="%.4f")
+    deps = write_truth(sc, truth_dir, world)
+    summary = _summary(sc, seed, sensor, len(points), deps)
+    if images is not None:
+        summary["images"] = images
+    (truth_dir / "truth.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
+    (folder / "scenario.json").write_text(json.dumps({"preset": sc.name, "seed": seed,
+                                                      "sensor": sensor}, indent=2),
+                                          encoding="utf-8")
+    return summary
 
+
+def _sensor_points(sc: Scenario, sensor: str, folder: Path, *, seed: int, raw_scans: bool,
+                   world) -> PointChunk:
+    """The cloud ``sensor`` takes of the scenario (the VLP-16's passes write their
+    trajectories, and with ``raw_scans`` their scans, into ``folder``)."""
+    if sensor == "mms":
+        return mobile_mapping(sc.surface, sc.alignment, length_m=sc.length_m,
+                              spacing_m=sc.spacing_m, noise_mm=sc.noise_mm, seed=seed,
+                              world=world)
+    if sensor == "vlp16":
+        return lidar_passes(sc, folder, seed=seed, raw_scans=raw_scans,
+                            round_trips=sc.round_trips, world=world)
+    return drone_cloud(sc.surface, sc.alignment, length_m=sc.length_m,
+                       spacing_m=sc.spacing_m, noise_mm=sc.noise_mm, world=world,
+                       yellow_centre=sc.yellow_centre, seed=seed)
+
+
+def write_truth(sc: Scenario, truth_dir: Path, world) -> list[dict]:
+    """The scenario's truth into ``truth_dir``: surface.tif, rut.csv, iri.csv,
+    depressions.gpkg, objects.csv and cracks.csv (those it has); returns the
+    depressions' truth."""
     write_surface_truth(sc, truth_dir / "surface.tif")
     ruts = rut_truth(sc.surface, length_m=sc.length_m)
     np.savetxt(truth_dir / "rut.csv", np.column_stack(list(ruts.values())), delimiter=",",
@@ -138,18 +157,7 @@ def write_survey(scenario: Scenario, folder: Path, *, seed: int, sensor: str | N
                header="segment_m,lane,offset_m,start_m,end_m,valid_m,iri_m_per_km")
     deps = depression_truth(sc.surface)
     if deps:
-        geoms = []
-        for d in deps:
-            ring = np.asarray(d["polygon"].exterior.coords)
-            wx, wy = sc.alignment.to_world(ring[:, 0], ring[:, 1])
-            geoms.append(shapely.to_wkb(shapely.Polygon(np.column_stack([wx, wy]))))
-        fields = {"area_m2": np.array([d["area_m2"] for d in deps]),
-                  "max_depth_mm": np.array([d["max_depth_mm"] for d in deps]),
-                  "volume_m3": np.array([d["volume_m3"] for d in deps]),
-                  "kind": np.array([dep.kind for dep in sc.surface.depressions], dtype=object)}
-        pyogrio.raw.write(truth_dir / "depressions.gpkg", np.array(geoms, dtype=object),
-                          field_data=list(fields.values()), fields=list(fields),
-                          driver="GPKG", geometry_type="Polygon", crs=sc.crs)
+        _write_depressions(sc, deps, truth_dir / "depressions.gpkg")
     if sc.obstacles:
         cols = ["kind", "s_m", "t_m", "length_m", "width_m", "height_m", "shape", "pass_id",
                 "x", "y", "z_base"]
@@ -166,27 +174,38 @@ def write_survey(scenario: Scenario, folder: Path, *, seed: int, sensor: str | N
             for c in cracks:
                 fh.write(f"{c['lane']},{c['start_m']:.1f},{c['end_m']:.1f},"
                          f"{c['crack_length_m']:.3f},{c['cracked_cells_pct']:.3f}\n")
+    return deps
+
+
+def _write_depressions(sc: Scenario, deps: list[dict], path: Path) -> None:
+    geoms = []
+    for d in deps:
+        ring = np.asarray(d["polygon"].exterior.coords)
+        wx, wy = sc.alignment.to_world(ring[:, 0], ring[:, 1])
+        geoms.append(shapely.to_wkb(shapely.Polygon(np.column_stack([wx, wy]))))
+    fields = {"area_m2": np.array([d["area_m2"] for d in deps]),
+              "max_depth_mm": np.array([d["max_depth_mm"] for d in deps]),
+              "volume_m3": np.array([d["volume_m3"] for d in deps]),
+              "kind": np.array([dep.kind for dep in sc.surface.depressions], dtype=object)}
+    pyogrio.raw.write(path, np.array(geoms, dtype=object), field_data=list(fields.values()),
+                      fields=list(fields), driver="GPKG", geometry_type="Polygon", crs=sc.crs)
+
+
+def _summary(sc: Scenario, seed: int, sensor: str, n_points: int, deps) -> dict:
     surf = sc.surface
-    summary = {"preset": sc.name, "seed": seed, "sensor": sensor, "points": len(points),
-               "length_m": sc.length_m, "lanes": [list(lane) for lane in sc.surface.lanes],
-               "markings_m": list(sc.surface.lane_edges_m),
-               "marking_mm": surf.marking_mm,
-               "carriageway_m": list(surf.carriageway_m) if surf.roadside else None,
-               "curb_mm": surf.curb_mm if surf.roadside else 0.0,
-               "sidewalk_m": surf.sidewalk_m if surf.roadside else 0.0,
-               "patches": [vars(p) for p in surf.patches],
-               "obstacles": {k: sum(ob.kind == k for ob in sc.obstacles)
-                             for k in sorted({ob.kind for ob in sc.obstacles})},
-               "cross_slope_pct": sc.surface.cross_slope_pct,
-               "spacing_m": sc.spacing_m, "noise_mm": sc.noise_mm, "crs": sc.crs,
-               "depressions": [{k: v for k, v in d.items() if k != "polygon"} for d in deps]}
-    if images is not None:
-        summary["images"] = images
-    (truth_dir / "truth.json").write_text(json.dumps(summary, indent=2), encoding="utf-8")
-    (folder / "scenario.json").write_text(json.dumps({"preset": sc.name, "seed": seed,
-                                                      "sensor": sensor}, indent=2),
-                                          encoding="utf-8")
-    return summary
+    return {"preset": sc.name, "seed": seed, "sensor": sensor, "points": n_points,
+            "length_m": sc.length_m, "lanes": [list(lane) for lane in surf.lanes],
+            "markings_m": list(surf.lane_edges_m),
+            "marking_mm": surf.marking_mm,
+            "carriageway_m": list(surf.carriageway_m) if surf.roadside else None,
+            "curb_mm": surf.curb_mm if surf.roadside else 0.0,
+            "sidewalk_m": surf.sidewalk_m if surf.roadside else 0.0,
+            "patches": [vars(p) for p in surf.patches],
+            "obstacles": {k: sum(ob.kind == k for ob in sc.obstacles)
+                          for k in sorted({ob.kind for ob in sc.obstacles})},
+            "cross_slope_pct": surf.cross_slope_pct,
+            "spacing_m": sc.spacing_m, "noise_mm": sc.noise_mm, "crs": sc.crs,
+            "depressions": [{k: v for k, v in d.items() if k != "polygon"} for d in deps]}
 
 
 def write_surface_truth(scenario: Scenario, path: Path, *, cell_s_m: float = 0.25,
