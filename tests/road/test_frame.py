@@ -53,9 +53,12 @@ def test_arc_radius_offset_and_round_trip(radius_m):
     s, t, ok = frame.to_road(x, y)
     assert ok.all(), f"{(~ok).sum()} points within W of the path were lost"
     assert_within_mm(t, offset, 5.0, "offset vs true radial offset")
-    # Station: the arc length of the point's cross-section. The two triangles of a quad
-    # shear it by at most node spacing x W / (2 R) (the outer edge is longer), + 1 mm.
-    assert_within_mm(s, angle * radius_m, 1000 * 0.25 * 10 / (2 * radius_m) + 1.0, "station")
+    # Station: the arc length of the point's cross-section, within the chord-arc difference
+    # of the poses (1.5^3 / (24 R^2) a pose interval: 4.2 mm over the 1/4 circle of R = 50 m)
+    # anywhere across the road; the cross-section lines pass through the centre.
+    bound_mm = 1000 * (len(poses) - 1) * 1.5 ** 3 / (24 * radius_m ** 2)
+    assert_within_mm(s, angle * radius_m, bound_mm, "station")
+    assert_within_mm(s, angle * radius_m, 0.5, "station on the spline")
     xw, yw = frame.to_world(s, t)
     assert_within_mm(np.hypot(xw - x, yw - y), 0.0, 1.0, "round trip")
 
@@ -92,6 +95,12 @@ def test_s_curve_offset_and_round_trip():
     s, t, ok = frame.to_road(p[:, 0], p[:, 1])
     assert ok.all()
     assert_within_mm(t, offset, 5.0, "S-curve offset")
+    # Station exact away from the inflection, where the arcs' curvature jumps from 1/R to
+    # -1/R: a smooth path through poses spreads that jump over a few poses, which turns
+    # the cross-sections there by up to about 8 mrad (80 mm of station at 10 m offset).
+    # Real alignments join arcs by clothoids, without a jump.
+    away = np.abs(u - length / 2) > 6.0
+    assert_within_mm(s[away], u[away], 1.0, "S-curve station away from the inflection")
     xw, yw = frame.to_world(s, t)
     assert_within_mm(np.hypot(xw - p[:, 0], yw - p[:, 1]), 0.0, 1.0, "S-curve round trip")
 

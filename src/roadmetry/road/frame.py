@@ -19,6 +19,15 @@ Two departures, both for accuracy:
   c_i -> c_i+1, so neighbouring quads share their edge: no wedge of the outside of
   a curve is left uncovered and no point is mapped twice there.
 
+Station within a quad. The two triangles find the quad a point lies in; its (s, t) then
+come from the quad's own straight cross-section lines: the point lies on the line from
+c(u) = c_i + u (c_i+1 - c_i) along n(u) = n_i + u (n_i+1 - n_i) (a quadratic in u, solved
+by Newton's method from the triangles' affine guess), s = s_i + u (s_i+1 - s_i), and t its
+distance from c(u) along n(u). On an arc these lines pass through the centre, so s is the
+arc station up to the chord's sub-millimetre difference; the triangles' own affine map
+alone would put a point at the middle of a 0.25 m quad on a 50 m radius 21 mm off in s
+(W = 10 m), a saw-tooth along the road. :meth:`RoadFrame.to_world` is its exact inverse.
+
 Assignment rule: on the inside of a curve tighter than W the quads fold over one
 another; a point covered by several triangles takes the one giving the smallest
 |t| (the nearest stretch of road), ties to the lowest station. A point in no
@@ -58,6 +67,7 @@ class RoadFrame:
     station_m: np.ndarray  # (n,)
     half_width_m: float
     tri: np.ndarray  # (n-1, 2, 12) per-triangle affine data
+    quad: np.ndarray  # (n-1, 10) per quad: c_i, c_i+1, n_i, n_i+1, s_i, s_i+1
     lookup: tuple  # (origin, cell_m, shape, table, items); see _build_lookup
 
     @classmethod
@@ -100,7 +110,9 @@ class RoadFrame:
         w_quad = half_width_m + _MARGIN_M
         tri = _triangles(nodes, normals, station, w_quad)
         lookup = _build_lookup(nodes, normals, w_quad, lookup_cell_m)
-        return cls(nodes, normals, station, float(half_width_m), tri, lookup)
+        quad = np.column_stack([nodes[:-1], nodes[1:], normals[:-1], normals[1:],
+                                station[:-1], station[1:]])
+        return cls(nodes, normals, station, float(half_width_m), tri, quad, lookup)
 
     @property
     def length_m(self) -> float:
@@ -135,28 +147,19 @@ class RoadFrame:
     def _map(self, x, y):
         origin, cell, shape, table, items = self.lookup
         return _forward(x, y, origin[0], origin[1], cell, shape[0], shape[1], table, items,
-                        self.tri, self.half_width_m + _KEEP_TOL_M,
+                        self.tri, self.quad, self.half_width_m + _KEEP_TOL_M,
                         max(1, min(len(x) // 4096, 64 * numba.get_num_threads())))
 
     def to_world(self, s, t):
         """Road (s, t) in metres -> world (x, y); NaN outside [0, length] x [-W, W]."""
         s = np.asarray(s, dtype=np.float64)
         t = np.asarray(t, dtype=np.float64)
-        W = self.half_width_m + _MARGIN_M
         st = self.station_m
         i = np.clip(np.searchsorted(st, s, side="right") - 1, 0, len(st) - 2)
-        u = (s - st[i]) / (st[i + 1] - st[i])  # 0..1 along the strip
-        v = (W - t) / (2 * W)  # 0 at l (t = +W), 1 at r (t = -W)
-        in_a = u + v <= 1.0  # triangle (l_i, r_i, l_i+1): the upper-left half of the strip
-        L0 = self.nodes[i] + W * self.normals[i]
-        R0 = self.nodes[i] - W * self.normals[i]
-        L1 = self.nodes[i + 1] + W * self.normals[i + 1]
-        R1 = self.nodes[i + 1] - W * self.normals[i + 1]
-        # Barycentric weights in the strip, then the same weights on the world triangle.
-        ua, va = u[:, None], v[:, None]
-        pa = L0 + va * (R0 - L0) + ua * (L1 - L0)
-        pb = R1 + (1 - ua) * (R0 - R1) + (1 - va) * (L1 - R1)
-        out = np.where(in_a[:, None], pa, pb)
+        u = ((s - st[i]) / (st[i + 1] - st[i]))[:, None]  # 0..1 along the quad
+        c = self.nodes[i] + u * (self.nodes[i + 1] - self.nodes[i])
+        n = self.normals[i] + u * (self.normals[i + 1] - self.normals[i])
+        out = c + t[:, None] * n / np.hypot(n[:, 0], n[:, 1])[:, None]
         bad = (s < -_EPS) | (s > st[-1] + 1e-6) | (np.abs(t) > self.half_width_m + _KEEP_TOL_M) \
             | ~np.isfinite(s + t)
         out[bad] = np.nan
@@ -445,8 +448,46 @@ def _in_triangle(d, x, y, tol):
     return False, 0.0, 0.0
 
 
+@numba.njit(cache=True, inline="always")
+def _in_quad(q, x, y, s_guess):
+    """(s, t) of (x, y) on the quad's cross-section lines (see the module docstring)."""
+    ds = q[9] - q[8]
+    qx, qy = x - q[0], y - q[1]
+    dcx, dcy = q[2] - q[0], q[3] - q[1]
+    dnx, dny = q[6] - q[4], q[7] - q[5]
+    # cross(q - u dc, n0 + u dn) = c0 + c1 u + c2 u^2 = 0
+    c0 = qx * q[5] - qy * q[4]
+    c1 = (qx * dny - qy * dnx) - (dcx * q[5] - dcy * q[4])
+    c2 = -(dcx * dny - dcy * dnx)
+    u = (s_guess - q[8]) / ds
+    for _ in range(6):
+        d = c1 + 2.0 * c2 * u
+        if d == 0.0:
+            break
+        u -= (c0 + u * (c1 + c2 * u)) / d
+    nx = q[4] + u * dnx
+    ny = q[5] + u * dny
+    norm = np.sqrt(nx * nx + ny * ny)
+    ex, ey = qx - u * dcx, qy - u * dcy
+    # No root in the quad, or none found: folded quads on the inside of a tight curve.
+    if not (-1e-6 <= u <= 1.0 + 1e-6) or norm < 1e-3 or abs(ex * ny - ey * nx) > 1e-7 * norm:
+        return False, 0.0, 0.0
+    return True, q[8] + u * ds, (ex * nx + ey * ny) / norm
+
+
+@numba.njit(cache=True, inline="always")
+def _locate(tri, quad, seg, x, y, tol):
+    """(hit, s, t) of (x, y) in quad ``seg``: inside one of its triangles and on one of
+    its cross-section lines."""
+    for k in range(2):
+        hit, s, t = _in_triangle(tri[seg, k], x, y, tol)
+        if hit:
+            return _in_quad(quad[seg], x, y, s)
+    return False, 0.0, 0.0
+
+
 @numba.njit(parallel=True, cache=True)
-def _forward(x, y, ox, oy, cell, nx, ny, table, items, tri, half_width, n_blocks):
+def _forward(x, y, ox, oy, cell, nx, ny, table, items, tri, quad, half_width, n_blocks):
     n = x.shape[0]
     s_out = np.full(n, np.nan)
     t_out = np.full(n, np.nan)
@@ -468,25 +509,22 @@ def _forward(x, y, ox, oy, cell, nx, ny, table, items, tri, half_width, n_blocks
             bs = np.nan
             bt = np.nan
             if simple and hint >= 0:
-                for k in range(2):
-                    hit, s, t = _in_triangle(tri[hint, k], x[p], y[p], tol)
-                    if hit:
-                        best = abs(t)
-                        bs = s
-                        bt = t
-                        break
+                hit, s, t = _locate(tri, quad, hint, x[p], y[p], tol)
+                if hit:
+                    best = abs(t)
+                    bs = s
+                    bt = t
             if best == 1e300:
                 for q in range(table[j, 1], table[j, 2]):
                     if simple and best < 1e300:
                         break
                     seg = items[q]
-                    for k in range(2):
-                        hit, s, t = _in_triangle(tri[seg, k], x[p], y[p], tol)
-                        if hit and abs(t) < best - 1e-12:
-                            best = abs(t)
-                            bs = s
-                            bt = t
-                            hint = seg
+                    hit, s, t = _locate(tri, quad, seg, x[p], y[p], tol)
+                    if hit and abs(t) < best - 1e-12:
+                        best = abs(t)
+                        bs = s
+                        bt = t
+                        hint = seg
             if best <= half_width:
                 s_out[p] = bs
                 t_out[p] = bt
