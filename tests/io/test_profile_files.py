@@ -6,7 +6,8 @@ import pytest
 from conftest import DATA
 
 from roadmetry.errors import InputError
-from roadmetry.io.profile import Profile, read_erd, read_profile, write_erd, write_profile_csv
+from roadmetry.io.profile import (Profile, read_erd, read_profile, wheel_paths, write_erd,
+                                 write_profile_csv)
 from roadmetry.measures.iri import iri
 
 PROFILE_1 = DATA / "profiles" / "profile_1.txt"
@@ -60,6 +61,19 @@ def test_erd_round_trip_keeps_the_real_profile_and_its_iri(tmp_path):
     again = read_profile(csv)
     assert again.names == ("left_m", "right_m")
     np.testing.assert_allclose(again.tracks[1], prof.tracks[1], atol=1e-6)
+
+
+@pytest.mark.parametrize("names, left_first", [
+    (("left", "right"), True), (("right", "left"), False), (("R", "L"), False),
+    (("LElev", "RElev"), True), (("Right WP", "Left WP"), False), (("a", "b"), True)])
+def test_wheel_paths_by_the_tracks_names_else_left_first(tmp_path, names, left_first):
+    d = np.arange(40) * 0.25
+    one, two = np.sin(d), np.cos(d)
+    path = tmp_path / "two.erd"
+    write_erd(path, Profile(d, (one, two), names))
+    left, right = wheel_paths(read_profile(path))
+    np.testing.assert_allclose(left, one if left_first else two, atol=1e-7)
+    np.testing.assert_allclose(right, two if left_first else one, atol=1e-7)
 
 
 def test_erd_gaps_are_written_as_nan(tmp_path):

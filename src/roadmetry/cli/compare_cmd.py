@@ -56,17 +56,17 @@ def compare(ours: Annotated[Path, typer.Argument(help="a finished `roadmetry run
         ds, pairs, overall, per = compare_transverse(ours_p, ref, max_shift_m=max_shift)
         longi = None
         if profile is not None:
-            from roadmetry.io.profile import read_profile
+            from roadmetry.io.profile import read_profile, wheel_paths
 
             erd = ours / f"longitudinal_lane{lane}.erd"
             if not erd.exists():
                 raise ConfigError(f"{erd}: no such lane in the run; choose --lane from its "
                                   "longitudinal_lane<k>.erd files")
             mine = read_profile(erd)
-            k = mine.names.index(track) if track in mine.names else (0 if track == "right"
-                                                                     else 1)
+            left, right = wheel_paths(mine)
             other = read_profile(profile)
-            a, b, start = longitudinal_pair((mine.distance_m, mine.tracks[k]),
+            a, b, start = longitudinal_pair((mine.distance_m,
+                                             left if track == "left" else right),
                                             (other.distance_m, other.tracks[0]), mine.dx_m)
             longi = profile_agreement(a, b, mine.dx_m) | {"start_m": start,
                                                           "length_m": len(a) * mine.dx_m,

@@ -12,7 +12,8 @@ from roadmetry.cli.options import Overwrite, reported_errors
 
 
 def iri(profile: Annotated[Path, typer.Argument(help="profile file: distance, elevation "
-                                                "[, right elevation]", show_default=False)],
+                                                "[, right elevation]; an ERD's tracks by "
+                                                "their names (left, right)", show_default=False)],
         segment: Annotated[str, typer.Option("--segment", help="segment length: metres "
                                              "(100, 20, 10) or miles as 0.1mi")] = "100",
         units: Annotated[str, typer.Option("--units", help="m/km or in/mi")] = "m/km",
@@ -38,7 +39,7 @@ def iri(profile: Annotated[Path, typer.Argument(help="profile file: distance, el
 
     from roadmetry.errors import ConfigError
     from roadmetry.export import atomic_file, check_output
-    from roadmetry.io.profile import read_profile
+    from roadmetry.io.profile import read_profile, wheel_paths
     from roadmetry.measures.iri import IN_PER_MI_PER_M_PER_KM, resample_profile, track_iri
     from roadmetry.measures.iri import iri as run_iri
 
@@ -54,6 +55,8 @@ def iri(profile: Annotated[Path, typer.Argument(help="profile file: distance, el
         if output is not None:
             check_output(output, overwrite=overwrite, inputs=(profile,))
         prof = read_profile(profile, distance_units=distance_units, height_units=height_units)
+        if len(prof.tracks) == 2:  # left and right by their names, else left first
+            prof = type(prof)(prof.distance_m, wheel_paths(prof), ("left", "right"))
         if prof.regular:
             step, start, tracks = prof.dx_m, float(prof.distance_m[0]), prof.tracks
         else:

@@ -153,12 +153,13 @@ def longitudinal_table(profiles: LongitudinalProfiles, n_lanes: int):
 
 
 def write_erds(profiles: LongitudinalProfiles, n_lanes: int, folder: Path) -> list[str]:
-    """longitudinal_lane<k>.erd: each lane's wheel paths for ProVAL (right first)."""
+    """longitudinal_lane<k>.erd: each lane's wheel paths for ProVAL, left first (ProVAL's
+    order; the header's SHORTNAM names them)."""
     written = []
     for k in range(n_lanes):
         (_, zr), (_, zl) = profiles.tracks[(k, "right")], profiles.tracks[(k, "left")]
         write_erd(folder / f"longitudinal_lane{k + 1}.erd",
-                  Profile(profiles.stations_m, (zr, zl), ("right", "left")),
+                  Profile(profiles.stations_m, (zl, zr), ("left", "right")),
                   title=f"roadmetry lane {k + 1} wheel paths")
         written.append(f"longitudinal_lane{k + 1}.erd")
     return written

@@ -151,6 +151,27 @@ def read_erd(path) -> Profile:
     return Profile(d, tracks, tuple(names))
 
 
+def wheel_paths(profile: Profile) -> tuple[np.ndarray, np.ndarray]:
+    """(left, right) tracks of a two-track profile, by the tracks' names where they say
+    left and right (an ERD's SHORTNAM: ``left``/``right``, ``L``/``R``, ``left wp``, ...),
+    else in the file's order, left first (ProVAL's and the LTPP files' convention)."""
+    if len(profile.tracks) != 2:
+        raise InputError(f"{len(profile.tracks)} tracks: left and right wheel paths need two")
+    side = [_side(n) for n in profile.names]
+    if set(side) == {"left", "right"}:
+        return profile.tracks[side.index("left")], profile.tracks[side.index("right")]
+    return profile.tracks[0], profile.tracks[1]
+
+
+def _side(name: str) -> str | None:
+    word = name.strip().lower()
+    for side in ("left", "right"):
+        if side in word or (word[:1] == side[0] and (len(word) == 1 or not word[1].isalpha()
+                                                     or word[1:] in ("wp", "elev"))):
+            return side
+    return None
+
+
 def write_erd(path, profile: Profile, *, title: str = "roadmetry longitudinal profile"):
     """Write a regularly spaced profile as text ERD (elevations in mm, distance in m).
 
