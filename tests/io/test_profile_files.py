@@ -6,8 +6,14 @@ import pytest
 from conftest import DATA
 
 from roadmetry.errors import InputError
-from roadmetry.io.profile import (Profile, read_erd, read_profile, wheel_paths, write_erd,
-                                 write_profile_csv)
+from roadmetry.io.profile import (
+    Profile,
+    read_erd,
+    read_profile,
+    wheel_paths,
+    write_erd,
+    write_profile_csv,
+)
 from roadmetry.measures.iri import iri
 
 PROFILE_1 = DATA / "profiles" / "profile_1.txt"

@@ -3,9 +3,17 @@
 import numpy as np
 import pytest
 
+from roadmetry.errors import ConfigError
 from roadmetry.measures.ride import iso8608_class, profile_psd
 from roadmetry.simulate.alignment import Alignment, arc, clothoid, straight
-from roadmetry.simulate.surface import ISO8608_GD0, Depression, RoadSurface, Rut, VerticalCurve
+from roadmetry.simulate.surface import (
+    ISO8608_GD0,
+    Depression,
+    RoadSurface,
+    Rut,
+    VerticalCurve,
+    wheel_path_classes,
+)
 from roadmetry.simulate.truth import depression_truth, iri_truth, rut_truth, wheel_paths
 from roadmetry.testing import quarter_car_sinusoid_iri
 
@@ -115,3 +123,24 @@ def test_depression_truth_of_a_round_settlement_and_a_pothole():
     assert truth[1]["volume_m3"] == pytest.approx(truth[1]["area_m2"] * 0.040, rel=0.02)
     assert truth[1]["polygon"].contains(__import__("shapely").Point(80.0, -1.0))
     assert truth[1]["max_depth_mm"] == 40.0
+
+
+def test_wheel_path_roughness_has_each_paths_class_shares_its_lane_and_blends_between():
+    surf = RoadSurface(length_m=1000, seed=3, wheel_path_gd0=wheel_path_classes("BCAD"))
+    s = np.arange(0, 1000, 0.05)
+    paths = [t for _, t in wheel_paths(surf.lanes)]
+    heights = [surf.roughness_m(s, np.full_like(s, t)) for t in paths]
+    for h, klass in zip(heights, "BCAD"):
+        gd0, got = iso8608_class(*profile_psd(h, 0.05, segment_m=100.0))
+        assert got == klass and gd0 == pytest.approx(ISO8608_GD0[klass], rel=0.3)
+    slopes = [np.diff(h) for h in heights]
+    assert np.corrcoef(slopes[0], slopes[1])[0, 1] == pytest.approx(0.6, abs=0.05)
+    assert abs(np.corrcoef(slopes[1], slopes[2])[0, 1]) < 0.05  # lanes are independent
+    # linear between neighbouring wheel paths, constant beyond the outer ones
+    for f in (0.0, 0.3, 1.0):
+        t = paths[1] + f * (paths[2] - paths[1])
+        np.testing.assert_allclose(surf.roughness_m(s, np.full_like(s, t)),
+                                   (1 - f) * heights[1] + f * heights[2], atol=1e-12)
+    np.testing.assert_allclose(surf.roughness_m(s, np.full_like(s, -3.4)), heights[0])
+    with pytest.raises(ConfigError, match="two a lane"):
+        RoadSurface(wheel_path_gd0=wheel_path_classes("BC") * 3)

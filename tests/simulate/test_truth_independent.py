@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from roadmetry.measures.iri import iri
-from roadmetry.measures.rutting import (cross_slope_pct, five_point_rut, straightedge_rut,
-                                        wire_rut)
+from roadmetry.measures.rutting import cross_slope_pct, five_point_rut, straightedge_rut, wire_rut
 from roadmetry.simulate.surface import ISO8608_GD0, Depression, RoadSurface, Rut
 from roadmetry.simulate.truth import quarter_car_iri, rut_truth, straightedge_gaps, wire_gaps
 

@@ -23,6 +23,7 @@ from roadmetry.simulate.surface import (
     RoadSurface,
     Rut,
     VerticalCurve,
+    wheel_path_classes,
 )
 
 
@@ -52,8 +53,8 @@ class Scenario:
 
 def demo(seed: int = 0) -> Scenario:
     """120 m of two-lane road (straight, clothoid, 150 m-radius arc) with ruts growing
-    from 5 to 20 mm in the right lane, a settlement and a pothole, ISO 8608 class B
-    roughness; a mobile-mapping survey at 2 cm spacing, 3 mm noise (2.6 M points)."""
+    from 5 to 20 mm in the right lane, a settlement and a pothole, ISO 8608 class B and C
+    roughness varying across the lane (its wheel paths B, C; B, B); a mobile-mapping survey at 2 cm spacing, 3 mm noise (2.6 M points)."""
     length = 120.0
     road = Alignment([straight(40.0), clothoid(30.0, 0.0, 1 / 150), arc(50.0, 150.0)],
                      start=(121000.0, 487000.0), heading_rad=0.3)
@@ -67,7 +68,7 @@ def demo(seed: int = 0) -> Scenario:
               Rut(-0.875, (0.0, 120.0), (4.0, 12.0), width_m=0.7)),
         depressions=(Depression(85.0, 1.6, 1.0, 25.0, seed=seed + 1),
                      Depression(100.0, -2.0, 0.25, 35.0, kind="pothole", seed=seed + 2)),
-        roughness_gd0=ISO8608_GD0["B"], length_m=length, seed=seed)
+        wheel_path_gd0=wheel_path_classes("BCBB"), length_m=length, seed=seed)
     return Scenario("demo", road, surface, length, spacing_m=0.02)
 
 
@@ -149,7 +150,7 @@ def two_lane_shallow_ruts(seed: int = 0) -> Scenario:
               Rut(0.875, (0, 230, 460), (3, 8, 4), width_m=0.7),
               Rut(2.625, (0, 150, 300, 460), (5, 15, 11, 7), width_m=0.8)),
         patches=(Patch(310.0, 318.0, -3.2, -0.3, 5.0),),
-        roughness_gd0=ISO8608_GD0["B"], length_m=length, seed=seed, marking_mm=2.0,
+        wheel_path_gd0=wheel_path_classes("BABC"), length_m=length, seed=seed, marking_mm=2.0,
         roadside=True, shoulder_m=2.3, curb_mm=150.0, sidewalk_m=2.0)  # parking strips
     obstacles = random_clutter(surface, length, rng, passes=4)
     return Scenario("two-lane-shallow-ruts", road, surface, length, spacing_m=0.02,
@@ -158,7 +159,7 @@ def two_lane_shallow_ruts(seed: int = 0) -> Scenario:
 
 def two_lane_deep_ruts(seed: int = 0) -> Scenario:
     """The car-roof study's second road: 696 m, ruts to 40 mm with shoving beside them,
-    patches, rougher (ISO 8608 class C), VLP-16 on two round trips."""
+    patches, rougher (ISO 8608 wheel paths C, D; C, B), VLP-16 on two round trips."""
     length = 696.0
     road = Alignment([straight(200.0), clothoid(50.0, 0.0, -1 / 250), arc(150.0, -250.0),
                       clothoid(50.0, -1 / 250, 0.0), straight(246.0)],
@@ -178,7 +179,7 @@ def two_lane_deep_ruts(seed: int = 0) -> Scenario:
         patches=(Patch(120.0, 131.0, -3.3, -0.2, -4.0), Patch(540.0, 552.0, 0.3, 3.2, 7.0)),
         depressions=_settlements(rng, [(-3.5, 3.5)], length, 3, radius=(0.8, 2.0),
                                  depth=(10, 30), seed=seed + 50, potholes=2),
-        roughness_gd0=ISO8608_GD0["C"], length_m=length, seed=seed, marking_mm=2.0,
+        wheel_path_gd0=wheel_path_classes("CDCB"), length_m=length, seed=seed, marking_mm=2.0,
         roadside=True, shoulder_m=0.5, curb_mm=120.0, sidewalk_m=1.8)
     obstacles = random_clutter(surface, length, rng, passes=4, parked_per_100m=2.0)
     return Scenario("two-lane-deep-ruts", road, surface, length, spacing_m=0.02,
@@ -203,7 +204,7 @@ def six_lane_uav_settlement(seed: int = 0) -> Scenario:
         ruts=tuple(Rut(e + f * 3.5, (0, 500, 1000), (3, 6, 4), width_m=0.8)
                    for e in edges[:-1] for f in (0.25, 0.75)),
         depressions=_settlements(rng, [(edges[0], edges[-1])], length, 8, seed=seed + 70),
-        roughness_gd0=ISO8608_GD0["B"], length_m=length, seed=seed,
+        wheel_path_gd0=wheel_path_classes("BCABBBCBABBC"), length_m=length, seed=seed,
         roadside=True, shoulder_m=1.0)
     obstacles = random_clutter(surface, length, rng, passes=1, parked_per_100m=1.0,
                                moving_per_pass=25, pedestrians_per_100m=0.0,
@@ -240,7 +241,7 @@ def rural_1km_uav(seed: int = 0) -> Scenario:
         patches=(Patch(420.0, 433.0, -3.0, -0.2, 5.0), Patch(760.0, 766.0, 0.2, 2.9, -3.0)),
         cracks=random_cracks(rng, list(lanes), length, longitudinal=25, transverse=30,
                              alligator=6),
-        roughness_gd0=ISO8608_GD0["C"], length_m=length, seed=seed,
+        wheel_path_gd0=wheel_path_classes("CBDC"), length_m=length, seed=seed,
         roadside=True, shoulder_m=0.5)
     obstacles = random_clutter(surface, length, rng, passes=1, parked_per_100m=0.5,
                                moving_per_pass=4, pedestrians_per_100m=0.2,
@@ -258,7 +259,7 @@ def _photo_road(length, seed, *, settlement_at):
         ruts=(Rut(-2.625, (0.0, length), (12.0, 18.0), width_m=0.8),
               Rut(-0.875, (0.0, length), (8.0, 12.0), width_m=0.7)),
         depressions=(Depression(settlement_at, 1.75, 1.2, 30.0, seed=seed + 5),),
-        roughness_gd0=ISO8608_GD0["A"], length_m=length, seed=seed)
+        wheel_path_gd0=wheel_path_classes("AABA"), length_m=length, seed=seed)
 
 
 def photo_street(seed: int = 0) -> Scenario:
@@ -346,7 +347,10 @@ def from_yaml(path, seed: int = 0) -> Scenario:
         superelevation_pct: 6
         ruts: [{offset_m: -2.625, stations_m: [0, 200], depth_mm: [5, 20], width_m: 0.8}]
         depressions: [{station_m: 80, offset_m: 1.5, radius_m: 1, depth_mm: 25}]
-        roughness: B                     # ISO 8608 class, or Gd(n0) in m^3
+        roughness: B                     # ISO 8608 class, or Gd(n0) in m^3, road-wide;
+                                         # or per wheel path, right to left, with the
+                                         # share of power a lane's two have in common:
+                                         # {wheel_paths: [B, C, B, B], shared: 0.6}
         marking_mm: 2                    # raised markings; 0: flush
         roadside: {shoulder_m: 0.3, curb_mm: 150, sidewalk_m: 2}   # curb 0: a verge only
         patches: [{s0_m: 40, s1_m: 48, t0_m: -3, t1_m: -0.5, step_mm: 5}]
@@ -382,7 +386,14 @@ def from_yaml(path, seed: int = 0) -> Scenario:
                      heading_rad=math.radians(data.get("heading_deg", 0.0)))
     length = float(data.get("length_m", road.length_m))
     rough = data.get("roughness", 0.0)
-    gd0 = ISO8608_GD0[rough] if isinstance(rough, str) else float(rough)
+    wheel, shared = (), 0.6
+    if isinstance(rough, dict):
+        wheel = tuple(ISO8608_GD0[c] if isinstance(c, str) else float(c)
+                      for c in rough.get("wheel_paths", ()))
+        shared = float(rough.get("shared", shared))
+        gd0 = 0.0
+    else:
+        gd0 = ISO8608_GD0[rough] if isinstance(rough, str) else float(rough)
     survey = data.get("survey", {})
     rng = np.random.default_rng([seed, 17])
     lane_edges = tuple(data.get("lanes_m", (-3.5, 0.0, 3.5)))
@@ -407,7 +418,8 @@ def from_yaml(path, seed: int = 0) -> Scenario:
                        for r in data.get("ruts", [])),
             depressions=tuple(Depression(seed=seed + i, **d)
                               for i, d in enumerate(data.get("depressions", []))),
-            roughness_gd0=gd0, length_m=length, seed=seed,
+            roughness_gd0=gd0, wheel_path_gd0=wheel, wheel_path_shared=shared,
+            length_m=length, seed=seed,
             marking_mm=float(data.get("marking_mm", 0.0)),
             patches=tuple(Patch(**q) for q in data.get("patches", [])), cracks=cracks,
             roadside=roadside is not None, **(roadside or {}))

@@ -5,10 +5,17 @@ z = vertical alignment (grades joined by parabolic crest and sag curves)
   + cross section (crown or one-way slope, blended into superelevation in curves)
   + ruts (cosine-bell grooves per wheel path, depth varying along s, optional heave)
   + depressions (settlements with irregular outlines, flat-bottomed potholes)
-  + roughness (ISO 8608 displacement PSD Gd(n0) (n/n0)^-2, n0 = 0.1 cycle/m). Long
-    waves are common to the whole width, short ones differ across it: a fraction
-    exp(-coherence_m n) of each frequency's power is shared by the whole road, the
-    rest comes from independent tracks every ``coherence_m`` across it
+  + roughness (ISO 8608 displacement PSD Gd(n0) (n/n0)^-2, n0 = 0.1 cycle/m), either
+    road-wide (``roughness_gd0``: long waves common to the whole width, short ones
+    differing across it: a fraction exp(-coherence_m n) of each frequency's power is
+    shared by the whole road, the rest comes from independent tracks every
+    ``coherence_m`` across it) or per wheel path (``wheel_path_gd0``, one Gd(n0) a wheel
+    path, at ``wheel_path_fractions`` of each lane: each wheel path's profile has its own
+    class, a share ``wheel_path_shared`` of its power common with the other wheel path of
+    its lane, the rest its own; between neighbouring wheel paths, of a lane or of two
+    lanes, the surface blends linearly, beyond the outer ones it keeps theirs), as
+    traffic wears the wheel paths apart. Profiles are sampled every 5 cm and taken
+    linearly between samples
   + patches (rectangles standing proud of or sunk into the pavement, with step edges)
   + cracks (narrow grooves along polylines)
   + markings (0.15 m wide at the lane edges, solid outside, dashed 3 m in 9 m between
@@ -47,6 +54,15 @@ VERGE_SLOPE = 0.04
 #: Material codes of :meth:`RoadSurface.material`.
 ASPHALT, MARKING, PATCH, CURB, SIDEWALK, VERGE = range(6)
 MATERIALS = ("asphalt", "marking", "patch", "curb", "sidewalk", "verge")
+
+
+def wheel_path_classes(classes: str) -> tuple[float, ...]:
+    """Gd(n0) per wheel path from ISO 8608 class letters, lane by lane from the right, each
+    lane's right wheel path first: ``"BCBB"``."""
+    try:
+        return tuple(ISO8608_GD0[c] for c in classes)
+    except KeyError as exc:
+        raise ConfigError(f"ISO 8608 class {exc.args[0]!r}: use A to E") from None
 
 
 def marking_mask(s, t, lane_edges_m) -> np.ndarray:
@@ -187,6 +203,9 @@ class RoadSurface:
     depressions: tuple[Depression, ...] = ()
     roughness_gd0: float = 0.0  # m^3 at n0 = 0.1 cycle/m; 0 for none
     coherence_m: float = 2.0
+    wheel_path_gd0: tuple[float, ...] = ()  # per lane right to left, its (right, left)
+    wheel_path_shared: float = 0.6
+    wheel_path_fractions: tuple[float, float] = (0.25, 0.75)
     length_m: float = 100.0
     seed: int = 0
     patches: tuple[Patch, ...] = ()
@@ -197,6 +216,7 @@ class RoadSurface:
     curb_mm: float = 0.0
     sidewalk_m: float = 0.0
     _tracks: tuple = field(default=None, init=False, repr=False)
+    _wheel_tracks: tuple = field(default=None, init=False, repr=False)
 
     def __post_init__(self):
         if sorted(self.lane_edges_m) != list(self.lane_edges_m) or len(self.lane_edges_m) < 2:
@@ -211,6 +231,28 @@ class RoadSurface:
             tracks = [_iso_track(self.roughness_gd0, self.length_m + 20.0, rng,
                                  lambda n: 1 - shared(n))[1] for _ in range(count)]
             self._tracks = (lo, np.array(tracks), x, common)
+        if self.wheel_path_gd0:
+            self._wheel_tracks = self._wheel_path_tracks()
+
+    def _wheel_path_tracks(self):
+        lanes = self.lanes
+        if len(self.wheel_path_gd0) != 2 * len(lanes):
+            raise ConfigError(f"wheel_path_gd0 gives {len(self.wheel_path_gd0)} values for "
+                              f"{len(lanes)} lanes; give two a lane (right, left wheel path)")
+        if not 0.0 <= self.wheel_path_shared <= 1.0:
+            raise ConfigError("wheel_path_shared is a share of power, 0 to 1")
+        rng = np.random.default_rng([self.seed, 8608])
+        size = self.length_m + 20.0
+        rho = self.wheel_path_shared
+        offsets, profiles = [], []
+        for k, (t0, t1) in enumerate(lanes):
+            x, shared = _iso_track(1.0, size, rng)
+            for f, gd0 in zip(self.wheel_path_fractions, self.wheel_path_gd0[2 * k:2 * k + 2]):
+                own = _iso_track(1.0, size, rng)[1]
+                offsets.append(t0 + f * (t1 - t0))
+                profiles.append(np.sqrt(gd0) * (np.sqrt(rho) * shared + np.sqrt(1 - rho) * own))
+        order = np.argsort(offsets)
+        return np.asarray(offsets)[order], np.asarray(profiles)[order], x
 
     # -- parts -------------------------------------------------------------------------
     def vertical_m(self, s):
@@ -281,18 +323,25 @@ class RoadSurface:
 
     def roughness_m(self, s, t):
         shape = np.broadcast(np.asarray(s), np.asarray(t)).shape
-        if self._tracks is None:
-            return np.zeros(shape)
-        lo, tracks, x, common = self._tracks
+        z = np.zeros(shape)
         s = np.broadcast_to(np.asarray(s, dtype=float), shape) + 10.0
-        u = (np.broadcast_to(np.asarray(t, dtype=float), shape) - lo) / self.coherence_m
-        j = np.clip(np.floor(u).astype(int), 0, len(tracks) - 2)
-        f = np.clip(u - j, 0.0, 1.0)
-        # between two independent tracks, weights whose squares sum to 1: every offset has
-        # the same PSD; the correlation falls from 1 to 0 over coherence_m
-        norm = np.sqrt((1 - f) ** 2 + f ** 2)
-        i = np.clip(np.round(s / (x[1] - x[0])).astype(int), 0, len(x) - 1)
-        return common[i] + ((1 - f) * tracks[j, i] + f * tracks[j + 1, i]) / norm
+        t = np.broadcast_to(np.asarray(t, dtype=float), shape)
+        if self._tracks is not None:
+            lo, tracks, x, common = self._tracks
+            u = (t - lo) / self.coherence_m
+            j = np.clip(np.floor(u).astype(int), 0, len(tracks) - 2)
+            f = np.clip(u - j, 0.0, 1.0)
+            # between two independent tracks, weights whose squares sum to 1: every offset
+            # has the same PSD; the correlation falls from 1 to 0 over coherence_m
+            norm = np.sqrt((1 - f) ** 2 + f ** 2)
+            z = z + _along(common, None, x, s) + ((1 - f) * _along(tracks, j, x, s)
+                                                  + f * _along(tracks, j + 1, x, s)) / norm
+        if self._wheel_tracks is not None:
+            offsets, profiles, x = self._wheel_tracks
+            j = np.clip(np.searchsorted(offsets, t) - 1, 0, len(offsets) - 2)
+            f = np.clip((t - offsets[j]) / (offsets[j + 1] - offsets[j]), 0.0, 1.0)
+            z = z + (1 - f) * _along(profiles, j, x, s) + f * _along(profiles, j + 1, x, s)
+        return z
 
     def height(self, s, t):
         """z(s, t) of the noise-free surface, metres."""
@@ -392,6 +441,17 @@ def local_sum(features, s, t, station_range):
         if len(idx):
             flat[idx] += f.height(sf[idx], tf[idx])
     return flat.reshape(shape)
+
+
+def _along(tracks, row, x, s):
+    """Profile ``tracks[row]`` (``row`` None: ``tracks`` is one profile) at stations ``s``,
+    linear between its samples at ``x``."""
+    u = np.clip(s / (x[1] - x[0]), 0.0, len(x) - 1.000001)
+    i = np.floor(u).astype(int)
+    f = u - i
+    if row is None:
+        return (1 - f) * tracks[i] + f * tracks[i + 1]
+    return (1 - f) * tracks[row, i] + f * tracks[row, i + 1]
 
 
 def _iso_track(gd0: float, length_m: float, rng, weight=None, *, dx_m: float = 0.05,
