@@ -125,14 +125,33 @@ class ProfilesConfig(_Section):
         "points), or their median (and a sample its band's median)")
     edge_band_m: float = Field(0.075, ge=0, description="cells this close to a lane edge (the "
                                "inner half of its marking) keep their mean height, unsmoothed")
-    longitudinal_dx_m: float = Field(0.25, gt=0, description="drone study: longitudinal "
-                                     "profiles every 25 cm")
-    longitudinal_band_m: float = Field(0.25, gt=0, description="half-width across the wheel "
-                                       "path of the cells a longitudinal sample uses (measured "
-                                       "on the presets: 0.25 m halves the IRI error of 0.1 m)")
-    iri_noise_correction: bool = Field(True, description="take the sensor noise's own IRI, "
-                                       "measured by splitting each sample's band in two, out of "
-                                       "the IRI in quadrature")
+    longitudinal_dx_m: float = Field(0.125, gt=0, description="longitudinal profiles (and "
+                                     "the fine grid's cells along the road) every 12.5 cm: "
+                                     "the drone study's 25 cm cells average the profile over "
+                                     "25 cm and read the IRI about 2 % low even with their "
+                                     "point values; the IRI's own 250 mm moving average "
+                                     "then applies")
+    footprint_m: float = Field(0.10, gt=0, le=0.5, description="width across the wheel "
+                               "path's line of the profiler's footprint: a longitudinal "
+                               "sample takes the cells within half of it, weighted by a tent "
+                               "(a band wider than a profiler's mixes in the neighbouring "
+                               "surface and reads the IRI low where the wheel paths differ)")
+    noise_band_m: float = Field(0.15, gt=0, description="half-width across the line of the "
+                                "cells whose even-odd difference measures the noise of the "
+                                "longitudinal samples")
+    iri_noise_correction: Literal["auto", "on", "off"] = Field(
+        "auto", description="take the sensor noise's own IRI, measured beside the line by "
+        "the even-odd split of its cells, out of the IRI in quadrature: on, off, or auto "
+        "(where the noise's IRI is iri_noise_share of the profile's or more: below that the "
+        "estimate's own error outweighs what it takes out; on the mobile-mapping presets "
+        "the correction made the IRI worse, on the drone ones better)")
+    iri_noise_share: float = Field(0.3, ge=0, le=1, description="auto: the noise's share of "
+                                   "a profile's IRI from which it is taken out")
+
+    @field_validator("iri_noise_correction", mode="before")
+    @classmethod
+    def _on_off(cls, v):
+        return {True: "on", False: "off"}.get(v, v) if isinstance(v, bool) else v
 
 
 class ReferenceConfig(_Section):

@@ -23,29 +23,32 @@ def test_split_band_sees_what_differs_between_neighbouring_cells():
     z = np.zeros((4, len(T)))
     z[:, 0::2], z[:, 1::2] = 0.003, -0.001  # even cells 4 mm above the odd ones
     z[1, :] = np.nan
-    got = longitudinal_noise(z, T, np.full(4, 0.0), band_m=0.25)
-    assert got[[0, 2, 3]] == pytest.approx([0.002] * 3, abs=1e-15)
+    # a 50 cm band: 5 even and 5 odd cells, the footprint's sample of 2 cells (each 1/2)
+    # has sqrt(1/2) / 1 of a cell's noise, the split sqrt(1/4 (1/5 + 1/5)) = sqrt(1/10)
+    got = longitudinal_noise(z, T, np.full(4, 0.0), noise_band_m=0.25)
+    assert got[[0, 2, 3]] == pytest.approx([0.002 * np.sqrt(0.5 / 0.1)] * 3, abs=1e-15)
     assert np.isnan(got[1])
     # a band holding cells of one parity only: no estimate
-    assert np.isnan(longitudinal_noise(z, T, np.full(4, 0.025), band_m=0.01)[0])
+    assert np.isnan(longitudinal_noise(z, T, np.full(4, 0.025), noise_band_m=0.01)[0])
 
 
 def test_noise_iri_comes_out_in_quadrature():
     rng = np.random.default_rng(4)
     n = 8000  # 2 km at 0.25 m: 20 segments of 100 m
     road = _road(n, rng)
-    sigma_cell = 0.004  # noise of one fine cell's height
+    sigma_cell = 0.002  # noise of one fine cell's height
     z = road[:, None] + rng.normal(0, sigma_cell, (n, len(T)))
     offsets = np.zeros(n)
-    h = longitudinal(z, T, offsets, band_m=0.25)
-    noise = longitudinal_noise(z, T, offsets, band_m=0.25)
+    h = longitudinal(z, T, offsets)
+    noise = longitudinal_noise(z, T, offsets)
     true = iri(road, 0.25).iri_m_per_km
     measured = iri(h, 0.25).iri_m_per_km
     est = iri(noise, 0.25).iri_m_per_km
     actual = iri(h - road, 0.25).iri_m_per_km  # the noise the profile really carries
-    # 4 mm a cell, the median of 11: 1.5 mm a sample, ~2.3 m/km of IRI on its own, 15 % on
-    # this road's ~4 m/km; the split band sees it to 0.1 % (median of the segments; each
-    # segment's estimate scatters by about 10 %, as the noise's own IRI does)
+    # 2 mm a cell, the mean of the 2 cells either side of the line: 1.4 mm a sample, ~2.3
+    # m/km of IRI on its own, 15 % on this road's ~4 m/km; the split of the 6 cells within
+    # 15 cm, scaled to the sample's standard error, sees it to 3 % (median of the segments;
+    # each segment's estimate scatters by about 10 %, as the noise's own IRI does)
     assert np.median(measured / true) > 1.10
     assert np.median(est / actual) == pytest.approx(1.0, abs=0.03)
     corrected = np.array([less_noise(m, e) for m, e in zip(measured, est)])
@@ -55,23 +58,21 @@ def test_noise_iri_comes_out_in_quadrature():
     assert less_noise(2.0, np.nan) == 2.0 and less_noise(1.0, 2.0) == 0.0
 
 
-def test_band_mean_weighs_cells_by_their_points_and_leaves_out_a_stray_cell():
-    t = np.arange(-0.225, 0.25, 0.05)  # 10 cells across
-    z = np.array([[1.0, 2.0, 1.0, 2.0, 1.0, 2.0, 1.0, 2.0, 1.0, 2.0]]) * 1e-3
-    counts = np.array([[3, 1, 3, 1, 3, 1, 3, 1, 3, 1]])
-    # the points' mean: (15 x 1 + 5 x 2) / 20 mm; the median of the cells would say 1.5
-    got = longitudinal(z, t, np.zeros(1), band_m=0.25, counts=counts)
-    assert got[0] == pytest.approx(1.25e-3, abs=1e-15)
-    assert longitudinal(z, t, np.zeros(1), band_m=0.25)[0] == pytest.approx(1.5e-3)
-    # a cell 50 mm off (a stone, a cell at a pothole's rim) is left out of the mean
-    z2 = np.array([[1.0, 1.2, 0.8, 1.1, 0.9, 1.0, 51.0, 1.0, 1.05, 0.95]]) * 1e-3
-    c2 = np.full((1, 10), 2)
-    kept = np.delete(z2[0], 6)
-    assert longitudinal(z2, t, np.zeros(1), band_m=0.25, counts=c2)[0] == \
-        pytest.approx(kept.mean(), abs=1e-15)
-    # the split band of the same weighted means: even cells 1 mm, odd 2 mm
-    assert longitudinal_noise(z, t, np.zeros(1), band_m=0.25, counts=counts)[0] == \
-        pytest.approx(-0.5e-3, abs=1e-15)
+def test_footprint_is_a_tent_across_the_line_weighted_by_the_points():
+    t = np.arange(-0.225, 0.25, 0.05)  # 10 cells across, centres at +-0.025, +-0.075, ...
+    z = np.array([[9.0, 9.0, 9.0, 1.0, 2.0, 4.0, 9.0, 9.0, 9.0, 9.0]]) * 1e-3
+    counts = np.array([[3, 3, 3, 3, 1, 3, 3, 3, 3, 3]])
+    # on a cell's centre: that cell alone (its neighbours at half the footprint weigh 0)
+    assert longitudinal(z, t, np.array([-0.025]))[0] == pytest.approx(2e-3, abs=1e-9)
+    # between two centres: linear between them, by their points too
+    assert longitudinal(z, t, np.array([0.0]))[0] == pytest.approx(3e-3, abs=1e-12)
+    got = longitudinal(z, t, np.array([-0.0375]), counts=counts)
+    w = np.array([0.25 * 3, 0.75 * 1])  # tent weights 1/4, 3/4 by 3 and 1 points
+    assert got[0] == pytest.approx((w @ [1.0, 2.0]) / w.sum() * 1e-3, abs=1e-12)
+    # a wider footprint reaches further cells
+    assert longitudinal(z, t, np.array([0.0]), footprint_m=0.2)[0] == \
+        pytest.approx((0.25 * 1 + 0.75 * 2 + 0.75 * 4 + 0.25 * 9) / 2.0 * 1e-3, abs=1e-12)
+    assert np.isnan(longitudinal(np.full((1, 10), np.nan), t, np.zeros(1))[0])
 
 
 def test_point_values_are_exact_for_cubics_from_their_cell_means():

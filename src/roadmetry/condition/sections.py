@@ -190,7 +190,7 @@ def _section(m: SectionInputs, k: int, a, b, length, tracks, pc: ProfilesConfig,
     if rut is None:
         flags.append("no_profile")
     iri_r, iri_l, valid, noise_r, noise_l = _section_iri(m, k, int(round(a / length)), tracks,
-                                                         pc.iri_noise_correction)
+                                                         pc)
     sigma = _section_sigma(m, k, frows, pc.longitudinal_dx_m)
     cells = rows[:, None] & in_lane[None, :]
     area = (b - a) * (hi - lo)
@@ -233,10 +233,11 @@ def _lane_profile(m: SectionInputs, k: int, rows):
     return prof, by_pass
 
 
-def _section_iri(m: SectionInputs, k: int, j: int, tracks, noise_correction: bool):
+def _section_iri(m: SectionInputs, k: int, j: int, tracks, pc: ProfilesConfig):
     """Segment ``j``'s IRI of lane ``k``'s right and left wheel paths from the continuous
-    runs, their valid length and the IRI of their noise (NaN where none); with
-    ``noise_correction`` the noise taken off in quadrature."""
+    runs, their valid length and the IRI of their noise (NaN where none); the noise taken
+    off in quadrature where ``pc.iri_noise_correction`` says so (see
+    :func:`corrected_iri`)."""
     iri_r = iri_l = valid = noise_r = noise_l = np.nan
     if not m.longitudinal:
         return iri_r, iri_l, valid, noise_r, noise_l
@@ -248,10 +249,19 @@ def _section_iri(m: SectionInputs, k: int, j: int, tracks, noise_correction: boo
         if (k, "right") in noise_tracks:
             noise_r, noise_l = (float(noise_tracks[(k, q)].iri_m_per_km[j])
                                 for q in ("right", "left"))
-            if noise_correction:
-                iri_r, iri_l = (less_noise(v, n) for v, n in
-                                ((iri_r, noise_r), (iri_l, noise_l)))
+            iri_r, iri_l = (corrected_iri(v, n, pc) for v, n in
+                            ((iri_r, noise_r), (iri_l, noise_l)))
     return iri_r, iri_l, valid, noise_r, noise_l
+
+
+def corrected_iri(measured: float, noise: float, pc: ProfilesConfig) -> float:
+    """A profile's IRI less its noise's in quadrature: always (``on``), never (``off``), or
+    (``auto``) where the noise's IRI is ``iri_noise_share`` of the profile's or more."""
+    mode = pc.iri_noise_correction
+    if mode == "on" or (mode == "auto" and np.isfinite(noise) and measured > 0
+                        and noise >= pc.iri_noise_share * measured):
+        return less_noise(measured, noise)
+    return measured
 
 
 def _section_sigma(m: SectionInputs, k: int, frows, dx: float) -> float:

@@ -11,13 +11,28 @@ quadratic (``smooth``) before a rut method runs on it: the taut wire rests on th
 highest samples, so noise left in the profile lifts it and biases the depth upward;
 the median over stations and the smoothing take that noise out first.
 
-Longitudinal: sampled every ``dx`` (25 cm) along each wheel path from the fine
+Longitudinal: sampled every ``dx`` (25 cm) along each wheel path's line from the fine
 profile grid (the heights of 25 cm x 5 cm cells, i.e. of the points themselves, not of
-the 1 m cells): each sample is the robust mean of the cells within ``band_m`` of the
-wheel path's offset at that station, weighted by their points (with the cells'
-medians: their median); a sample with no valid cell is NaN (a gap, which the IRI
-never bridges). The samples are cell averages along the road; ``point_values`` turns
-them into the profile's heights at the cells' centres, as the IRI takes its samples.
+the 1 m cells), with a profiler's footprint ``footprint_m`` across (10 cm): each sample
+is the mean of the cells whose centres lie within half the footprint of the line,
+weighted by a tent across it, 1 on the line and 0 at half the footprint, and by their
+points (with 5 cm cells and a 10 cm footprint: the two cells either side of the line,
+linear between their centres, so the points used lie within 5 cm of it). A sample with
+no valid cell there is NaN (a gap, which the IRI never bridges). The samples are cell
+averages along the road; ``point_values`` turns them into the profile's heights at the
+cells' centres, as the IRI takes its samples.
+
+Why a line, not a band: a road's roughness differs across the lane (each wheel path
+wears its own way), so a band mixes in the neighbouring surface and reads the IRI low,
+by about the band's mean distance from the line over the distance to the next wheel
+path (a 50 cm band on a 3.5 m lane: 5 %); a profiler measures a line.
+
+Noise: what the sensor's noise adds to a sample is measured beside the line: per
+station, half the difference between the heights of the even and of the odd cells
+within ``noise_band_m`` (cells 5 cm apart see the same pavement; what differs between
+the halves is noise, and half their difference has the variance of the noise of their
+mean), scaled by the ratio of the standard errors of the footprint's sample and of that
+difference, from the cells' points. The IRI of that series is the noise's own IRI.
 """
 
 from __future__ import annotations
@@ -28,6 +43,7 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
+from roadmetry.errors import ConfigError
 from roadmetry.surface.grid import ROBUST_CLIP
 
 #: Half-width of the band at a lane edge whose heights define the edge (half a 0.15 m
@@ -159,7 +175,10 @@ def section_profile(rel_rows, *, min_share: float = 0.5):
 def _band_mean(values, weights):
     # The weights' mean of the values within ROBUST_CLIP robust standard deviations of their
     # median (the clip of a cell's robust mean).
+    # Fewer than 5: their plain weighted mean (the MAD of so few is too small a scale).
     k = values.shape[0]
+    if k < 5:
+        return np.sum(weights * values) / np.sum(weights)
     order = np.sort(values)
     med = order[k // 2] if k % 2 == 1 else 0.5 * (order[k // 2 - 1] + order[k // 2])
     mad = np.median(np.abs(values - med))
@@ -174,11 +193,14 @@ def _band_mean(values, weights):
 
 
 @numba.njit(cache=True)
-def _band(z_fine, counts, t_centres, offsets, band_m, min_cells, split):
-    # Per fine station: the band's height (split False), or half the difference between the
-    # heights of its even cells and of its odd ones (split True); counts empty: medians.
+def _split(z_fine, counts, t_centres, offsets, band_m):
+    # Per fine station: half the difference between the heights of the band's even cells
+    # and of its odd ones, and the sum of the inverse point counts of the two halves (the
+    # difference's noise variance is sigma^2 / 4 times that); counts empty: each cell
+    # counts as one point.
     n, m = z_fine.shape
     out = np.full(n, np.nan)
+    var = np.full(n, np.nan)
     weighted = counts.shape[0] > 0
     vals = np.empty((2, m))
     wts = np.empty((2, m))
@@ -190,23 +212,47 @@ def _band(z_fine, counts, t_centres, offsets, band_m, min_cells, split):
         for j in range(m):
             v = z_fine[i, j]
             if v == v and abs(t_centres[j] - o) <= band_m + 1e-9:
-                h = j % 2 if split else 0
+                h = j % 2
                 vals[h, k[h]] = v
                 wts[h, k[h]] = max(counts[i, j], 1) if weighted else 1.0
                 k[h] += 1
-        if split:
-            if k[0] == 0 or k[1] == 0:
-                continue
-            if weighted:
-                a = _band_mean(vals[0, :k[0]], wts[0, :k[0]])
-                b = _band_mean(vals[1, :k[1]], wts[1, :k[1]])
-            else:
-                a, b = np.median(vals[0, :k[0]]), np.median(vals[1, :k[1]])
-            out[i] = 0.5 * (a - b)
-        elif k[0] >= max(min_cells, 1):
-            out[i] = _band_mean(vals[0, :k[0]], wts[0, :k[0]]) if weighted \
-                else np.median(vals[0, :k[0]])
-    return out
+        if k[0] == 0 or k[1] == 0:
+            continue
+        a = _band_mean(vals[0, :k[0]], wts[0, :k[0]])
+        b = _band_mean(vals[1, :k[1]], wts[1, :k[1]])
+        out[i] = 0.5 * (a - b)
+        var[i] = 1.0 / wts[0, :k[0]].sum() + 1.0 / wts[1, :k[1]].sum()
+    return out, var
+
+
+@numba.njit(cache=True)
+def _footprint(z_fine, counts, t_centres, offsets, half_m):
+    # Per fine station: the tent-weighted mean of the cells within half_m of the line, and
+    # its standard error's factor sqrt(sum w^2 n) / sum w n (times sigma of a point).
+    n, m = z_fine.shape
+    out = np.full(n, np.nan)
+    se = np.full(n, np.nan)
+    weighted = counts.shape[0] > 0
+    for i in range(n):
+        o = offsets[i]
+        if not np.isfinite(o):
+            continue
+        acc = 0.0
+        total = 0.0
+        sq = 0.0
+        for j in range(m):
+            v = z_fine[i, j]
+            d = abs(t_centres[j] - o)
+            if v == v and d < half_m + 1e-9:
+                w = max(1.0 - d / half_m, 1e-6)
+                c = max(counts[i, j], 1.0) if weighted else 1.0
+                acc += w * c * v
+                total += w * c
+                sq += w * w * c
+        if total > 0:
+            out[i] = acc / total
+            se[i] = np.sqrt(sq) / total
+    return out, se
 
 
 def _counts_of(counts, z_fine):
@@ -215,29 +261,33 @@ def _counts_of(counts, z_fine):
     return np.ascontiguousarray(np.broadcast_to(counts, z_fine.shape), dtype=np.float64)
 
 
-def longitudinal_noise(z_fine, t_centres, offsets, *, band_m: float = 0.1, counts=None):
-    """The noise of :func:`longitudinal`'s heights (with the same ``counts``), seen by
-    splitting its band in two: per fine station, half the difference between the height
-    of the band's even cells and that of its odd ones (cells 5 cm apart see the same
-    pavement; what differs between the halves is the sensor's noise, and half their
-    difference has the variance of the noise of their mean). NaN where either half is
-    empty."""
+def _arrays(z_fine, counts, t_centres, offsets):
     z = np.ascontiguousarray(z_fine, dtype=np.float64)
-    return _band(z, _counts_of(counts, z), np.ascontiguousarray(t_centres, dtype=np.float64),
-                 np.ascontiguousarray(offsets, dtype=np.float64), float(band_m), 1, True)
+    return (z, _counts_of(counts, z), np.ascontiguousarray(t_centres, dtype=np.float64),
+            np.ascontiguousarray(offsets, dtype=np.float64))
 
 
-def longitudinal(z_fine, t_centres, offsets, *, band_m: float = 0.1, min_cells: int = 1,
-                 counts=None):
-    """Heights along a wheel path: per fine station i, from the cells of ``z_fine[i]``
-    within ``band_m`` of ``offsets[i]``: their median, or with ``counts`` (points per cell)
-    the mean of those within ``ROBUST_CLIP`` robust standard deviations of their median,
-    weighted by their counts (the mean of the band's points where each cell gives its
-    points' mean); NaN where fewer than ``min_cells`` cells are valid."""
-    z = np.ascontiguousarray(z_fine, dtype=np.float64)
-    return _band(z, _counts_of(counts, z), np.ascontiguousarray(t_centres, dtype=np.float64),
-                 np.ascontiguousarray(offsets, dtype=np.float64), float(band_m),
-                 int(min_cells), False)
+def longitudinal(z_fine, t_centres, offsets, *, footprint_m: float = 0.10, counts=None):
+    """Heights along a wheel path's line: per fine station i, the mean of the cells of
+    ``z_fine[i]`` whose centres lie within ``footprint_m / 2`` of ``offsets[i]``, weighted
+    by a tent (1 on the line, 0 at half the footprint) and, with ``counts``, by their
+    points; NaN where no cell there is valid (see the module docstring)."""
+    if not footprint_m > 0:
+        raise ConfigError("profiles.footprint_m must be positive")
+    return _footprint(*_arrays(z_fine, counts, t_centres, offsets), 0.5 * float(footprint_m))[0]
+
+
+def longitudinal_noise(z_fine, t_centres, offsets, *, footprint_m: float = 0.10,
+                       noise_band_m: float = 0.15, counts=None):
+    """The noise of :func:`longitudinal`'s heights (with the same ``counts``): per fine
+    station, half the difference between the height of the even and of the odd cells
+    within ``noise_band_m`` of the line, scaled to the standard error of the footprint's
+    sample (see the module docstring). NaN where either half is empty."""
+    arrays = _arrays(z_fine, counts, t_centres, offsets)
+    split, inv = _split(*arrays, float(noise_band_m))
+    _, se = _footprint(*arrays, 0.5 * float(footprint_m))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return split * se / np.sqrt(0.25 * inv)
 
 
 def point_values(h):

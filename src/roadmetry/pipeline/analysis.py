@@ -193,7 +193,7 @@ def longitudinal_profiles(grids: SurveyGrids, lanes: LaneLayout, fine: Deviation
     if grids.fine_z is None:
         return out
     s, t, fs = grids.stations_m, grids.t_m, grids.fine_stations_m
-    band = config.profiles.longitudinal_band_m
+    pc = config.profiles
     z_long, counts = fine.z_clean_m, None
     if config.profiles.cell_height == "robust_mean" and grids.fine_robust is not None:
         z_long = np.where(np.isfinite(fine.z_clean_m), grids.fine_robust, np.nan)
@@ -202,7 +202,8 @@ def longitudinal_profiles(grids: SurveyGrids, lanes: LaneLayout, fine: Deviation
         for side, f in (("right", 0), ("left", 1)):
             offsets = np.interp(fs, s, wheel[:, k, f])
             out.tracks[(k, side)] = (offsets, point_values(
-                longitudinal(z_long, t, offsets, band_m=band, counts=counts)))
+                longitudinal(z_long, t, offsets, footprint_m=pc.footprint_m, counts=counts)))
             out.noise[(k, side)] = point_values(
-                longitudinal_noise(z_long, t, offsets, band_m=band, counts=counts))
+                longitudinal_noise(z_long, t, offsets, footprint_m=pc.footprint_m,
+                                   noise_band_m=pc.noise_band_m, counts=counts))
     return out

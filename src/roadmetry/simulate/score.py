@@ -4,16 +4,23 @@
 * rut depth per 10 m lane section against the truth by the same method (the mean of
   the truth's per-metre depths in the section): mean absolute error and bias, both
   wheel paths;
-* IRI per 100 m wheel path against the truth's: the median and largest relative
-  error over the full 100 m segments;
+* IRI per 100 m wheel path against the truth's: the mean relative error (bias), the
+  mean, median and largest absolute relative error over the full 100 m segments;
 * transverse heights against the truth's (both relative to the lane's edges; the truth
   of a 1 m cell the median of ten true heights along it): Pearson r, per 1 m station
   and for the 10 m section profiles the rut depths are measured on;
-* deformation: the share of true settlements and potholes (1 m2 or more, or potholes,
-  10 mm or deeper) found with an intersection over union of 0.5 or more, against the
-  truth's area deeper than the threshold; and, per 100 m of lane, the false regions:
-  those that touch no place where the surface truly deforms (ruts, settlements,
-  potholes, patches; not its roughness) by half the threshold or more.
+* deformation, as a road manager asks of each settlement and pothole 10 mm deep or
+  more whose area deeper than the threshold is 1 m2 or more: was it found (a region
+  covers its deepest point), how deep (the region's maximum depth against the
+  depression's), how large (the region's area against the truth's area deeper than the
+  threshold) and how well outlined (intersection over union; the share with 0.5 or
+  more). Found-or-not is scored by the deepest point, not by the outline alone: even
+  the exact design surface outlines only 89 % of them with an IoU of 0.5 against the
+  area truly deeper than 10 mm (bench/RESULTS.md, issue 5), since a bowl's rim is as
+  shallow as the threshold, while every one is found. Smaller potholes are scored for
+  being found apart. And, per 100 m of lane, the false regions: those that touch no
+  place where the surface truly deforms (ruts, settlements, potholes, patches; not its
+  roughness) by half the threshold or more.
 
 :func:`photo_cloud` scores a cloud reconstructed from rendered drone images against the
 noise-free surface (height error, completeness, points left on vehicles).
@@ -53,12 +60,25 @@ def _truth_lane(scenario, row) -> int:
 
 
 def score(scenario, sim: Path, run: Path, *, threshold_m: float = 0.010) -> dict:
+    """The scores of the module docstring of run folder ``run`` against simulation
+    ``sim`` of ``scenario``."""
     sim, run = Path(sim), Path(run)
-    out: dict = {}
-    truth = np.genfromtxt(sim / "truth" / "rut.csv", delimiter=",", names=True)
     rows = _rows(run / "sections.csv")
     for r in rows:  # lanes matched by offset: a run may find fewer lanes than there are
         r["truth_lane"] = _truth_lane(scenario, r)
+    out: dict = {"lanes_found": len({r["lane"] for r in rows}),
+                 "lanes": len(scenario.surface.lanes)}
+    out |= _rut_scores(sim, rows)
+    out |= _iri_scores(sim, rows)
+    lane_of = {int(r["lane"]): r["truth_lane"] for r in rows}
+    out["transverse_r"] = _transverse_r(scenario, run, lane_of)
+    out["section_profile_r"] = _section_profile_r(scenario, run, lane_of)
+    out |= _deformation(scenario, run, threshold_m)
+    return out
+
+
+def _rut_scores(sim: Path, rows) -> dict:
+    truth = np.genfromtxt(sim / "truth" / "rut.csv", delimiter=",", names=True)
     errs = []
     for r in rows:
         if _f(r["section_m"]) != 10 or _f(r["s_end_m"]) - _f(r["s_start_m"]) < 10:
@@ -70,19 +90,19 @@ def score(scenario, sim: Path, run: Path, *, threshold_m: float = 0.010) -> dict
         for ours, col in (("rut_right_mm", "wire_low_mm"), ("rut_left_mm", "wire_high_mm")):
             errs.append(_f(r[ours]) - truth[col][sel].mean())
     e = np.array(errs)
-    out["lanes_found"] = len({r["lane"] for r in rows})
-    out["lanes"] = len(scenario.surface.lanes)
-    out["rut_sections"] = int(np.isfinite(e).sum())
-    out["rut_mae_mm"] = float(np.nanmean(np.abs(e))) if e.size else np.nan
-    out["rut_bias_mm"] = float(np.nanmean(e)) if e.size else np.nan
+    return {"rut_sections": int(np.isfinite(e).sum()),
+            "rut_mae_mm": float(np.nanmean(np.abs(e))) if e.size else np.nan,
+            "rut_bias_mm": float(np.nanmean(e)) if e.size else np.nan,
+            "rut_worst_mm": float(np.nanmax(np.abs(e))) if e.size else np.nan}
 
+
+def _iri_scores(sim: Path, rows) -> dict:
     iri_t = np.genfromtxt(sim / "truth" / "iri.csv", delimiter=",", names=True)
     rel = []
     for r in rows:
         if _f(r["section_m"]) != 100 or _f(r["s_end_m"]) - _f(r["s_start_m"]) < 100:
             continue
-        lane = r["truth_lane"]
-        t = iri_t[(iri_t["segment_m"] == 100) & (iri_t["lane"] == lane)
+        t = iri_t[(iri_t["segment_m"] == 100) & (iri_t["lane"] == r["truth_lane"])
                   & (np.abs(iri_t["start_m"] - _f(r["s_start_m"])) < 1e-6)]
         if len(t) != 2:
             continue
@@ -90,16 +110,23 @@ def score(scenario, sim: Path, run: Path, *, threshold_m: float = 0.010) -> dict
         for ours, true in ((_f(r["iri_right_m_per_km"]), right),
                            (_f(r["iri_left_m_per_km"]), left)):
             rel.append(ours / true - 1)
-    rel = np.abs(np.array(rel))
-    out["iri_segments"] = int(np.isfinite(rel).sum())
-    out["iri_median_error_pct"] = float(100 * np.nanmedian(rel)) if rel.size else np.nan
-    out["iri_max_error_pct"] = float(100 * np.nanmax(rel)) if rel.size else np.nan
+    signed = np.array(rel)
+    rel = np.abs(signed)
+    have = rel.size > 0
+    return {"iri_segments": int(np.isfinite(rel).sum()),
+            "iri_bias_pct": float(100 * np.nanmean(signed)) if have else np.nan,
+            "iri_mae_pct": float(100 * np.nanmean(rel)) if have else np.nan,
+            "iri_median_error_pct": float(100 * np.nanmedian(rel)) if have else np.nan,
+            "iri_max_error_pct": float(100 * np.nanmax(rel)) if have else np.nan}
 
+
+def _transverse_r(scenario, run: Path, lane_of) -> float:
+    """Pearson r of the run's transverse heights against the truth's (the truth of a 1 m
+    cell: the median of ten true heights along it), both relative to the lane's edges."""
     tp = np.genfromtxt(run / "transverse_profiles.csv", delimiter=",", names=True)
     surf = scenario.surface
-    lane_of = {int(r["lane"]): r["truth_lane"] for r in rows}
     ours_all, true_all = [], []
-    offsets = np.linspace(-0.45, 0.45, 10)  # the truth of a 1 m cell: its median height
+    offsets = np.linspace(-0.45, 0.45, 10)
     for ours, k in lane_of.items():
         if k < 0:
             continue
@@ -114,15 +141,11 @@ def score(scenario, sim: Path, run: Path, *, threshold_m: float = 0.010) -> dict
             rel.append(z - (a + (b - a) * (t - lo) / (hi - lo)))
         ours_all.append(h)
         true_all.append(1000 * np.median(rel, axis=0))
-    if ours_all:
-        h, tr = np.concatenate(ours_all), np.concatenate(true_all)
-        ok = np.isfinite(h) & np.isfinite(tr)
-        out["transverse_r"] = float(np.corrcoef(h[ok], tr[ok])[0, 1]) if ok.sum() > 2 \
-            else np.nan
-    out["section_profile_r"] = _section_profile_r(scenario, run, lane_of)
-
-    out |= _deformation(scenario, run, threshold_m)
-    return out
+    if not ours_all:
+        return np.nan
+    h, tr = np.concatenate(ours_all), np.concatenate(true_all)
+    ok = np.isfinite(h) & np.isfinite(tr)
+    return float(np.corrcoef(h[ok], tr[ok])[0, 1]) if ok.sum() > 2 else np.nan
 
 
 def _section_profile_r(scenario, run, lane_of):
@@ -160,7 +183,7 @@ def true_deformations(surface, threshold_m, *, to_world=None):
     """[(depression, outline, counts)] of every settlement and pothole of ``surface``
     deep enough to have an outline: the union of 2 cm squares where it alone lies
     ``threshold_m`` or more deep (in the road frame, or mapped by ``to_world(s, t) ->
-    (x, y)``), and whether it counts (a pothole, or 1 m2 or more)."""
+    (x, y)``), and whether it counts (its area so deep 1 m2 or more)."""
     truth = []
     for dep in surface.depressions:
         reach = 2 * dep.radius_m
@@ -175,7 +198,7 @@ def true_deformations(surface, threshold_m, *, to_world=None):
                 else (ss[deep], tt[deep]))
         poly = shapely.union_all([shapely.box(a - 0.0101, b - 0.0101, a + 0.0101, b + 0.0101)
                                   for a, b in zip(x, y)])
-        truth.append((dep, poly, dep.kind == "pothole" or area >= 1.0))
+        truth.append((dep, poly, area >= 1.0))
     return truth
 
 
@@ -190,10 +213,45 @@ def best_iou(found, outline):
 def _deformation(scenario, run, threshold_m):
     regions = json.loads((run / "deformation_regions.geojson").read_text())["features"]
     found = [shapely.make_valid(shapely.geometry.shape(f["geometry"])) for f in regions]
+    depth = [f["properties"].get("max_depth_mm", np.nan) for f in regions]
     al, surf = scenario.alignment, scenario.surface
     truth = true_deformations(surf, threshold_m, to_world=al.to_world)
-    # where the surface truly deforms by half the threshold or more (ruts, settlements,
-    # potholes, patches, cracks; not the roughness): a region there is not false
+    scored, small = [], []
+    for dep, poly, counts in truth:
+        x, y = al.to_world(np.array([dep.station_m]), np.array([dep.offset_m]))
+        deepest = shapely.Point(float(x[0]), float(y[0]))
+        hit = next((i for i, g in enumerate(found) if g.buffer(0.01).covers(deepest)), None)
+        if not counts:
+            small.append(hit is not None)
+            continue
+        if hit is None:
+            scored.append((False, np.nan, np.nan, 0.0))
+            continue
+        g = found[hit]
+        scored.append((True, depth[hit] - dep.depth_mm, g.area / poly.area - 1,
+                       g.intersection(poly).area / g.union(poly).area))
+    false = _false_regions(scenario, found, truth, threshold_m)
+    lane_km = len(surf.lanes) * scenario.length_m / 100.0
+    hit = np.array([f for f, *_ in scored], dtype=bool)
+    dz = np.array([d for _, d, _, _ in scored], dtype=float)
+    da = np.array([a for _, _, a, _ in scored], dtype=float)
+    iou = np.array([i for *_, i in scored], dtype=float)
+    have = len(scored) > 0
+    return {"settlements": len(scored),
+            "settlements_found_pct": float(100 * hit.mean()) if have else np.nan,
+            "settlement_depth_mae_mm": float(np.nanmean(np.abs(dz))) if hit.any() else np.nan,
+            "settlement_area_mae_pct": float(100 * np.nanmean(np.abs(da))) if hit.any()
+            else np.nan,
+            "settlement_iou50_pct": float(100 * np.mean(iou >= 0.5)) if have else np.nan,
+            "small_potholes": len(small),
+            "small_potholes_found_pct": float(100 * np.mean(small)) if small else np.nan,
+            "false_regions_per_100m_lane": float(false / lane_km), "regions": len(found)}
+
+
+def _false_regions(scenario, found, truth, threshold_m) -> int:
+    """Regions that touch no true depression and no place where the surface truly deforms
+    (ruts, settlements, potholes, patches) by half the threshold or more."""
+    al, surf = scenario.alignment, scenario.surface
     st = np.arange(0.125, scenario.length_m, 0.25)
     tt = np.arange(surf.lane_edges_m[0] + 0.05, surf.lane_edges_m[-1], 0.1)
     ss, tg = np.meshgrid(st, tt, indexing="ij")
@@ -202,16 +260,12 @@ def _deformation(scenario, run, threshold_m):
     x, y = al.to_world(ss[deformed], tg[deformed])
     zone = shapely.union_all([shapely.box(a - 0.2, b - 0.2, a + 0.2, b + 0.2)
                               for a, b in zip(x, y)]) if deformed.any() else None
-    hits = [best_iou(found, poly) >= 0.5 for _, poly, counts in truth if counts]
     false = 0
     for g in found:
         if any(g.intersects(p) for _, p, _ in truth) or (zone is not None and g.intersects(zone)):
             continue
         false += 1
-    lane_km = len(surf.lanes) * scenario.length_m / 100.0
-    return {"settlements": len(hits), "settlements_found_pct":
-            float(100 * np.mean(hits)) if hits else np.nan,
-            "false_regions_per_100m_lane": float(false / lane_km), "regions": len(found)}
+    return false
 
 
 def trajectory_error(sim: Path, tum, pass_id: int) -> tuple[float, float]:
