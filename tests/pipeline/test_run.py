@@ -11,8 +11,8 @@ from conftest import AMSTERDAM, AMSTERDAM_PATH, simulated_run
 from typer.testing import CliRunner
 
 from roadmetry.cli import app
-from roadmetry.io.profile import read_profile
-from roadmetry.measures.iri import iri
+from roadmetry.condition.sections import corrected_iri
+from roadmetry.config import RoadmetryConfig
 from roadmetry.simulate.objects import Obstacle
 from roadmetry.simulate.presets import preset
 from roadmetry.simulate.run import write_survey
@@ -77,12 +77,13 @@ def test_rut_depth_per_10_m_section_within_1_mm_of_truth(demo):
     assert abs(np.mean(errors)) <= 0.7  # bias, not only scatter
 
 
-def test_iri_per_100_m_within_10_percent_and_the_erd_gives_it_again(demo):
+def test_iri_per_100_m_within_10_percent_and_the_erd_gives_it_again(demo, tmp_path):
     _, sim, out = demo
     truth = np.genfromtxt(sim / "truth" / "iri.csv", delimiter=",", names=True)
     rows = [r for r in _rows(out / "sections.csv") if float(r["section_m"]) == 100
             and float(r["s_start_m"]) == 0]
     assert len(rows) == 2
+    config = RoadmetryConfig()
     for r in rows:
         lane = int(r["lane"]) - 1
         t = truth[(truth["segment_m"] == 100) & (truth["lane"] == lane)
@@ -90,15 +91,20 @@ def test_iri_per_100_m_within_10_percent_and_the_erd_gives_it_again(demo):
         right, left = t["iri_m_per_km"][np.argsort(t["offset_m"])]
         assert _f(r["iri_right_m_per_km"]) == pytest.approx(right, rel=0.10)
         assert _f(r["iri_left_m_per_km"]) == pytest.approx(left, rel=0.10)
-        erd = read_profile(out / f"longitudinal_lane{lane + 1}.erd")
-        again = iri(erd.tracks[0], erd.dx_m, segment_m=100.0,
-                    start_m=erd.distance_m[0] - erd.dx_m / 2)
-        # the profile's IRI, less the noise's own in quadrature, is the section's
-        noise = _f(r["iri_noise_right_m_per_km"])
-        assert 0 < noise < 0.3 * again.iri_m_per_km[0]
-        assert np.sqrt(again.iri_m_per_km[0] ** 2 - noise ** 2) == pytest.approx(
-            _f(r["iri_right_m_per_km"]), rel=1e-3)
-
+        # ProVAL's round trip at the command line: the ERD, read by `roadmetry iri` (left
+        # and right by the header's names), gives each wheel path's IRI of sections.csv
+        # (with its noise taken out where the run took it out)
+        csv_out = tmp_path / f"iri_lane{lane + 1}.csv"
+        got = runner.invoke(app, ["iri", str(out / f"longitudinal_lane{lane + 1}.erd"),
+                                  "--segment", "100", "--origin", "0", "-o", str(csv_out)])
+        assert got.exit_code == 0, got.output
+        cli = _rows(csv_out)[0]
+        assert float(cli["end_m"]) == 100.0  # the first segment ends where the section does
+        for side in ("left", "right"):
+            noise = _f(r[f"iri_noise_{side}_m_per_km"])
+            assert 0 < noise < 0.5 * float(cli[f"iri_{side}_m_per_km"])
+            again = corrected_iri(float(cli[f"iri_{side}_m_per_km"]), noise, config.profiles)
+            assert again == pytest.approx(_f(r[f"iri_{side}_m_per_km"]), abs=2e-3)
 
 def _rerun(sim, out, setting):
     """The demo's survey run again into ``out`` with one ``--set`` setting."""

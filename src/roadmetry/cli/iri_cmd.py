@@ -23,6 +23,9 @@ def iri(profile: Annotated[Path, typer.Argument(help="profile file: distance, el
                                                   "m, mm, ft")] = "m",
         distance_units: Annotated[str, typer.Option("--distance-units",
                                                     help="distance units: m, ft")] = "m",
+        origin: Annotated[Optional[float], typer.Option(
+            "--origin", help="distance where segments start counting, m (default: the "
+            "first sample's; 0 for a run's ERD: its sections start at station 0)")] = None,
         output: Annotated[Optional[Path], typer.Option("--output", "-o",
                                                        help="CSV to write")] = None,
         overwrite: Overwrite = False):
@@ -68,11 +71,12 @@ def iri(profile: Annotated[Path, typer.Argument(help="profile file: distance, el
         factor = 1.0 if units == "m/km" else IN_PER_MI_PER_M_PER_KM
         suffix = "m_per_km" if units == "m/km" else "in_per_mi"
         if len(tracks) == 1:
-            seg = run_iri(tracks[0], step, segment_m=segment_m, start_m=start)
+            seg = run_iri(tracks[0], step, segment_m=segment_m, start_m=start, origin_m=origin)
             base = seg
             columns = {f"iri_{suffix}": seg.iri_m_per_km * factor}
         else:
-            both = track_iri(tracks[0], tracks[1], step, segment_m=segment_m, start_m=start)
+            both = track_iri(tracks[0], tracks[1], step, segment_m=segment_m, start_m=start,
+                             origin_m=origin)
             base = both.left
             columns = {f"iri_left_{suffix}": both.left.iri_m_per_km * factor,
                        f"iri_right_{suffix}": both.right.iri_m_per_km * factor,

@@ -48,7 +48,7 @@ COLUMNS = ("section_m", "lane", "t_right_m", "t_left_m", "s_start_m", "s_end_m",
            "rut_right_mm", "rut_left_mm", "rut_max_mm", "rut_uncertainty_mm", "rut_passes",
            "iri_right_m_per_km", "iri_left_m_per_km", "mri_m_per_km", "iri_valid_m",
            "iri_noise_right_m_per_km", "iri_noise_left_m_per_km",
-           "cross_slope_pct", "deformation_area_pct", "dh_mm", "dv_m3", "distress_level_pct",
+           "iri_profile_right_m_per_km", "iri_profile_left_m_per_km", "cross_slope_pct", "deformation_area_pct", "dh_mm", "dv_m3", "distress_level_pct",
            "flatness_sigma_mm", "mci", "points_per_m2", "passes", "flags")
 #: Measures ranked (1: the worst: the largest, or for the MCI the smallest).
 RANKED = ("rut_max_mm", "mri_m_per_km", "deformation_area_pct", "distress_level_pct", "mci")
@@ -153,12 +153,13 @@ def _iri_tracks(m: SectionInputs, dx: float, length: float):
     """The IRI per ``length`` of every longitudinal profile, and of its noise (the noise
     with gaps where the profile has none, so both runs cover the same length)."""
     iri_tracks, noise_tracks = {}, {}
-    start = float(m.fine_stations_m[0] - dx / 2) if m.longitudinal else 0.0
+    # the samples at their stations (the fine cells' centres), the segments from station 0
+    start = float(m.fine_stations_m[0]) if m.longitudinal else 0.0
     for key, (_, h) in m.longitudinal.items():
-        iri_tracks[key] = iri(h, dx, segment_m=length, start_m=start)
+        iri_tracks[key] = iri(h, dx, segment_m=length, start_m=start, origin_m=0.0)
         if m.noise and key in m.noise:
             n = np.where(np.isfinite(h), m.noise[key], np.nan)
-            noise_tracks[key] = iri(n, dx, segment_m=length, start_m=start)
+            noise_tracks[key] = iri(n, dx, segment_m=length, start_m=start, origin_m=0.0)
     return iri_tracks, noise_tracks
 
 
@@ -189,8 +190,8 @@ def _section(m: SectionInputs, k: int, a, b, length, tracks, pc: ProfilesConfig,
         flags.append("passes_disagree")
     if rut is None:
         flags.append("no_profile")
-    iri_r, iri_l, valid, noise_r, noise_l = _section_iri(m, k, int(round(a / length)), tracks,
-                                                         pc)
+    iri_r, iri_l, valid, noise_r, noise_l, raw_r, raw_l = _section_iri(
+        m, k, int(round(a / length)), tracks, pc)
     sigma = _section_sigma(m, k, frows, pc.longitudinal_dx_m)
     cells = rows[:, None] & in_lane[None, :]
     area = (b - a) * (hi - lo)
@@ -208,7 +209,8 @@ def _section(m: SectionInputs, k: int, a, b, length, tracks, pc: ProfilesConfig,
            "iri_right_m_per_km": iri_r, "iri_left_m_per_km": iri_l,
            "mri_m_per_km": float(np.mean([iri_r, iri_l])),
            "iri_valid_m": valid, "iri_noise_right_m_per_km": noise_r,
-           "iri_noise_left_m_per_km": noise_l,
+           "iri_noise_left_m_per_km": noise_l, "iri_profile_right_m_per_km": raw_r,
+           "iri_profile_left_m_per_km": raw_l,
            "cross_slope_pct": _cross_slope(m.z_m[rows][:, in_lane], t[in_lane]),
            "deformation_area_pct": defo, "dh_mm": 1000 * dh, "dv_m3": dv,
            "distress_level_pct": distress_level_pct(dv, area) if np.isfinite(dv) else np.nan,
@@ -235,23 +237,25 @@ def _lane_profile(m: SectionInputs, k: int, rows):
 
 def _section_iri(m: SectionInputs, k: int, j: int, tracks, pc: ProfilesConfig):
     """Segment ``j``'s IRI of lane ``k``'s right and left wheel paths from the continuous
-    runs, their valid length and the IRI of their noise (NaN where none); the noise taken
-    off in quadrature where ``pc.iri_noise_correction`` says so (see
+    runs, their valid length, the IRI of their noise (NaN where none) and the profiles' own
+    IRI; the noise taken off in quadrature where ``pc.iri_noise_correction`` says so (see
     :func:`corrected_iri`)."""
     iri_r = iri_l = valid = noise_r = noise_l = np.nan
     if not m.longitudinal:
-        return iri_r, iri_l, valid, noise_r, noise_l
+        return iri_r, iri_l, valid, noise_r, noise_l, np.nan, np.nan
     iri_tracks, noise_tracks = tracks
     segs = (iri_tracks[(k, "right")], iri_tracks[(k, "left")])
     if j < len(segs[0].iri_m_per_km):
         iri_r, iri_l = (float(x.iri_m_per_km[j]) for x in segs)
+        raw = (iri_r, iri_l)
         valid = float(min(x.valid_m[j] for x in segs))
         if (k, "right") in noise_tracks:
             noise_r, noise_l = (float(noise_tracks[(k, q)].iri_m_per_km[j])
                                 for q in ("right", "left"))
             iri_r, iri_l = (corrected_iri(v, n, pc) for v, n in
                             ((iri_r, noise_r), (iri_l, noise_l)))
-    return iri_r, iri_l, valid, noise_r, noise_l
+        return iri_r, iri_l, valid, noise_r, noise_l, *raw
+    return iri_r, iri_l, valid, noise_r, noise_l, np.nan, np.nan
 
 
 def corrected_iri(measured: float, noise: float, pc: ProfilesConfig) -> float:

@@ -258,6 +258,36 @@ def ranking_table(sections, top: int = 20) -> str:
     return f"<table><tr>{head}</tr>{''.join(body)}</table>"
 
 
+def iri_noise_table(sections, profiles: dict) -> str:
+    """Per lane and 100 m section: each wheel path's IRI, its noise's IRI and the noise's
+    share of the profile's IRI, and whether it was taken out."""
+    rows = [r for r in sections if _f(r.get("section_m")) == 100]
+    if not rows or "iri_profile_right_m_per_km" not in rows[0]:
+        return "<p>No 100 m section has a longitudinal profile.</p>"
+    head = ("<tr><th>lane</th><th>from, m</th><th>to, m</th>" + "".join(
+        f"<th>{w}: IRI, m/km</th><th>{w}: noise IRI, m/km</th><th>{w}: noise share</th>"
+        for w in ("right", "left")) + "</tr>")
+    body = []
+    for r in rows:
+        cells = [r["lane"], f"{_f(r['s_start_m']):.0f}", f"{_f(r['s_end_m']):.0f}"]
+        for w in ("right", "left"):
+            iri, noise = _f(r[f"iri_{w}_m_per_km"]), _f(r[f"iri_noise_{w}_m_per_km"])
+            raw = _f(r[f"iri_profile_{w}_m_per_km"])
+            out = " (taken out)" if np.isfinite(raw) and abs(raw - iri) > 1e-3 else ""
+            share = noise / raw if np.isfinite(noise) and raw > 0 else np.nan
+            cells += [f"{iri:.2f}", f"{noise:.2f}", f"{100 * share:.0f} %{out}"
+                      if np.isfinite(share) else ""]
+        body.append("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in cells)
+                    + "</tr>")
+    how = (f"<p>Profiles along each wheel path's line every {profiles.get('dx_m', '')} m "
+           f"with a footprint {profiles.get('footprint_m', '')} m wide across. The noise's "
+           "IRI is measured beside the line; it is taken out of the IRI in quadrature "
+           f"({profiles.get('iri_noise_correction', '')}: where it is "
+           f"{100 * float(profiles.get('iri_noise_share', 0.0)):.0f} % of the profile's or "
+           "more).</p>") if profiles else ""
+    return how + f"<table>{head}{''.join(body)}</table>"
+
+
 def flags_table(sections) -> str:
     counts: dict[str, int] = {}
     for r in sections:
@@ -331,6 +361,8 @@ def write_report(run: RunView, out_html, figures_dir) -> list[str]:
     parts += ["<h2>Deviation and deformation regions</h2>",
               img("deviation.png", FIGURES[3][1]),
               "<h2>Sections ranked by level of distress</h2>", ranking_table(sections),
+              "<h2>IRI and the noise in it</h2>",
+              iri_noise_table(sections, s.get("profiles", {})),
               "<h2>Quality flags</h2>", flags_table(sections),
               "<h2>Parameters</h2>", f"<pre>{html.escape(cfg)}</pre>", LOADED_SCRIPT,
               "</body></html>"]
