@@ -4,9 +4,10 @@
 Per lane and section (default 10 m and 100 m):
 
 * rut depth of the right and left wheel paths and the lane's maximum, by the chosen
-  method, on the section's transverse profile (:mod:`roadmetry.measures.profiles`), and its
-  uncertainty: the standard deviation of the per-pass depths over the square root of
-  the number of passes (NaN with one pass);
+  method: the mean of the section's stations' depths, each on that station's transverse
+  profile relative to its lane edges (:mod:`roadmetry.measures.profiles`), smoothed; and
+  its uncertainty: the standard deviation of the per-pass depths (each the mean of the
+  pass's stations') over the square root of the number of passes (NaN with one pass);
 * IRI of both wheel paths (m/km) and MRI, with the valid length (:mod:`roadmetry.measures.iri`);
 * cross slope (%) by least squares over the lane's absolute heights;
 * deformation: the share of the lane's cells beyond the deviation threshold; the SfM
@@ -29,7 +30,7 @@ spread more than the setting), ``no_profile`` (too few heights for a rut depth).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -38,7 +39,13 @@ from roadmetry.measures.iri import iri, less_noise
 from roadmetry.measures.mci import mci
 from roadmetry.measures.profiles import quiet, section_profile, smooth
 from roadmetry.measures.ride import flatness_sigma_mm
-from roadmetry.measures.rutting import five_point_rut, straightedge_rut, wire_rut
+from roadmetry.measures.rutting import (
+    LaneRut,
+    WheelPathRut,
+    five_point_rut,
+    straightedge_rut,
+    wire_rut,
+)
 from roadmetry.surface.lanes import LaneLayout
 
 #: Depth that a 100 % level of distress stands for (SfM study, Table 5), m.
@@ -130,13 +137,14 @@ def measure_sections(m: SectionInputs, pc: ProfilesConfig, sc: SectionsConfig, *
     thr = threshold_mm / 1000.0
     end = float(s[-1] + ds / 2)
     table = SectionTable()
+    station_ruts: dict = {}  # (lane, station index, pass or None) -> LaneRut or None
     for length in sc.lengths_m:
         tracks = _iri_tracks(m, pc.longitudinal_dx_m, length)
         first = len(table.rows)
         for k in range(m.lanes.n_lanes):
             for a in np.arange(0.0, end - 1e-9, length):
                 b = min(a + length, end)
-                got = _section(m, k, a, b, length, tracks, pc, sc, thr)
+                got = _section(m, k, a, b, length, tracks, pc, sc, thr, station_ruts)
                 if got is not None:
                     table.rows.append(got[0])
                     table.profiles.append(got[1])
@@ -164,7 +172,7 @@ def _iri_tracks(m: SectionInputs, dx: float, length: float):
 
 
 def _section(m: SectionInputs, k: int, a, b, length, tracks, pc: ProfilesConfig,
-             sc: SectionsConfig, thr: float):
+             sc: SectionsConfig, thr: float, station_ruts: dict):
     """Lane ``k``'s section [a, b): (row, profile, pass profiles), None without cells."""
     s, t = m.stations_m, m.t_m
     rows = (s >= a) & (s < b)
@@ -178,10 +186,13 @@ def _section(m: SectionInputs, k: int, a, b, length, tracks, pc: ProfilesConfig,
     in_lane = (t >= lo) & (t <= hi)
     prof, by_pass = _lane_profile(m, k, rows)
     kept: list = []
-    rut = _section_rut(t, prof, lo, hi, pc, keep=kept)
+    _smoothed_into(t, prof, lo, hi, pc, kept)
+    rut = _mean_rut([_station_rut(m, k, i, None, pc, station_ruts)
+                     for i in np.flatnonzero(rows)])
     per_pass = []
-    for _, pp in by_pass:
-        r = _section_rut(t, pp, lo, hi, pc)
+    for p, _ in by_pass:
+        r = _mean_rut([_station_rut(m, k, i, p, pc, station_ruts)
+                       for i in np.flatnonzero(rows)])
         if r is not None:
             per_pass.append(r.depth_mm)
     unc = float(np.std(per_pass, ddof=1) / np.sqrt(len(per_pass))) \
@@ -345,17 +356,59 @@ def _smoothed(t, prof, lo, hi, pc):
     return tt, zz
 
 
-def _section_rut(t, prof, lo, hi, pc, keep=None):
+def _smoothed_into(t, prof, lo, hi, pc, keep: list) -> None:
+    got = _smoothed(t, prof, lo, hi, pc)
+    if got is not None:
+        keep.append(got)
+
+
+def _section_rut(t, prof, lo, hi, pc):
     got = _smoothed(t, prof, lo, hi, pc)
     if got is None:
         return None
     tt, zz = got
-    if keep is not None:
-        keep.append((tt, zz))
     try:
         return _rut(pc.rut_method, tt, zz, (lo, hi), pc.straightedge_m)
     except Exception:  # InputError: too few heights, or a 5-point sensor over a gap
         return None
+
+
+def _station_row(m: SectionInputs, k: int, i: int, pass_id):
+    """Lane ``k``'s transverse profile at station ``i`` relative to its edges: of pass
+    ``pass_id``, or (None) the mean of the passes' own (each relative to its own edges)
+    where two or more see it, else the combined grid's."""
+    if pass_id is not None:
+        return m.relative_pass[pass_id][k][i]
+    rows = [rp[k][i] for rp in m.relative_pass.values() if np.isfinite(rp[k][i]).sum() >= 5]
+    if len(rows) >= 2:
+        return quiet(np.nanmean, rows, axis=0)
+    return m.relative[k][i]
+
+
+def _station_rut(m: SectionInputs, k: int, i: int, pass_id, pc: ProfilesConfig, cache: dict):
+    """The rut of lane ``k`` at station ``i`` (of one pass, or of all), between that
+    station's own lane edges; None where its profile is too short."""
+    key = (k, int(i), pass_id)
+    if key not in cache:
+        lo, hi = (float(e[i]) for e in m.lanes.lane(k))
+        row = _station_row(m, k, i, pass_id)
+        cache[key] = _section_rut(m.t_m, row, lo, hi, pc) \
+            if np.isfinite(lo) and np.isfinite(hi) else None
+    return cache[key]
+
+
+def _mean_rut(ruts, *, min_share: float = 0.5) -> LaneRut | None:
+    """The stations' ruts averaged, wheel path by wheel path (depth, offset, width, area,
+    heave); None where fewer than ``min_share`` of the stations have one."""
+    got = [r for r in ruts if r is not None]
+    if not got or len(got) < min_share * len(ruts):
+        return None
+    paths = []
+    for side in ("low", "high"):
+        values = np.array([[getattr(getattr(r, side), f.name) for f in fields(WheelPathRut)]
+                           for r in got], dtype=float)
+        paths.append(WheelPathRut(*(float(v) for v in quiet(np.nanmean, values, axis=0))))
+    return LaneRut(*paths)
 
 
 def _cross_slope(z_rows, t):
