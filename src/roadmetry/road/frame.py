@@ -1,11 +1,12 @@
 # SPDX-License-Identifier: BSD-3-Clause
 """The straightened road frame: station s along the path, offset t across it (left +).
 
-Method: the car-roof study's piecewise affine transform (eqs. 1-6). Between
-consecutive path nodes c_i, c_i+1 the quad l_i r_i l_i+1 r_i+1, with l, r at +-W
-across the path, is split into the triangles (l_i, r_i, l_i+1) and (r_i, l_i+1,
-r_i+1), each mapped affinely onto the strip [s_i, s_i+1] x [-W, W]; s_i is the
-cumulative segment length (the study's eq. 6 prints '+' where differences are meant).
+Method: the car-roof study's straightening (eqs. 1-6), quad by quad. Between consecutive
+path nodes c_i, c_i+1 the quad l_i r_i l_i+1 r_i+1, with l, r at +-W across the path, is
+mapped onto the strip [s_i, s_i+1] x [-W, W]; s_i is the cumulative segment length (the
+study's eq. 6 prints '+' where differences are meant). The study splits each quad into
+two triangles mapped affinely; here each quad is mapped along its own straight
+cross-section lines instead (below), which the triangles only approximate.
 
 Two departures, both for accuracy:
 
@@ -19,20 +20,18 @@ Two departures, both for accuracy:
   c_i -> c_i+1, so neighbouring quads share their edge: no wedge of the outside of
   a curve is left uncovered and no point is mapped twice there.
 
-Station within a quad. The two triangles find the quad a point lies in; its (s, t) then
-come from the quad's own straight cross-section lines: the point lies on the line from
-c(u) = c_i + u (c_i+1 - c_i) along n(u) = n_i + u (n_i+1 - n_i) (a quadratic in u, solved
-by Newton's method from the triangles' affine guess), s = s_i + u (s_i+1 - s_i), and t its
+Station within a quad: a point lies on the line from c(u) = c_i + u (c_i+1 - c_i) along
+n(u) = n_i + u (n_i+1 - n_i) (a quadratic in u), s = s_i + u (s_i+1 - s_i), and t is its
 distance from c(u) along n(u). On an arc these lines pass through the centre, so s is the
-arc station up to the chord's sub-millimetre difference; the triangles' own affine map
-alone would put a point at the middle of a 0.25 m quad on a 50 m radius 21 mm off in s
-(W = 10 m), a saw-tooth along the road. :meth:`RoadFrame.to_world` is its exact inverse.
+arc station up to the chord's sub-millimetre difference; the study's two affine triangles
+would put a point at the middle of a 0.25 m quad on a 50 m radius 21 mm off in s (W =
+10 m), a saw-tooth along the road. :meth:`RoadFrame.to_world` is the exact inverse.
 
 Assignment rule: on the inside of a curve tighter than W the quads fold over one
-another; a point covered by several triangles takes the one giving the smallest
-|t| (the nearest stretch of road), ties to the lowest station. A point in no
-triangle (beyond the path's ends or further than W) is outside the frame; points
-are kept up to W + 5 mm (the frame's accuracy budget) so that the mapping's own
+another; a point on the lines of several quads takes the one giving the smallest |t|
+(the nearest stretch of road), ties to the lowest station. A point on no quad's lines
+within W (beyond the path's ends or further than W) is outside the frame; points are
+kept up to W + 5 mm (the frame's accuracy budget) so that the mapping's own
 sub-millimetre error never drops a point that lies within W.
 """
 
@@ -66,8 +65,7 @@ class RoadFrame:
     normals: np.ndarray  # (n, 2) unit, pointing left
     station_m: np.ndarray  # (n,)
     half_width_m: float
-    tri: np.ndarray  # (n-1, 2, 12) per-triangle affine data
-    quad: np.ndarray  # (n-1, 10) per quad: c_i, c_i+1, n_i, n_i+1, s_i, s_i+1
+    quad: np.ndarray  # (n-1, 13) per quad: see _quad_table
     lookup: tuple  # (origin, cell_m, shape, table, items); see _build_lookup
 
     @classmethod
@@ -108,11 +106,9 @@ class RoadFrame:
         normals = np.asarray(normals, dtype=np.float64)
         station = np.asarray(station_m, dtype=np.float64)
         w_quad = half_width_m + _MARGIN_M
-        tri = _triangles(nodes, normals, station, w_quad)
         lookup = _build_lookup(nodes, normals, w_quad, lookup_cell_m)
-        quad = np.column_stack([nodes[:-1], nodes[1:], normals[:-1], normals[1:],
-                                station[:-1], station[1:]])
-        return cls(nodes, normals, station, float(half_width_m), tri, quad, lookup)
+        quad = _quad_table(nodes, normals, station)
+        return cls(nodes, normals, station, float(half_width_m), quad, lookup)
 
     @property
     def length_m(self) -> float:
@@ -147,7 +143,8 @@ class RoadFrame:
     def _map(self, x, y):
         origin, cell, shape, table, items = self.lookup
         return _forward(x, y, origin[0], origin[1], cell, shape[0], shape[1], table, items,
-                        self.tri, self.quad, self.half_width_m + _KEEP_TOL_M,
+                        self.quad, self.half_width_m + _MARGIN_M,
+                        self.half_width_m + _KEEP_TOL_M,
                         max(1, min(len(x) // 4096, 64 * numba.get_num_threads())))
 
     def to_world(self, s, t):
@@ -258,32 +255,6 @@ def _polyline_nodes(xy: np.ndarray, spacing: float):
     return np.vstack(nodes), np.vstack(tangents)
 
 
-def _triangles(nodes, normals, station, W):
-    """Per segment and triangle: world origin P0, inverse edge matrix, strip origin and edges."""
-    L = nodes + W * normals
-    R = nodes - W * normals
-    n = len(nodes) - 1
-    out = np.zeros((n, 2, 12))
-    sl, sr = np.column_stack([station, np.full_like(station, W)]), \
-        np.column_stack([station, np.full_like(station, -W)])
-    worlds = [(L[:-1], R[:-1], L[1:]), (R[:-1], L[1:], R[1:])]
-    strips = [(sl[:-1], sr[:-1], sl[1:]), (sr[:-1], sl[1:], sr[1:])]
-    for k in range(2):
-        P0, P1, P2 = worlds[k]
-        Q0, Q1, Q2 = strips[k]
-        a, b = P1 - P0, P2 - P0
-        det = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv = np.column_stack([b[:, 1], -b[:, 0], -a[:, 1], a[:, 0]]) / det[:, None]
-        inv[np.abs(det) < 1e-12] = np.nan  # degenerate triangle: never matches
-        out[:, k, 0:2] = P0
-        out[:, k, 2:6] = inv
-        out[:, k, 6:8] = Q0
-        out[:, k, 8:10] = Q1 - Q0
-        out[:, k, 10:12] = Q2 - Q0
-    return out
-
-
 # --------------------------------------------------------------------------- lookup
 
 
@@ -320,7 +291,7 @@ def _convex_quads(L, R) -> np.ndarray:
 @numba.njit(cache=True)
 def _simple_cells(offsets, items, convex):
     # A cell whose quads are one unbroken run of convex neighbours is tiled by them without
-    # overlap: the first triangle that holds a point is the only one, so the search can stop.
+    # overlap: the first quad that holds a point is the only one, so the search can stop.
     out = np.zeros(offsets.shape[0] - 1, dtype=np.bool_)
     for j in range(out.shape[0]):
         lo = items[offsets[j]]
@@ -438,60 +409,54 @@ def _quad_cells(L, R, ox, oy, cell, ny):
 
 
 @numba.njit(cache=True, inline="always")
-def _in_triangle(d, x, y, tol):
-    dx = x - d[0]
-    dy = y - d[1]
-    b1 = d[2] * dx + d[3] * dy
-    b2 = d[4] * dx + d[5] * dy
-    if b1 >= tol and b2 >= tol and 1.0 - b1 - b2 >= tol:
-        return True, d[6] + b1 * d[8] + b2 * d[10], d[7] + b1 * d[9] + b2 * d[11]
-    return False, 0.0, 0.0
-
-
-@numba.njit(cache=True, inline="always")
-def _in_quad(q, x, y, s_guess):
-    """(s, t) of (x, y) on the quad's cross-section lines (see the module docstring)."""
-    ds = q[9] - q[8]
+def _in_quad(q, x, y, w):
+    """(hit, s, t) of (x, y) on the quad's cross-section lines (see the module docstring):
+    hit where its line lies within the quad (0 <= u <= 1) and |t| <= ``w``. ``q``: a row
+    of :func:`_quad_table`. The root of the quadratic comes from the linear one,
+    u1 = -c0 / c1, by its series in c2 (of the order of the quad's turn), and a Newton
+    step where the quad turns sharply."""
     qx, qy = x - q[0], y - q[1]
-    dcx, dcy = q[2] - q[0], q[3] - q[1]
-    dnx, dny = q[6] - q[4], q[7] - q[5]
     # cross(q - u dc, n0 + u dn) = c0 + c1 u + c2 u^2 = 0
     c0 = qx * q[5] - qy * q[4]
-    c1 = (qx * dny - qy * dnx) - (dcx * q[5] - dcy * q[4])
-    c2 = -(dcx * dny - dcy * dnx)
-    u = (s_guess - q[8]) / ds
-    for _ in range(6):
-        d = c1 + 2.0 * c2 * u
-        if d == 0.0:
-            break
-        u -= (c0 + u * (c1 + c2 * u)) / d
-    nx = q[4] + u * dnx
-    ny = q[5] + u * dny
-    norm = np.sqrt(nx * nx + ny * ny)
-    ex, ey = qx - u * dcx, qy - u * dcy
-    # No root in the quad, or none found: folded quads on the inside of a tight curve.
-    if not (-1e-6 <= u <= 1.0 + 1e-6) or norm < 1e-3 or abs(ex * ny - ey * nx) > 1e-7 * norm:
+    c1 = (qx * q[7] - qy * q[6]) - q[11]
+    c2 = q[10]
+    if c1 == 0.0:
         return False, 0.0, 0.0
-    return True, q[8] + u * ds, (ex * nx + ey * ny) / norm
+    r = 1.0 / c1
+    u = -c0 * r
+    e = c2 * u * r
+    u -= u * e * (1.0 - 2.0 * e)
+    if abs(e) > 1e-3:
+        u -= (c0 + u * (c1 + c2 * u)) / (c1 + 2.0 * c2 * u)
+    if not (-1e-9 <= u <= 1.0 + 1e-9):
+        return False, 0.0, 0.0
+    nx = q[4] + u * q[6]
+    ny = q[5] + u * q[7]
+    # |n(u)|^2 = 1 - u (1 - u) |dn|^2 for unit n_i, n_i+1: 1 / |n(u)| by its series
+    a = u * (1.0 - u) * q[12]
+    t = ((qx - u * q[2]) * nx + (qy - u * q[3]) * ny) * (1.0 + a * (0.5 + 0.375 * a))
+    if abs(t) > w:
+        return False, 0.0, 0.0
+    return True, q[8] + u * q[9], t
 
 
-@numba.njit(cache=True, inline="always")
-def _locate(tri, quad, seg, x, y, tol):
-    """(hit, s, t) of (x, y) in quad ``seg``: inside one of its triangles and on one of
-    its cross-section lines."""
-    for k in range(2):
-        hit, s, t = _in_triangle(tri[seg, k], x, y, tol)
-        if hit:
-            return _in_quad(quad[seg], x, y, s)
-    return False, 0.0, 0.0
+def _quad_table(nodes, normals, station):
+    """Per quad: c_i, c_i+1 - c_i, n_i, n_i+1 - n_i, s_i, s_i+1 - s_i, the constants of
+    :func:`_in_quad`'s quadratic, -cross(dc, dn) and cross(dc, n_i), and |dn|^2."""
+    dc = np.diff(nodes, axis=0)
+    dn = np.diff(normals, axis=0)
+    n0 = normals[:-1]
+    return np.column_stack([nodes[:-1], dc, n0, dn, station[:-1], np.diff(station),
+                            -(dc[:, 0] * dn[:, 1] - dc[:, 1] * dn[:, 0]),
+                            dc[:, 0] * n0[:, 1] - dc[:, 1] * n0[:, 0],
+                            (dn * dn).sum(axis=1)])
 
 
 @numba.njit(parallel=True, cache=True)
-def _forward(x, y, ox, oy, cell, nx, ny, table, items, tri, quad, half_width, n_blocks):
+def _forward(x, y, ox, oy, cell, nx, ny, table, items, quad, w_quad, half_width, n_blocks):
     n = x.shape[0]
     s_out = np.full(n, np.nan)
     t_out = np.full(n, np.nan)
-    tol = -1e-9
     # Blocks of consecutive points, each walked in order by one thread with a hint: the quad
     # of the previous point. Survey files come in acquisition order, so the hint mostly hits.
     for b in numba.prange(n_blocks):
@@ -509,7 +474,7 @@ def _forward(x, y, ox, oy, cell, nx, ny, table, items, tri, quad, half_width, n_
             bs = np.nan
             bt = np.nan
             if simple and hint >= 0:
-                hit, s, t = _locate(tri, quad, hint, x[p], y[p], tol)
+                hit, s, t = _in_quad(quad[hint], x[p], y[p], w_quad)
                 if hit:
                     best = abs(t)
                     bs = s
@@ -519,7 +484,7 @@ def _forward(x, y, ox, oy, cell, nx, ny, table, items, tri, quad, half_width, n_
                     if simple and best < 1e300:
                         break
                     seg = items[q]
-                    hit, s, t = _locate(tri, quad, seg, x[p], y[p], tol)
+                    hit, s, t = _in_quad(quad[seg], x[p], y[p], w_quad)
                     if hit and abs(t) < best - 1e-12:
                         best = abs(t)
                         bs = s
