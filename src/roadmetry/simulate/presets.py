@@ -159,7 +159,7 @@ def two_lane_shallow_ruts(seed: int = 0) -> Scenario:
 
 def two_lane_deep_ruts(seed: int = 0) -> Scenario:
     """The car-roof study's second road: 696 m, ruts to 40 mm with shoving beside them,
-    patches, rougher (ISO 8608 wheel paths C, D; C, B), VLP-16 on two round trips."""
+    patches, rougher (ISO 8608 wheel paths C, C; B, C), VLP-16 on two round trips."""
     length = 696.0
     road = Alignment([straight(200.0), clothoid(50.0, 0.0, -1 / 250), arc(150.0, -250.0),
                       clothoid(50.0, -1 / 250, 0.0), straight(246.0)],
@@ -179,7 +179,7 @@ def two_lane_deep_ruts(seed: int = 0) -> Scenario:
         patches=(Patch(120.0, 131.0, -3.3, -0.2, -4.0), Patch(540.0, 552.0, 0.3, 3.2, 7.0)),
         depressions=_settlements(rng, [(-3.5, 3.5)], length, 3, radius=(0.8, 2.0),
                                  depth=(10, 30), seed=seed + 50, potholes=2),
-        wheel_path_gd0=wheel_path_classes("CDCB"), length_m=length, seed=seed, marking_mm=2.0,
+        wheel_path_gd0=wheel_path_classes("CCBC"), length_m=length, seed=seed, marking_mm=2.0,
         roadside=True, shoulder_m=0.5, curb_mm=120.0, sidewalk_m=1.8)
     obstacles = random_clutter(surface, length, rng, passes=4, parked_per_100m=2.0)
     return Scenario("two-lane-deep-ruts", road, surface, length, spacing_m=0.02,
@@ -241,7 +241,7 @@ def rural_1km_uav(seed: int = 0) -> Scenario:
         patches=(Patch(420.0, 433.0, -3.0, -0.2, 5.0), Patch(760.0, 766.0, 0.2, 2.9, -3.0)),
         cracks=random_cracks(rng, list(lanes), length, longitudinal=25, transverse=30,
                              alligator=6),
-        wheel_path_gd0=wheel_path_classes("CBDC"), length_m=length, seed=seed,
+        wheel_path_gd0=wheel_path_classes("CBCB"), length_m=length, seed=seed,
         roadside=True, shoulder_m=0.5)
     obstacles = random_clutter(surface, length, rng, passes=1, parked_per_100m=0.5,
                                moving_per_pass=4, pedestrians_per_100m=0.2,
