@@ -145,7 +145,7 @@ class ProfilesConfig(_Section):
         "(where the noise's IRI is iri_noise_share of the profile's or more: below that the "
         "estimate's own error outweighs what it takes out; on the mobile-mapping presets "
         "the correction made the IRI worse, on the drone ones better)")
-    iri_noise_share: float = Field(0.3, ge=0, le=1, description="auto: the noise's share of "
+    iri_noise_share: float = Field(0.5, ge=0, le=1, description="auto: the noise's share of "
                                    "a profile's IRI from which it is taken out")
 
     @field_validator("iri_noise_correction", mode="before")

@@ -397,7 +397,7 @@ def _station_rut(m: SectionInputs, k: int, i: int, pass_id, pc: ProfilesConfig, 
     return cache[key]
 
 
-def _mean_rut(ruts, *, min_share: float = 0.5) -> LaneRut | None:
+def _mean_rut(ruts, *, min_share: float = 0.3) -> LaneRut | None:
     """The stations' ruts averaged, wheel path by wheel path (depth, offset, width, area,
     heave); None where fewer than ``min_share`` of the stations have one."""
     got = [r for r in ruts if r is not None]
