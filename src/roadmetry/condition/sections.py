@@ -187,12 +187,17 @@ def _section(m: SectionInputs, k: int, a, b, length, tracks, pc: ProfilesConfig,
     prof, by_pass = _lane_profile(m, k, rows)
     kept: list = []
     _smoothed_into(t, prof, lo, hi, pc, kept)
-    rut = _mean_rut([_station_rut(m, k, i, None, pc, station_ruts)
-                     for i in np.flatnonzero(rows)])
+    stations = [_station_rut(m, k, i, None, pc, station_ruts) for i in np.flatnonzero(rows)]
+    per_station = _per_station(stations, pc)
+    if per_station:
+        rut = _mean_rut([r for r, _ in stations])
+    else:  # too noisy for a wire on each station: on the section's (median) profile
+        rut = _section_rut(t, prof, lo, hi, pc)
     per_pass = []
-    for p, _ in by_pass:
-        r = _mean_rut([_station_rut(m, k, i, p, pc, station_ruts)
-                       for i in np.flatnonzero(rows)])
+    for p, pp in by_pass:
+        r = _mean_rut([_station_rut(m, k, i, p, pc, station_ruts)[0]
+                       for i in np.flatnonzero(rows)]) if per_station \
+            else _section_rut(t, pp, lo, hi, pc)
         if r is not None:
             per_pass.append(r.depth_mm)
     unc = float(np.std(per_pass, ddof=1) / np.sqrt(len(per_pass))) \
@@ -269,12 +274,19 @@ def _section_iri(m: SectionInputs, k: int, j: int, tracks, pc: ProfilesConfig):
     return iri_r, iri_l, valid, noise_r, noise_l, np.nan, np.nan
 
 
+#: A noise's IRI this share of the profile's or more leaves no IRI to tell (NaN).
+NOISE_ONLY = 0.9
+
+
 def corrected_iri(measured: float, noise: float, pc: ProfilesConfig) -> float:
     """A profile's IRI less its noise's in quadrature: always (``on``), never (``off``), or
-    (``auto``) where the noise's IRI is ``iri_noise_share`` of the profile's or more."""
+    (``auto``) where the noise's IRI is ``iri_noise_share`` of the profile's or more; NaN
+    where the noise's is :data:`NOISE_ONLY` of it or more."""
     mode = pc.iri_noise_correction
     if mode == "on" or (mode == "auto" and np.isfinite(noise) and measured > 0
                         and noise >= pc.iri_noise_share * measured):
+        if noise >= NOISE_ONLY * measured:  # the profile is its noise: no IRI to tell
+            return float("nan")
         return less_noise(measured, noise)
     return measured
 
@@ -333,15 +345,17 @@ def _rut(method, t, z, lane, straightedge_m):
 
 
 def _smoothed(t, prof, lo, hi, pc):
-    """The section profile's offsets and heights inside the lane, smoothed; None if too
-    few."""
+    """The section profile's offsets and heights inside the lane, smoothed, and the robust
+    scale of what the smoothing took out (its noise; NaN unsmoothed); None if too few."""
     inside = (t >= lo - 1e-9) & (t <= hi + 1e-9) & np.isfinite(prof)
     if inside.sum() < 5:
         return None
     tt, zz = t[inside], prof[inside]
+    sigma = np.nan
     if pc.smooth_m > 0:
         raw = zz
         zz = smooth(tt, zz, pc.smooth_m)
+        sigma = 1.4826 * float(quiet(np.nanmedian, np.abs(raw - zz)))
         # the lane's edges lie on its markings, which may stand proud of the pavement (a
         # few mm of paint, where the wire rests): the smoother would round that narrow
         # step off, so the cells on the marking's inner half take the mean of their own
@@ -353,20 +367,24 @@ def _smoothed(t, prof, lo, hi, pc):
                 zz = np.where(band, raw[band].mean(), zz)
         ok = np.isfinite(zz)
         tt, zz = tt[ok], zz[ok]
-    return tt, zz
+    return tt, zz, sigma
 
 
 def _smoothed_into(t, prof, lo, hi, pc, keep: list) -> None:
     got = _smoothed(t, prof, lo, hi, pc)
     if got is not None:
-        keep.append(got)
+        keep.append(got[:2])
 
 
-def _section_rut(t, prof, lo, hi, pc):
+def _section_rut(t, prof, lo, hi, pc, noise: list | None = None):
+    """The rut of profile ``prof`` in lane [lo, hi] after smoothing (None if too few
+    heights); ``noise`` gets the scale of what the smoothing took out."""
     got = _smoothed(t, prof, lo, hi, pc)
     if got is None:
         return None
-    tt, zz = got
+    tt, zz, sigma = got
+    if noise is not None:
+        noise.append(sigma)
     try:
         return _rut(pc.rut_method, tt, zz, (lo, hi), pc.straightedge_m)
     except Exception:  # InputError: too few heights, or a 5-point sensor over a gap
@@ -391,10 +409,20 @@ def _station_rut(m: SectionInputs, k: int, i: int, pass_id, pc: ProfilesConfig, 
     key = (k, int(i), pass_id)
     if key not in cache:
         lo, hi = (float(e[i]) for e in m.lanes.lane(k))
-        row = _station_row(m, k, i, pass_id)
-        cache[key] = _section_rut(m.t_m, row, lo, hi, pc) \
+        noise: list = []
+        rut = _section_rut(m.t_m, _station_row(m, k, i, pass_id), lo, hi, pc, noise) \
             if np.isfinite(lo) and np.isfinite(hi) else None
+        cache[key] = (rut, noise[0] if noise else np.nan)
     return cache[key]
+
+
+def _per_station(stations, pc: ProfilesConfig) -> bool:
+    """Whether the stations' profiles are quiet enough for a rut on each (the median of
+    what their smoothing took out at most ``pc.station_noise_mm``)."""
+    noise = [n for r, n in stations if r is not None and np.isfinite(n)]
+    if pc.smooth_m <= 0:
+        return True
+    return bool(noise) and 1000 * float(np.median(noise)) <= pc.station_noise_mm
 
 
 def _mean_rut(ruts, *, min_share: float = 0.3) -> LaneRut | None:
