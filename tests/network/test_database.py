@@ -117,9 +117,19 @@ def test_trends_show_the_ruts_deepening(network):
         (t["s_common_start_m"] >= 10) & (t["s_common_start_m"] <= 100)
     assert sel.sum() >= 8
     rate = t["rut_max_mm_per_year"][sel]
-    latest = t["rut_max_mm_latest"][sel]
-    # ruts 1.5 times deeper a year later: the rate is a third of the latest depth
-    assert np.all(np.abs(rate - latest / 3) <= 1.2)
+    # ruts 1.5 times deeper a year later: the rate is how much deeper the truth's lane 1
+    # rut depth (the deeper wheel path's, per metre, over the section) is in the second
+    # survey (the wire rests on the roughness too, so not quite a third of the latest)
+    a, b = (np.genfromtxt(run.parent / "sim" / "truth" / "rut.csv", delimiter=",",
+                          names=True) for run in (run_a, run_b))
+    true_rate = []
+    for s0 in t["s_common_start_m"][sel]:
+        depth = [np.mean(np.maximum(x["wire_low_mm"], x["wire_high_mm"])[
+            (x["lane"] == 0) & (x["s_m"] >= s0) & (x["s_m"] < s0 + 10)]) for x in (a, b)]
+        true_rate.append(depth[1] - depth[0])
+    # (each survey's 10 m rut depth within about 1 mm at 400 points/m2 and 3 mm of noise)
+    err = np.abs(rate - np.array(true_rate))
+    assert err.mean() <= 1.2 and err.max() <= 2.5, (rate, true_rate)
     assert np.all(rate > 1.0)
 
 
