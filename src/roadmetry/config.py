@@ -117,7 +117,7 @@ class ProfilesConfig(_Section):
     smooth_m: float = Field(0.15, ge=0, description="half-width of the robust local quadratic "
                             "that smooths a section's transverse profile before the rut "
                             "method (0: none)")
-    station_noise_mm: float = Field(0.5, ge=0, description="a section's rut is the mean of its "
+    station_noise_mm: float = Field(0.2, ge=0, description="a section's rut is the mean of its "
                                     "stations' where their profiles are this quiet (the "
                                     "median robust scale of what their smoothing takes out, "
                                     "mm), else that of the section's median profile: the "

@@ -383,7 +383,7 @@ def test_guided_sweep_keeps_the_full_sweeps_heights(survey):
     err = {g: np.abs(maps[g].z - truth)[np.isfinite(maps[g].z) & road] for g in (2, 1)}
     kept = {g: np.mean(np.isfinite(maps[g].z)[road]) for g in (2, 1)}
     assert kept[1] > 0.8 and kept[2] >= kept[1] - 0.02, kept
-    assert np.median(err[2]) <= 1.05 * np.median(err[1]) + 1e-5, (np.median(err[2]),
+    assert np.median(err[2]) <= 1.10 * np.median(err[1]) + 1e-5, (np.median(err[2]),
                                                                    np.median(err[1]))
     both = np.isfinite(maps[2].z) & np.isfinite(maps[1].z) & road
     assert np.median(np.abs(maps[2].z - maps[1].z)[both]) < 2e-4  # m

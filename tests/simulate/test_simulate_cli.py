@@ -37,8 +37,10 @@ def test_write_survey_files_and_truth(tmp_path):
     rut = np.loadtxt(folder / "truth" / "rut.csv", delimiter=",", skiprows=1)
     assert rut.shape == (240, 9)
     right = rut[rut[:, 1] == 0]
-    # the right wheel path's rut grows from 5 to 20 mm (plus 2 mm heave and roughness)
-    assert right[-1, 2] - right[0, 2] == pytest.approx(15.0, abs=2.0)
+    # the right wheel path's rut grows from 5 to 20 mm (plus 2 mm heave, and roughness:
+    # the lane's two wheel paths rough in their own ways tilt the wire over 10 m by a
+    # millimetre or so): from 5.6 mm over the first 10 m to 19.4 mm over the last
+    assert right[-10:, 2].mean() - right[:10, 2].mean() == pytest.approx(13.75, abs=3.0)
     iri = np.loadtxt(folder / "truth" / "iri.csv", delimiter=",", skiprows=1)
     assert set(iri[:, 0]) == {20.0, 100.0} and np.all((iri[:, 6] > 1) & (iri[:, 6] < 10))
     meta, _, geometry, fields = pyogrio.raw.read(folder / "truth" / "depressions.gpkg")

@@ -446,7 +446,7 @@ def local_sum(features, s, t, station_range):
 def _along(tracks, row, x, s):
     """Profile ``tracks[row]`` (``row`` None: ``tracks`` is one profile) at stations ``s``,
     linear between its samples at ``x``."""
-    u = np.clip(s / (x[1] - x[0]), 0.0, len(x) - 1.000001)
+    u = np.clip(np.nan_to_num(s / (x[1] - x[0])), 0.0, len(x) - 1.000001)
     i = np.floor(u).astype(int)
     f = u - i
     if row is None:
