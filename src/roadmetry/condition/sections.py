@@ -137,14 +137,20 @@ def measure_sections(m: SectionInputs, pc: ProfilesConfig, sc: SectionsConfig, *
     thr = threshold_mm / 1000.0
     end = float(s[-1] + ds / 2)
     table = SectionTable()
-    station_ruts: dict = {}  # (lane, station index, pass or None) -> LaneRut or None
+    station_ruts: dict = {}  # (lane, station index, pass or None) -> (LaneRut or None, noise)
+    # one rule a lane for the whole survey, so that its sections (and the next survey's)
+    # are measured alike
+    quiet_lanes = {k: _per_station([_station_rut(m, k, i, None, pc, station_ruts)
+                                    for i in range(len(s))], pc)
+                   for k in range(m.lanes.n_lanes)}
     for length in sc.lengths_m:
         tracks = _iri_tracks(m, pc.longitudinal_dx_m, length)
         first = len(table.rows)
         for k in range(m.lanes.n_lanes):
             for a in np.arange(0.0, end - 1e-9, length):
                 b = min(a + length, end)
-                got = _section(m, k, a, b, length, tracks, pc, sc, thr, station_ruts)
+                got = _section(m, k, a, b, length, tracks, pc, sc, thr,
+                               (station_ruts, quiet_lanes[k]))
                 if got is not None:
                     table.rows.append(got[0])
                     table.profiles.append(got[1])
@@ -172,7 +178,7 @@ def _iri_tracks(m: SectionInputs, dx: float, length: float):
 
 
 def _section(m: SectionInputs, k: int, a, b, length, tracks, pc: ProfilesConfig,
-             sc: SectionsConfig, thr: float, station_ruts: dict):
+             sc: SectionsConfig, thr: float, ruts: tuple):
     """Lane ``k``'s section [a, b): (row, profile, pass profiles), None without cells."""
     s, t = m.stations_m, m.t_m
     rows = (s >= a) & (s < b)
@@ -187,8 +193,8 @@ def _section(m: SectionInputs, k: int, a, b, length, tracks, pc: ProfilesConfig,
     prof, by_pass = _lane_profile(m, k, rows)
     kept: list = []
     _smoothed_into(t, prof, lo, hi, pc, kept)
+    station_ruts, per_station = ruts
     stations = [_station_rut(m, k, i, None, pc, station_ruts) for i in np.flatnonzero(rows)]
-    per_station = _per_station(stations, pc)
     if per_station:
         rut = _mean_rut([r for r, _ in stations])
     else:  # too noisy for a wire on each station: on the section's (median) profile
@@ -417,8 +423,8 @@ def _station_rut(m: SectionInputs, k: int, i: int, pass_id, pc: ProfilesConfig, 
 
 
 def _per_station(stations, pc: ProfilesConfig) -> bool:
-    """Whether the stations' profiles are quiet enough for a rut on each (the median of
-    what their smoothing took out at most ``pc.station_noise_mm``)."""
+    """Whether a lane's stations' profiles are quiet enough for a rut on each (the median
+    of what their smoothing took out at most ``pc.station_noise_mm``)."""
     noise = [n for r, n in stations if r is not None and np.isfinite(n)]
     if pc.smooth_m <= 0:
         return True
