@@ -2,6 +2,7 @@
 the rasters in the survey's CRS, the HTML report rendered by headless Chromium, and
 `roadmetry report` on a finished run."""
 
+import csv
 import json
 import os
 import shutil
@@ -136,6 +137,14 @@ def test_report_renders_every_figure_without_console_errors(demo, tmp_path):
     sc, sim, out = demo
     html = (out / "report.html").read_text(encoding="utf-8")
     assert "http://" not in html and "https://" not in html  # opens offline
+    # how much of each IRI is noise: the 100 m sections' noise share, as sections.csv has it
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["profiles"]["footprint_m"] == 0.1
+    assert "IRI and the noise in it" in html and "footprint 0.1 m wide" in html
+    with open(out / "sections.csv", encoding="utf-8") as fh:
+        row = next(r for r in csv.DictReader(fh) if float(r["section_m"]) == 100)
+    iri, noise, raw = (float(row[f"iri_{k}right_m_per_km"]) for k in ("", "noise_", "profile_"))
+    assert f"<td>{iri:.2f}</td><td>{noise:.2f}</td><td>{100 * noise / raw:.0f} %" in html
     assert all((out / "figures" / n).stat().st_size > 10_000 for n in
                ("map.png", "along.png", "transverse.png", "deviation.png"))
     exe = _chromium()
