@@ -195,9 +195,9 @@ def test_settlement_and_pothole_found_no_false_regions(demo):
 def _street(folder, clutter: bool):
     sc = preset("demo", 5)
     # a new street (class A): class B and C wheel paths have dips over 10 mm of their own
-    sc.surface = surf = replace(sc.surface, wheel_path_gd0=wheel_path_classes("AAAA"),
-                                ruts=(), depressions=(), marking_mm=2.0, roadside=True,
-                                curb_mm=150.0, sidewalk_m=2.0, shoulder_m=0.3)
+    sc.surface = replace(sc.surface, wheel_path_gd0=wheel_path_classes("AAAA"),
+                         ruts=(), depressions=(), marking_mm=2.0, roadside=True,
+                         curb_mm=150.0, sidewalk_m=2.0, shoulder_m=0.3)
     if clutter:
         sc.obstacles = (Obstacle("vehicle", 30.0, -5.3, 4.4, 1.8, 1.5),  # on the sidewalk
                         Obstacle("vehicle", 70.0, 1.75, 4.6, 1.9, 1.6, pass_id=1),  # in a lane
@@ -281,29 +281,32 @@ def test_deviation_per_point(demo, tmp_path):
     assert abs(np.nanmedian(dev[flat])) < 0.002
 
 
-def test_section_rut_is_the_mean_of_its_stations_and_its_profile_the_median(demo):
+def test_section_rut_on_its_median_profile_or_the_mean_of_its_stations(demo, tmp_path):
     from roadmetry.measures.rutting import wire_rut
 
-    _, _, out = demo
+    _, sim, out = demo
+    # this 3 cm cloud's stations are not quiet enough (0.27 mm > 0.2): each section's rut
+    # is that of its profile, the stations' median, as section_profiles.csv has it
     prof = np.genfromtxt(out / "section_profiles.csv", delimiter=",", names=True)
-    tp = np.genfromtxt(out / "transverse_profiles.csv", delimiter=",", names=True)
-    rows = [r for r in _rows(out / "sections.csv") if float(r["section_m"]) == 10]
-    for r in rows[:6]:
+    for r in [r for r in _rows(out / "sections.csv") if float(r["section_m"]) == 10][:6]:
+        sel = (prof["section_m"] == 10) & (prof["lane"] == int(r["lane"])) \
+            & (prof["s_start_m"] == float(r["s_start_m"]))
+        rut = wire_rut(prof["t_m"][sel], prof["height_mm"][sel] / 1000,
+                       (float(r["t_right_m"]), float(r["t_left_m"])))
+        assert rut.depth_mm == pytest.approx(_f(r["rut_max_mm"]), abs=0.02)
+    # taken as quiet, the mean of its stations' own ruts, wheel path by wheel path
+    each = _rerun(sim, tmp_path / "each", "profiles.station_noise_mm=1")
+    tp = np.genfromtxt(each / "transverse_profiles.csv", delimiter=",", names=True)
+    for r in [r for r in _rows(each / "sections.csv") if float(r["section_m"]) == 10][:6]:
         lane, a = int(r["lane"]), float(r["s_start_m"])
         edges = (float(r["t_right_m"]), float(r["t_left_m"]))
-        # each station's own profile, wheel path by wheel path (unsmoothed here: the run
-        # smooths it a little, so the noise lifts these wires a little more)
+        # (unsmoothed here: the run smooths each a little, so the noise lifts these more)
         per = [wire_rut(tp["t_m"][k], tp["height_mm"][k] / 1000, edges)
                for s in np.arange(a + 0.5, a + 10.0, 1.0)
                for k in [(tp["lane"] == lane) & (np.abs(tp["s_m"] - s) < 1e-6)]]
         for side, col in (("low", "rut_right_mm"), ("high", "rut_left_mm")):
             mean = np.mean([getattr(p, side).depth_mm for p in per])
             assert mean - 1.0 < _f(r[col]) <= mean + 0.1
-        # the section's profile (the stations' median, smoothed: what the report draws)
-        # has about the same rut
-        sel = (prof["section_m"] == 10) & (prof["lane"] == lane) & (prof["s_start_m"] == a)
-        median = wire_rut(prof["t_m"][sel], prof["height_mm"][sel] / 1000, edges).depth_mm
-        assert median == pytest.approx(_f(r["rut_max_mm"]), abs=1.5)
 
 
 def test_bad_section_lengths_are_refused_before_anything_is_written(tmp_path):
