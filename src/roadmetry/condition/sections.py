@@ -194,9 +194,9 @@ def _section(m: SectionInputs, k: int, a, b, length, tracks, pc: ProfilesConfig,
     kept: list = []
     _smoothed_into(t, prof, lo, hi, pc, kept)
     station_ruts, per_station = ruts
-    stations = [_station_rut(m, k, i, None, pc, station_ruts) for i in np.flatnonzero(rows)]
     if per_station:
-        rut = _mean_rut([r for r, _ in stations])
+        rut = _mean_rut([_station_rut(m, k, i, None, pc, station_ruts)[0]
+                         for i in np.flatnonzero(rows)])
     else:  # too noisy for a wire on each station: on the section's (median) profile
         rut = _section_rut(t, prof, lo, hi, pc)
     per_pass = []

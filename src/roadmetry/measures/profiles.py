@@ -283,11 +283,21 @@ def longitudinal_noise(z_fine, t_centres, offsets, *, footprint_m: float = 0.10,
     station, half the difference between the height of the even and of the odd cells
     within ``noise_band_m`` of the line, scaled to the standard error of the footprint's
     sample (see the module docstring). NaN where either half is empty."""
+    return line_profile(z_fine, t_centres, offsets, footprint_m=footprint_m,
+                        noise_band_m=noise_band_m, counts=counts)[1]
+
+
+def line_profile(z_fine, t_centres, offsets, *, footprint_m: float = 0.10,
+                 noise_band_m: float = 0.15, counts=None):
+    """(:func:`longitudinal`'s heights, :func:`longitudinal_noise`'s noise) in one pass
+    over the footprint."""
+    if not footprint_m > 0:
+        raise ConfigError("profiles.footprint_m must be positive")
     arrays = _arrays(z_fine, counts, t_centres, offsets)
+    h, se = _footprint(*arrays, 0.5 * float(footprint_m))
     split, inv = _split(*arrays, float(noise_band_m))
-    _, se = _footprint(*arrays, 0.5 * float(footprint_m))
     with np.errstate(invalid="ignore", divide="ignore"):
-        return split * se / np.sqrt(0.25 * inv)
+        return h, split * se / np.sqrt(0.25 * inv)
 
 
 def point_values(h):

@@ -23,8 +23,7 @@ from roadmetry.config import RoadmetryConfig
 from roadmetry.measures.profiles import (
     LongitudinalProfiles,
     TransverseProfiles,
-    longitudinal,
-    longitudinal_noise,
+    line_profile,
     point_values,
     relative_rows,
 )
@@ -197,13 +196,12 @@ def longitudinal_profiles(grids: SurveyGrids, lanes: LaneLayout, fine: Deviation
     z_long, counts = fine.z_clean_m, None
     if config.profiles.cell_height == "robust_mean" and grids.fine_robust is not None:
         z_long = np.where(np.isfinite(fine.z_clean_m), grids.fine_robust, np.nan)
-        counts = grids.fine_count
+        counts = np.ascontiguousarray(grids.fine_count, dtype=np.float64)  # once, not a path
     for k in range(lanes.n_lanes):
         for side, f in (("right", 0), ("left", 1)):
             offsets = np.interp(fs, s, wheel[:, k, f])
-            out.tracks[(k, side)] = (offsets, point_values(
-                longitudinal(z_long, t, offsets, footprint_m=pc.footprint_m, counts=counts)))
-            out.noise[(k, side)] = point_values(
-                longitudinal_noise(z_long, t, offsets, footprint_m=pc.footprint_m,
-                                   noise_band_m=pc.noise_band_m, counts=counts))
+            h, noise = line_profile(z_long, t, offsets, footprint_m=pc.footprint_m,
+                                    noise_band_m=pc.noise_band_m, counts=counts)
+            out.tracks[(k, side)] = (offsets, point_values(h))
+            out.noise[(k, side)] = point_values(noise)
     return out
