@@ -129,6 +129,19 @@ survey: {spacing_m: 0.1, noise_mm: 2}
     result = runner.invoke(app, ["simulate", str(tmp_path / "none.yaml"), "-o",
                                  str(tmp_path / "o")])
     assert result.exit_code == 2 and "no such scenario file" in result.stderr
+    # roughness per wheel path from the file, and its bad values, named with the file
+    rough = tmp_path / "rough.yaml"
+    body = "alignment: [{straight: 50}]\nroughness: {wheel_paths: %s, shared: 0.5}\n"
+    rough.write_text(body % "[B, C, A, 64e-6]")
+    surf = preset(str(rough)).surface
+    assert surf.wheel_path_gd0 == (64e-6, 256e-6, 16e-6, 64e-6) and surf.wheel_path_shared == 0.5
+    for value, message in (("[B, X, B, B]", "ISO 8608 class 'X': use A to E"),
+                           ("[B, C]", "give two a lane")):
+        rough.write_text(body % value)
+        result = runner.invoke(app, ["simulate", str(rough), "-o", str(tmp_path / "r")])
+        assert result.exit_code == 2 and f"{rough}: " in result.stderr \
+            and message in result.stderr, result.output
+        assert not (tmp_path / "r").exists()
     ok = runner.invoke(app, ["simulate", str(f), "-o", str(tmp_path / "o"), "--seed", "2"])
     assert ok.exit_code == 0, ok.output
     assert json.loads((tmp_path / "o" / "truth" / "truth.json").read_text())["preset"] == "bend"

@@ -16,13 +16,13 @@ from roadmetry.simulate.imagery import Flight
 from roadmetry.simulate.lidar import LidarModel
 from roadmetry.simulate.objects import Obstacle, random_clutter
 from roadmetry.simulate.surface import (
-    ISO8608_GD0,
     Crack,
     Depression,
     Patch,
     RoadSurface,
     Rut,
     VerticalCurve,
+    iso8608_gd0,
     wheel_path_classes,
 )
 
@@ -387,13 +387,15 @@ def from_yaml(path, seed: int = 0) -> Scenario:
     length = float(data.get("length_m", road.length_m))
     rough = data.get("roughness", 0.0)
     wheel, shared = (), 0.6
-    if isinstance(rough, dict):
-        wheel = tuple(ISO8608_GD0[c] if isinstance(c, str) else float(c)
-                      for c in rough.get("wheel_paths", ()))
-        shared = float(rough.get("shared", shared))
-        gd0 = 0.0
-    else:
-        gd0 = ISO8608_GD0[rough] if isinstance(rough, str) else float(rough)
+    try:
+        if isinstance(rough, dict):
+            wheel = tuple(iso8608_gd0(c) for c in rough.get("wheel_paths", ()))
+            shared = float(rough.get("shared", shared))
+            gd0 = 0.0
+        else:
+            gd0 = iso8608_gd0(rough)
+    except (ConfigError, TypeError, ValueError) as exc:
+        raise ConfigError(f"{path}: roughness: {exc}") from None
     survey = data.get("survey", {})
     rng = np.random.default_rng([seed, 17])
     lane_edges = tuple(data.get("lanes_m", (-3.5, 0.0, 3.5)))
@@ -434,6 +436,8 @@ def from_yaml(path, seed: int = 0) -> Scenario:
     except (KeyError, TypeError) as exc:
         raise ConfigError(f"{path}: a scenario entry lacks or misnames a field ({exc}); "
                           "see the keys in roadmetry.simulate.presets.from_yaml") from None
+    except ConfigError as exc:  # a value the road cannot take (lanes, wheel paths, ...)
+        raise ConfigError(f"{path}: {exc}") from None
     return Scenario(str(data.get("name", Path(path).stem)), road, surface, length,
                     spacing_m=float(survey.get("spacing_m", 0.02)),
                     noise_mm=float(survey.get("noise_mm", 3.0)),

@@ -56,13 +56,21 @@ ASPHALT, MARKING, PATCH, CURB, SIDEWALK, VERGE = range(6)
 MATERIALS = ("asphalt", "marking", "patch", "curb", "sidewalk", "verge")
 
 
+def iso8608_gd0(value) -> float:
+    """Gd(n0) in m^3 of an ISO 8608 class letter (A to E), or a number taken as Gd(n0)
+    (YAML reads 64e-6 as text: it is taken as the number it spells)."""
+    if isinstance(value, str) and value in ISO8608_GD0:
+        return ISO8608_GD0[value]
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"ISO 8608 class {value!r}: use A to E, or Gd(n0) in m^3") from None
+
+
 def wheel_path_classes(classes: str) -> tuple[float, ...]:
     """Gd(n0) per wheel path from ISO 8608 class letters, lane by lane from the right, each
     lane's right wheel path first: ``"BCBB"``."""
-    try:
-        return tuple(ISO8608_GD0[c] for c in classes)
-    except KeyError as exc:
-        raise ConfigError(f"ISO 8608 class {exc.args[0]!r}: use A to E") from None
+    return tuple(iso8608_gd0(c) for c in classes)
 
 
 def marking_mask(s, t, lane_edges_m) -> np.ndarray:
