@@ -3,7 +3,8 @@
     python bench/bench_accuracy.py demo rural-1km-uav six-lane-uav-settlement \
         two-lane-shallow-ruts
 
-Each preset is simulated once into bench/data/accuracy/<preset>/sim (kept for reruns),
+Each preset is simulated once into bench/data/accuracy/<preset>/sim (kept for reruns;
+its IRI truth, which needs no points, is written again each time),
 run with the default configuration, and scored by roadmetry.simulate.score. For the
 car-roof LiDAR presets the first pass alone is run and scored as well. One line of JSON
 per run.
@@ -45,7 +46,7 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args(argv)
     from roadmetry.simulate.presets import preset
-    from roadmetry.simulate.run import write_survey
+    from roadmetry.simulate.run import write_iri_truth, write_survey
     from roadmetry.simulate.score import score
 
     for name in a.presets:
@@ -58,6 +59,9 @@ def main(argv=None):
             t0 = time.perf_counter()
             write_survey(sc, sim, seed=a.seed)
             t_sim = time.perf_counter() - t0
+        # the IRI truth depends on the surface alone: written again for a kept simulation,
+        # so it is always the current definition's (simulate.truth.TRUTH_IRI_DX_M)
+        write_iri_truth(sc, sim / "truth" / "iri.csv")
         summary = json.loads((sim / "truth" / "truth.json").read_text())
         runs = [("all passes", sim / "cloud.laz")]
         if summary["sensor"] == "vlp16":

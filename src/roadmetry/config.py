@@ -142,16 +142,24 @@ class ProfilesConfig(_Section):
                                "(a band wider than a profiler's mixes in the neighbouring "
                                "surface and reads the IRI low where the wheel paths differ)")
     noise_band_m: float = Field(0.15, gt=0, description="half-width across the line of the "
-                                "cells whose even-odd difference measures the noise of the "
-                                "longitudinal samples")
+                                "cells whose third differences across measure the noise of "
+                                "the longitudinal samples beside the line")
+    noise_estimate: Literal["passes", "beside"] = Field(
+        "passes", description="how the noise of the longitudinal profiles is measured: "
+        "passes (where two or more aligned passes see the wheel path: from each pass's "
+        "own profile's departure from the combined one, which holds the passes' pose and "
+        "mapping errors as well as their points' noise; beside the line with one pass) "
+        "or beside (always by the even-odd split of the cells beside the line, which sees "
+        "only the points' noise)")
     iri_noise_correction: Literal["auto", "on", "off"] = Field(
-        "auto", description="take the sensor noise's own IRI, measured beside the line by "
-        "the even-odd split of its cells, out of the IRI in quadrature: on, off, or auto "
-        "(where the noise's IRI is iri_noise_share of the profile's or more: below that the "
-        "estimate's own error outweighs what it takes out; on the mobile-mapping presets "
-        "the correction made the IRI worse, on the drone ones better)")
-    iri_noise_share: float = Field(0.5, ge=0, le=1, description="auto: the noise's share of "
-                                   "a profile's IRI from which it is taken out")
+        "auto", description="take the noise's own IRI out of the IRI in quadrature: on, "
+        "off, or auto (wherever it was measured from the passes; measured beside the line, "
+        "where it is iri_noise_share of the profile's or more: on the mobile-mapping "
+        "preset, its noise 10-24 % of the IRI, taking it out read the IRI 2 % under the "
+        "truth, on the drone presets, 28 % and more, it took a bias of +4 % to -0.5 %)")
+    iri_noise_share: float = Field(0.25, ge=0, le=1, description="auto, noise measured "
+                                   "beside the line: the noise's share of a profile's IRI "
+                                   "from which it is taken out")
 
     @field_validator("iri_noise_correction", mode="before")
     @classmethod

@@ -5,7 +5,13 @@ import numpy as np
 import pytest
 
 from roadmetry.measures.iri import iri, less_noise
-from roadmetry.measures.profiles import longitudinal, longitudinal_noise, point_values
+from roadmetry.measures.profiles import (
+    longitudinal,
+    longitudinal_noise,
+    pass_noise,
+    point_values,
+    walsh_signs,
+)
 
 T = np.arange(-0.5, 0.5, 0.05) + 0.025  # 20 cells of 5 cm across
 
@@ -19,17 +25,25 @@ def _road(n, rng, gd0=64e-6, dx=0.25):
     return np.fft.irfft(amp * np.exp(1j * rng.uniform(0, 2 * np.pi, len(f))) * n / 2, n=n)
 
 
-def test_split_band_sees_what_differs_between_neighbouring_cells():
-    z = np.zeros((4, len(T)))
+def test_noise_beside_the_line_sees_no_quadratic_across_only_the_cells_own():
+    z = np.zeros((5, len(T)))
     z[:, 0::2], z[:, 1::2] = 0.003, -0.001  # even cells 4 mm above the odd ones
     z[1, :] = np.nan
-    # a 50 cm band: 5 even and 5 odd cells, the footprint's sample of 2 cells (each 1/2)
-    # has sqrt(1/2) / 1 of a cell's noise, the split sqrt(1/4 (1/5 + 1/5)) = sqrt(1/10)
-    got = longitudinal_noise(z, T, np.full(4, 0.0), noise_band_m=0.25)
-    assert got[[0, 2, 3]] == pytest.approx([0.002 * np.sqrt(0.5 / 0.1)] * 3, abs=1e-15)
+    # a 50 cm band: the 10 cells at -0.225 .. 0.225 m, their 7 third differences
+    # (1, -3, 3, -1) summed with alternating signs: weights (1, -4, 7, -8, 8, -8, 8, -7, 4,
+    # -1), sum of squares 388; on the band's heights (-1, 3, -1, ...) mm the sum is -112 mm;
+    # the footprint's sample, the 2 cells either side of the line (1/2 each), has sqrt(1/2)
+    # of a cell's noise
+    got = longitudinal_noise(z, T, np.full(5, 0.0), noise_band_m=0.25)
+    assert got[[0, 2, 3, 4]] == pytest.approx([-0.112 / np.sqrt(388) * np.sqrt(0.5)] * 4,
+                                              abs=1e-15)
     assert np.isnan(got[1])
-    # a band holding cells of one parity only: no estimate
-    assert np.isnan(longitudinal_noise(z, T, np.full(4, 0.025), noise_band_m=0.01)[0])
+    # a band of fewer than four cells: no estimate
+    assert np.isnan(longitudinal_noise(z, T, np.full(5, 0.0), noise_band_m=0.05)[0])
+    # a surface curving across (cross slope, a rut's flank) and climbing along: no noise
+    q = 0.02 * T + 0.08 * T ** 2
+    z = np.arange(5)[:, None] * 0.01 + q[None, :]
+    assert np.abs(longitudinal_noise(z, T, np.full(5, 0.03))).max() < 1e-15
 
 
 def test_noise_iri_comes_out_in_quadrature():
@@ -107,3 +121,51 @@ def test_point_values_give_the_iri_of_the_profile_not_of_its_cell_means():
     # alias nothing) the cell means lose 1.8 % of the IRI; their point values, 0.2 %
     assert np.median(of_means / truth) < 0.99
     assert np.median(of_points / truth) == pytest.approx(1.0, abs=0.005)
+
+
+def test_walsh_signs_are_orthogonal_and_never_keep_the_road():
+    for n in (2, 3, 4, 5, 8):
+        w = walsh_signs(n)
+        m = w.shape[0] + 1
+        assert m >= n and m & (m - 1) == 0  # the least power of two at least n
+        full = np.vstack([np.ones(n), w])
+        assert full.T @ full == pytest.approx(m * np.eye(n))  # columns orthogonal
+    assert walsh_signs(4).tolist() == [[1, -1, 1, -1], [1, 1, -1, -1], [1, -1, -1, 1]]
+
+
+def test_pass_noise_sees_what_each_pass_got_wrong_as_a_whole():
+    rng = np.random.default_rng(11)
+    n = 8000  # 2 km at 0.25 m
+    road = _road(n, rng)
+    # a random error smooth over about a metre (a Gaussian of 0.5 m standard deviation)
+    kernel = np.exp(-0.5 * (np.arange(-8, 9) * 0.5) ** 2)
+    zs, cs, actual_sum, total = [], [], 0.0, 0.0
+    for p, (sigma, pts) in enumerate([(0.002, 3), (0.003, 2), (0.002, 4), (0.004, 2)]):
+        # each pass: its points' white noise, and a height error of its own that wanders
+        # along the road (its pose), the same across the lane
+        drift = np.convolve(rng.normal(size=n), kernel, mode="same")
+        drift *= 0.003 / drift.std()
+        c = np.full((n, len(T)), float(pts))
+        z = road[:, None] + drift[:, None] + rng.normal(0, sigma / np.sqrt(pts), (n, len(T)))
+        zs.append(z)
+        cs.append(c)
+        actual_sum = actual_sum + c * z
+        total = total + c
+    combined = actual_sum / total  # the cells' count-weighted mean, as the passes combine
+    offsets = np.zeros(n)
+    h = longitudinal(combined, T, offsets, counts=total)
+    rows = pass_noise(zs, cs, T, offsets)
+    assert rows.shape == (3, n)
+    est = np.sqrt(np.mean([iri(r, 0.25).iri_m_per_km ** 2 for r in rows], axis=0))
+    actual = iri(h - road, 0.25).iri_m_per_km  # the noise the combined profile carries
+    beside = iri(longitudinal_noise(combined, T, offsets, counts=total), 0.25).iri_m_per_km
+    # beside the line sees only the points' noise, not the passes' own errors
+    assert np.median(beside / actual) < 0.75
+    assert np.median(est / actual) == pytest.approx(1.0, abs=0.05)
+    measured = iri(h, 0.25).iri_m_per_km
+    true = iri(road, 0.25).iri_m_per_km
+    corrected = np.array([less_noise(m, e) for m, e in zip(measured, est)])
+    assert np.median(measured / true) > 1.05
+    assert np.median(corrected / true) == pytest.approx(1.0, abs=0.02)
+    # one pass: nothing to compare
+    assert pass_noise(zs[:1], cs[:1], T, offsets).shape == (0, n)

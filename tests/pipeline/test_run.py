@@ -5,6 +5,7 @@ import csv
 import json
 from dataclasses import replace
 
+import laspy
 import numpy as np
 import pytest
 import shapely
@@ -86,6 +87,8 @@ def test_iri_per_100_m_within_10_percent_and_the_erd_gives_it_again(demo, tmp_pa
             and float(r["s_start_m"]) == 0]
     assert len(rows) == 2
     config = RoadmetryConfig()
+    measured_by = json.loads((out / "summary.json").read_text())["profiles"]["noise_measured"]
+    assert measured_by == "beside"  # one pass
     for r in rows:
         lane = int(r["lane"]) - 1
         t = truth[(truth["segment_m"] == 100) & (truth["lane"] == lane)
@@ -105,7 +108,8 @@ def test_iri_per_100_m_within_10_percent_and_the_erd_gives_it_again(demo, tmp_pa
         for side in ("left", "right"):
             noise = _f(r[f"iri_noise_{side}_m_per_km"])
             assert 0 < noise < 0.5 * float(cli[f"iri_{side}_m_per_km"])
-            again = corrected_iri(float(cli[f"iri_{side}_m_per_km"]), noise, config.profiles)
+            again = corrected_iri(float(cli[f"iri_{side}_m_per_km"]), noise, config.profiles,
+                                  source=measured_by)
             assert again == pytest.approx(_f(r[f"iri_{side}_m_per_km"]), abs=2e-3)
 
 def _rerun(sim, out, setting):
@@ -317,3 +321,48 @@ def test_bad_section_lengths_are_refused_before_anything_is_written(tmp_path):
     lines = [ln for ln in result.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "sections.lengths_m" in lines[0] and "> 0 m" in lines[0]
     assert not out.exists()
+
+
+def test_two_passes_measure_the_noise_from_their_differences(demo, tmp_path):
+    """The demo's road surveyed twice (the second pass's points simulated with another
+    seed, point_source_id 2): the noise of the longitudinal profiles is measured from the
+    passes, taken out, and the IRI stays within 10 % of the truth; the passes see the
+    points' white noise as the split beside the line does."""
+    sc, sim, _ = demo
+    again = tmp_path / "again"
+    again.mkdir()
+    write_survey(sc, again, seed=8)
+    a, b = laspy.read(sim / "cloud.laz"), laspy.read(again / "cloud.laz")
+    assert np.allclose(a.header.scales, b.header.scales) and \
+        np.allclose(a.header.offsets, b.header.offsets)
+    second = b.points.array.copy()
+    second["point_source_id"] = 2
+    both = laspy.LasData(a.header)
+    both.points = laspy.ScaleAwarePointRecord(np.concatenate([a.points.array, second]),
+                                              a.header.point_format, a.header.scales,
+                                              a.header.offsets)
+    both.write(tmp_path / "two.laz")
+    noise = {}
+    for how in ("passes", "beside"):
+        out = tmp_path / how
+        result = runner.invoke(app, ["run", str(tmp_path / "two.laz"), "--path",
+                                     str(sim / "centreline.csv"), "-o", str(out),
+                                     "--set", f"profiles.noise_estimate={how}"])
+        assert result.exit_code == 0, result.output
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["profiles"]["noise_measured"] == how
+        rows = [r for r in _rows(out / "sections.csv") if float(r["section_m"]) == 100
+                and float(r["s_start_m"]) == 0]
+        truth = np.genfromtxt(sim / "truth" / "iri.csv", delimiter=",", names=True)
+        got = []
+        for r in rows:
+            t = truth[(truth["segment_m"] == 100) & (truth["lane"] == int(r["lane"]) - 1)
+                      & (truth["start_m"] == 0)]
+            right, left = t["iri_m_per_km"][np.argsort(t["offset_m"])]
+            assert _f(r["iri_right_m_per_km"]) == pytest.approx(right, rel=0.10)
+            assert _f(r["iri_left_m_per_km"]) == pytest.approx(left, rel=0.10)
+            got += [_f(r["iri_noise_right_m_per_km"]), _f(r["iri_noise_left_m_per_km"])]
+        noise[how] = np.array(got)
+    # white noise alone: both ways see about the same (a 10 cm footprint of two passes)
+    assert np.all(noise["passes"] > 0)
+    assert np.median(noise["passes"] / noise["beside"]) == pytest.approx(1.0, abs=0.2)

@@ -93,8 +93,10 @@ class SectionInputs:
     ``objects`` (cells with an object on the road); ``relative``: per lane its transverse
     profile rows relative to its edges (:func:`roadmetry.measures.profiles.relative_rows`),
     ``relative_pass``: pass id -> the same per pass; ``longitudinal``: (lane index, side)
-    -> (offsets, heights) at ``fine_stations_m``, ``noise`` the same for their noise;
-    the deviation map ``deviation_m`` at ``deviation_stations_m`` x ``t_m`` with its object
+    -> (offsets, heights) at ``fine_stations_m``, ``noise`` the same key -> series with
+    their noise's statistics, (rows, stations) (the noise's IRI: the RMS of the rows'),
+    measured from the passes' differences or beside the line (``noise_source``,
+    :class:`roadmetry.measures.profiles.LongitudinalProfiles`); the deviation map ``deviation_m`` at ``deviation_stations_m`` x ``t_m`` with its object
     cells ``objects_fine``.
     """
 
@@ -112,6 +114,7 @@ class SectionInputs:
     relative_pass: dict = field(default_factory=dict)
     longitudinal: dict = field(default_factory=dict)
     noise: dict = field(default_factory=dict)
+    noise_source: str = "beside"
     fine_stations_m: np.ndarray | None = None
     survey_passes: int = 1
     lanes_assumed: bool = False
@@ -171,9 +174,11 @@ def _iri_tracks(m: SectionInputs, dx: float, length: float):
     start = float(m.fine_stations_m[0]) if m.longitudinal else 0.0
     for key, (_, h) in m.longitudinal.items():
         iri_tracks[key] = iri(h, dx, segment_m=length, start_m=start, origin_m=0.0)
-        if m.noise and key in m.noise:
-            n = np.where(np.isfinite(h), m.noise[key], np.nan)
-            noise_tracks[key] = iri(n, dx, segment_m=length, start_m=start, origin_m=0.0)
+        if m.noise and key in m.noise and len(m.noise[key]):
+            rows = np.atleast_2d(m.noise[key])
+            sq = [iri(np.where(np.isfinite(h), r, np.nan), dx, segment_m=length,
+                      start_m=start, origin_m=0.0).iri_m_per_km ** 2 for r in rows]
+            noise_tracks[key] = np.sqrt(np.mean(sq, axis=0))
     return iri_tracks, noise_tracks
 
 
@@ -272,9 +277,9 @@ def _section_iri(m: SectionInputs, k: int, j: int, tracks, pc: ProfilesConfig):
         raw = (iri_r, iri_l)
         valid = float(min(x.valid_m[j] for x in segs))
         if (k, "right") in noise_tracks:
-            noise_r, noise_l = (float(noise_tracks[(k, q)].iri_m_per_km[j])
+            noise_r, noise_l = (float(noise_tracks[(k, q)][j])
                                 for q in ("right", "left"))
-            iri_r, iri_l = (corrected_iri(v, n, pc) for v, n in
+            iri_r, iri_l = (corrected_iri(v, n, pc, source=m.noise_source) for v, n in
                             ((iri_r, noise_r), (iri_l, noise_l)))
         return iri_r, iri_l, valid, noise_r, noise_l, *raw
     return iri_r, iri_l, valid, noise_r, noise_l, np.nan, np.nan
@@ -284,13 +289,17 @@ def _section_iri(m: SectionInputs, k: int, j: int, tracks, pc: ProfilesConfig):
 NOISE_ONLY = 0.9
 
 
-def corrected_iri(measured: float, noise: float, pc: ProfilesConfig) -> float:
+def corrected_iri(measured: float, noise: float, pc: ProfilesConfig, *,
+                  source: str = "beside") -> float:
     """A profile's IRI less its noise's in quadrature: always (``on``), never (``off``), or
-    (``auto``) where the noise's IRI is ``iri_noise_share`` of the profile's or more; NaN
-    where the noise's is :data:`NOISE_ONLY` of it or more."""
+    (``auto``) wherever the noise was measured from the passes' differences (``source``
+    ``"passes"``: it sees all that differs between the passes) and, measured beside the
+    line, where it is ``iri_noise_share`` of the profile's or more; NaN where the noise's
+    is :data:`NOISE_ONLY` of it or more."""
     mode = pc.iri_noise_correction
-    if mode == "on" or (mode == "auto" and np.isfinite(noise) and measured > 0
-                        and noise >= pc.iri_noise_share * measured):
+    auto = mode == "auto" and np.isfinite(noise) and measured > 0 \
+        and (source == "passes" or noise >= pc.iri_noise_share * measured)
+    if mode == "on" or auto:
         if noise >= NOISE_ONLY * measured:  # the profile is its noise: no IRI to tell
             return float("nan")
         return less_noise(measured, noise)

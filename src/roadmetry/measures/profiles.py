@@ -27,12 +27,16 @@ wears its own way), so a band mixes in the neighbouring surface and reads the IR
 by about the band's mean distance from the line over the distance to the next wheel
 path (a 50 cm band on a 3.5 m lane: 5 %); a profiler measures a line.
 
-Noise: what the sensor's noise adds to a sample is measured beside the line: per
-station, half the difference between the heights of the even and of the odd cells
-within ``noise_band_m`` (cells 5 cm apart see the same pavement; what differs between
-the halves is noise, and half their difference has the variance of the noise of their
-mean), scaled by the ratio of the standard errors of the footprint's sample and of that
-difference, from the cells' points. The IRI of that series is the noise's own IRI.
+Noise: what the sensor's noise adds to a sample is measured beside the line
+(:func:`longitudinal_noise`): per station, the sum with alternating signs of the third
+differences across of every four neighbouring cells within ``noise_band_m`` (blind to a
+surface that varies across as a quadratic: the cross slope, a rut's flank), scaled by the
+ratio of the standard errors of the footprint's sample and of that sum, from the cells'
+points, and clipped at ``NOISE_CLIP`` robust standard deviations along the profile; or,
+with several passes, from each pass's departure from the combined profile
+(:func:`pass_noise`), which holds what the passes got wrong as a whole as well. Either is a
+series with the statistics of the profile's noise; the IRI of that series is the noise's own
+IRI.
 """
 
 from __future__ import annotations
@@ -44,11 +48,15 @@ import numba
 import numpy as np
 
 from roadmetry.errors import ConfigError
-from roadmetry.surface.grid import ROBUST_CLIP
 
 #: Half-width of the band at a lane edge whose heights define the edge (half a 0.15 m
 #: marking), m.
 EDGE_BAND_M = 0.075
+
+
+#: The noise beside the line is clipped at this many robust standard deviations of its
+#: median along the profile.
+NOISE_CLIP = 4.0
 
 
 #: How far in from a lane edge its height may be taken where the edge's own cells are
@@ -69,12 +77,16 @@ class TransverseProfiles:
 @dataclass
 class LongitudinalProfiles:
     """The wheel paths' longitudinal profiles at ``stations_m``: ``tracks`` (lane index,
-    ``"right"``/``"left"``) -> (offsets, heights), ``noise`` the same key -> the noise of
-    the heights (:func:`longitudinal_noise`); empty without a fine grid."""
+    ``"right"``/``"left"``) -> (offsets, heights), ``noise`` the same key -> series with
+    the statistics of the heights' noise, (rows, stations): from the passes' differences
+    (:func:`pass_noise`, ``noise_source`` ``"passes"``) or one row measured beside the line
+    (:func:`longitudinal_noise`, ``"beside"``); the noise's IRI is the RMS of the rows'.
+    Empty without a fine grid."""
 
     stations_m: np.ndarray | None
     tracks: dict = field(default_factory=dict)
     noise: dict = field(default_factory=dict)
+    noise_source: str = "beside"
 
 
 def relative_rows(z, t_centres, lo, hi, *, band_m: float = EDGE_BAND_M):
@@ -172,66 +184,60 @@ def section_profile(rel_rows, *, min_share: float = 0.5):
 
 
 @numba.njit(cache=True)
-def _band_mean(values, weights):
-    # The weights' mean of the values within ROBUST_CLIP robust standard deviations of their
-    # median (the clip of a cell's robust mean).
-    # Fewer than 5: their plain weighted mean (the MAD of so few is too small a scale).
-    k = values.shape[0]
-    if k < 5:
-        return np.sum(weights * values) / np.sum(weights)
-    order = np.sort(values)
-    med = order[k // 2] if k % 2 == 1 else 0.5 * (order[k // 2 - 1] + order[k // 2])
-    mad = np.median(np.abs(values - med))
-    limit = ROBUST_CLIP * 1.4826 * mad
-    acc = 0.0
-    total = 0.0
-    for q in range(k):
-        if abs(values[q] - med) <= limit:
-            acc += weights[q] * values[q]
-            total += weights[q]
-    return acc / total if total > 0 else med
-
-
-@numba.njit(cache=True)
-def _split(z_fine, counts, t_centres, offsets, band_m):
-    # Per fine station: half the difference between the heights of the band's even cells
-    # and of its odd ones, and the sum of the inverse point counts of the two halves (the
-    # difference's noise variance is sigma^2 / 4 times that); counts empty: each cell
-    # counts as one point.
+def _contrast(z_fine, counts, t_centres, offsets, band_m):
+    # Per fine station: the sum, signs alternating, of the third differences across of
+    # every four neighbouring valid cells within band_m of the line (blind to a height
+    # that varies across as a quadratic: the cross slope, a rut's flank and its curvature),
+    # and its noise variance's factor sum c_j^2 / n_j (times sigma^2 of a point; counts
+    # empty: each cell counts as one point). NaN where no four neighbours are valid.
     n, m = z_fine.shape
     out = np.full(n, np.nan)
     var = np.full(n, np.nan)
     weighted = counts.shape[0] > 0
-    vals = np.empty((2, m))
-    wts = np.empty((2, m))
+    coef = np.zeros(m)
+    third = np.array([1.0, -3.0, 3.0, -1.0])
     for i in range(n):
         o = offsets[i]
         if not np.isfinite(o):
             continue
-        k = np.zeros(2, dtype=np.int64)
-        for j in range(m):
-            v = z_fine[i, j]
-            if v == v and abs(t_centres[j] - o) <= band_m + 1e-9:
-                h = j % 2
-                vals[h, k[h]] = v
-                wts[h, k[h]] = max(counts[i, j], 1) if weighted else 1.0
-                k[h] += 1
-        if k[0] == 0 or k[1] == 0:
+        coef[:] = 0.0
+        sign = 1.0
+        used = 0
+        for j in range(m - 3):
+            ok = True
+            for q in range(4):
+                v = z_fine[i, j + q]
+                if not (v == v and abs(t_centres[j + q] - o) <= band_m + 1e-9):
+                    ok = False
+                    break
+            if ok:
+                for q in range(4):
+                    coef[j + q] += sign * third[q]
+                sign = -sign
+                used += 1
+        if used == 0:
             continue
-        a = _band_mean(vals[0, :k[0]], wts[0, :k[0]])
-        b = _band_mean(vals[1, :k[1]], wts[1, :k[1]])
-        out[i] = 0.5 * (a - b)
-        var[i] = 1.0 / wts[0, :k[0]].sum() + 1.0 / wts[1, :k[1]].sum()
+        acc = 0.0
+        v2 = 0.0
+        for j in range(m):
+            c = coef[j]
+            if c != 0.0:
+                acc += c * z_fine[i, j]
+                v2 += c * c / (max(counts[i, j], 1.0) if weighted else 1.0)
+        out[i] = acc
+        var[i] = v2
     return out, var
 
 
 @numba.njit(cache=True)
 def _footprint(z_fine, counts, t_centres, offsets, half_m):
-    # Per fine station: the tent-weighted mean of the cells within half_m of the line, and
-    # its standard error's factor sqrt(sum w^2 n) / sum w n (times sigma of a point).
+    # Per fine station: the tent-weighted mean of the cells within half_m of the line, its
+    # standard error's factor sqrt(sum w^2 n) / sum w n (times sigma of a point), and its
+    # weight sum w n (0 where no cell is valid).
     n, m = z_fine.shape
     out = np.full(n, np.nan)
     se = np.full(n, np.nan)
+    weight = np.zeros(n)
     weighted = counts.shape[0] > 0
     for i in range(n):
         o = offsets[i]
@@ -252,7 +258,8 @@ def _footprint(z_fine, counts, t_centres, offsets, half_m):
         if total > 0:
             out[i] = acc / total
             se[i] = np.sqrt(sq) / total
-    return out, se
+            weight[i] = total
+    return out, se, weight
 
 
 def _counts_of(counts, z_fine):
@@ -279,10 +286,12 @@ def longitudinal(z_fine, t_centres, offsets, *, footprint_m: float = 0.10, count
 
 def longitudinal_noise(z_fine, t_centres, offsets, *, footprint_m: float = 0.10,
                        noise_band_m: float = 0.15, counts=None):
-    """The noise of :func:`longitudinal`'s heights (with the same ``counts``): per fine
-    station, half the difference between the height of the even and of the odd cells
-    within ``noise_band_m`` of the line, scaled to the standard error of the footprint's
-    sample (see the module docstring). NaN where either half is empty."""
+    """The noise of :func:`longitudinal`'s heights (with the same ``counts``), measured
+    beside the line: per fine station, the third differences across of every four
+    neighbouring valid cells within ``noise_band_m`` of the line summed with alternating
+    signs, scaled to the standard error of the footprint's sample and clipped at
+    ``NOISE_CLIP`` robust standard deviations (see the module docstring). NaN where no four
+    neighbouring cells are valid."""
     return line_profile(z_fine, t_centres, offsets, footprint_m=footprint_m,
                         noise_band_m=noise_band_m, counts=counts)[1]
 
@@ -294,10 +303,83 @@ def line_profile(z_fine, t_centres, offsets, *, footprint_m: float = 0.10,
     if not footprint_m > 0:
         raise ConfigError("profiles.footprint_m must be positive")
     arrays = _arrays(z_fine, counts, t_centres, offsets)
-    h, se = _footprint(*arrays, 0.5 * float(footprint_m))
-    split, inv = _split(*arrays, float(noise_band_m))
+    h, se, _ = _footprint(*arrays, 0.5 * float(footprint_m))
+    contrast, var = _contrast(*arrays, float(noise_band_m))
     with np.errstate(invalid="ignore", divide="ignore"):
-        return h, split * se / np.sqrt(0.25 * inv)
+        unit = contrast / np.sqrt(var)  # the noise of one point, where it is white
+    ok = np.isfinite(unit)
+    if ok.sum() >= 5:  # a crack or a stone in the band is no noise of the footprint's
+        med = np.median(unit[ok])
+        mad = 1.4826 * np.median(np.abs(unit[ok] - med))
+        if mad > 0:
+            unit = np.clip(unit, med - NOISE_CLIP * mad, med + NOISE_CLIP * mad)
+    return h, unit * se
+
+
+def walsh_signs(n: int) -> np.ndarray:
+    """The signs of ``n`` passes in the rows 1 .. M - 1 of the Walsh-Hadamard matrix of
+    order M (the least power of two >= ``n``): (M - 1, n) of +-1, sign (j, p) =
+    (-1) ** popcount(j & p). Any two passes' columns, with row 0 (all +1) added, are
+    orthogonal."""
+    m = 1
+    while m < n:
+        m *= 2
+    j = np.arange(1, m)[:, None]
+    p = np.arange(n)[None, :]
+    bits = np.zeros((m - 1, n), dtype=np.int64)
+    x = j & p
+    while np.any(x):
+        bits += x & 1
+        x = x >> 1
+    return np.where(bits % 2 == 0, 1.0, -1.0)
+
+
+def pass_noise(z_passes, counts_passes, t_centres, offsets, *, footprint_m: float = 0.10):
+    """Series with the statistics of the noise of the passes' combined footprint profile
+    (:func:`longitudinal` on the count-weighted mean of their cells), from each pass's own
+    profile along the same line; (rows, stations), no rows for fewer than two passes.
+
+    Each pass p gives heights h_p with footprint weight W_p (the sum of its cells' tent
+    weights times points); the combined profile is h = sum W_p h_p / W. A pass's
+    departure h_p - h holds no road, only that pass's errors: its points' noise and what
+    the pass as a whole got wrong (its pose, its mapping), which the even-odd split beside
+    the line cannot see as it is the same in neighbouring cells. Row j is
+    sum_p s_jp W_p (h_p - h) / W with the signs s_jp of Walsh row j
+    (:func:`walsh_signs`), scaled by sqrt(N / (N - 1)) for the departures' own loss of
+    one pass's share (N = W^2 / sum W_p^2, the passes' effective number) and by
+    sqrt((M - 1) / M): over the rows, the mean square of any linear function of the
+    series (as the IRI's rectified slope is, up to its rectification) is that of the
+    combined profile's noise. The noise's IRI is the RMS of the rows' IRIs. A station
+    that one pass alone sees takes the rows' values interpolated from its neighbours."""
+    if not footprint_m > 0:
+        raise ConfigError("profiles.footprint_m must be positive")
+    n_pass = len(z_passes)
+    n = np.asarray(offsets).shape[0]
+    if n_pass < 2:
+        return np.zeros((0, n))
+    half = 0.5 * float(footprint_m)
+    hs, ws = np.zeros((n_pass, n)), np.zeros((n_pass, n))
+    for q, (z, c) in enumerate(zip(z_passes, counts_passes)):
+        h, _, w = _footprint(*_arrays(z, c, t_centres, offsets), half)
+        hs[q], ws[q] = np.nan_to_num(h), w
+    total = ws.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        combined = (ws * hs).sum(axis=0) / total
+        n_eff = total ** 2 / (ws ** 2).sum(axis=0)
+        scale = np.sqrt(n_eff / (n_eff - 1.0))
+    share = np.where(ws > 0, ws * (hs - combined), 0.0) / np.where(total > 0, total, 1.0)
+    signs = walsh_signs(n_pass)
+    rows = signs @ share * np.sqrt(signs.shape[0] / (signs.shape[0] + 1.0))
+    known = (n_eff > 1.0 + 1e-6) & (total > 0)
+    rows = rows * np.where(known, scale, 0.0)
+    seen = total > 0
+    fill = seen & ~known
+    if fill.any() and known.sum() >= 2:
+        idx = np.flatnonzero(known)
+        for r in rows:
+            r[fill] = np.interp(np.flatnonzero(fill), idx, r[idx])
+    rows[:, ~seen] = np.nan
+    return rows
 
 
 def point_values(h):

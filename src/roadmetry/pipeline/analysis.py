@@ -24,6 +24,7 @@ from roadmetry.measures.profiles import (
     LongitudinalProfiles,
     TransverseProfiles,
     line_profile,
+    pass_noise,
     point_values,
     relative_rows,
 )
@@ -90,6 +91,7 @@ def analyse(grids: SurveyGrids, config: RoadmetryConfig, *, survey_passes: int =
         coarse.z_clean_m, coarse.objects, fs, fine.deviation_m, fine.objects,
         pass_counts={p: st["count"] for p, st in grids.passes.items()},
         relative_pass=transverse.relative_pass, longitudinal=longi.tracks, noise=longi.noise,
+        noise_source=longi.noise_source,
         fine_stations_m=grids.fine_stations_m, survey_passes=survey_passes,
         lanes_assumed=assumed)
     sections = measure_sections(inputs, config.profiles, config.sections,
@@ -197,11 +199,36 @@ def longitudinal_profiles(grids: SurveyGrids, lanes: LaneLayout, fine: Deviation
     if config.profiles.cell_height == "robust_mean" and grids.fine_robust is not None:
         z_long = np.where(np.isfinite(fine.z_clean_m), grids.fine_robust, np.nan)
         counts = np.ascontiguousarray(grids.fine_count, dtype=np.float64)  # once, not a path
+    passes = pass_profile_grids(grids, fine, config)
     for k in range(lanes.n_lanes):
         for side, f in (("right", 0), ("left", 1)):
             offsets = np.interp(fs, s, wheel[:, k, f])
             h, noise = line_profile(z_long, t, offsets, footprint_m=pc.footprint_m,
                                     noise_band_m=pc.noise_band_m, counts=counts)
             out.tracks[(k, side)] = (offsets, point_values(h))
-            out.noise[(k, side)] = point_values(noise)
+            if passes:
+                rows = pass_noise(*passes, t, offsets, footprint_m=pc.footprint_m)
+                out.noise[(k, side)] = np.array([point_values(r) for r in rows])
+                out.noise_source = "passes"
+            else:
+                out.noise[(k, side)] = point_values(noise)[None, :]
     return out
+
+
+def pass_profile_grids(grids: SurveyGrids, fine: Deviation, config: RoadmetryConfig):
+    """The aligned passes' fine cells the longitudinal noise is measured from
+    (``profiles.noise_estimate``): (heights per pass, counts per pass), objects left out,
+    or None where the estimate is beside the line (one pass, or so set)."""
+    est = config.profiles.noise_estimate
+    ids = sorted(grids.fine_passes)
+    if est == "beside" or len(ids) < 2 or grids.fine_z is None:
+        return None
+    robust = config.profiles.cell_height == "robust_mean"
+    keep = np.isfinite(fine.z_clean_m)
+    zs, cs = [], []
+    for p in ids:
+        c_p, z_p, r_p = grids.fine_passes[p]
+        z = r_p if robust and r_p is not None else z_p
+        zs.append(np.where(keep, z, np.nan))
+        cs.append(np.asarray(c_p, dtype=np.float64))
+    return zs, cs

@@ -223,7 +223,7 @@ def measure(result: RunResult, config: RoadmetryConfig, folder: Path, *, t0: flo
         written.append("points.laz")
         timers["point deviation"] = time.perf_counter() - tw
     result.grids, result.analysis = grids, found
-    result.summary |= analysis_summary(found, grids) | profile_summary(config) | \
+    result.summary |= analysis_summary(found, grids) | profile_summary(config, found) | \
         {"seconds_analysis": {k: round(v, 3) for k, v in timers.items()}}
     log = [f"prepare (read header, path, frame)  {t_prepare:9.2f} s",
            f"read, frame, bucket               {stats['seconds_read_frame_bucket']:9.2f} s",
@@ -305,10 +305,12 @@ def _rows(table):
     return None if table is None else out.as_dicts(table)
 
 
-def profile_summary(config: RoadmetryConfig) -> dict:
-    """How the longitudinal profiles were taken, for summary.json and the report."""
+def profile_summary(config: RoadmetryConfig, found: Analysis) -> dict:
+    """How the longitudinal profiles were taken and their noise measured (``passes`` or
+    ``beside`` the line), for summary.json and the report."""
     pc = config.profiles
     return {"profiles": {"footprint_m": pc.footprint_m, "dx_m": pc.longitudinal_dx_m,
+                         "noise_measured": found.longitudinal.noise_source,
                          "iri_noise_correction": pc.iri_noise_correction,
                          "iri_noise_share": pc.iri_noise_share}}
 

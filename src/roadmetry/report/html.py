@@ -279,12 +279,22 @@ def iri_noise_table(sections, profiles: dict) -> str:
                       if np.isfinite(share) else ""]
         body.append("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in cells)
                     + "</tr>")
+    passes = profiles.get("noise_measured") == "passes"
+    mode = profiles.get("iri_noise_correction", "")
+    source = ("from the passes' differences (each pass's profile against the combined one)"
+              if passes else "beside the line (the third differences across of its cells)")
+    if mode == "off":
+        taken = "it is not taken out of the IRI (off)"
+    elif mode == "on" or passes:
+        taken = f"it is taken out of the IRI in quadrature everywhere ({mode})"
+    else:
+        share = 100 * float(profiles.get("iri_noise_share", 0.0))
+        taken = (f"it is taken out of the IRI in quadrature where it is {share:.0f} % of "
+                 f"the profile's or more ({mode})")
+    where = f"{source}; {taken}"
     how = (f"<p>Profiles along each wheel path's line every {profiles.get('dx_m', '')} m "
            f"with a footprint {profiles.get('footprint_m', '')} m wide across. The noise's "
-           "IRI is measured beside the line; it is taken out of the IRI in quadrature "
-           f"({profiles.get('iri_noise_correction', '')}: where it is "
-           f"{100 * float(profiles.get('iri_noise_share', 0.0)):.0f} % of the profile's or "
-           "more).</p>") if profiles else ""
+           f"IRI is measured {where}.</p>") if profiles else ""
     return how + f"<table>{head}{''.join(body)}</table>"
 
 

@@ -139,6 +139,20 @@ def _sensor_points(sc: Scenario, sensor: str, folder: Path, *, seed: int, raw_sc
                        yellow_centre=sc.yellow_centre, seed=seed)
 
 
+def write_iri_truth(sc: Scenario, path: Path) -> None:
+    """The truth's IRI (:func:`roadmetry.simulate.truth.iri_truth`) per wheel path and
+    100 m and 20 m segment into ``path`` (iri.csv); it depends on the scenario's surface
+    alone, so a simulation's can be written again without simulating its points."""
+    rows = []
+    for segment in (100.0, 20.0):
+        tr = iri_truth(sc.surface, length_m=sc.length_m, segment_m=segment)
+        for (lane, offset), seg in tr["paths"].items():
+            for a, b, v, i in zip(seg.start_m, seg.end_m, seg.valid_m, seg.iri_m_per_km):
+                rows.append((segment, lane, offset, a, b, v, i))
+    np.savetxt(path, np.array(rows), delimiter=",", comments="", fmt="%.4f",
+               header="segment_m,lane,offset_m,start_m,end_m,valid_m,iri_m_per_km")
+
+
 def write_truth(sc: Scenario, truth_dir: Path, world) -> list[dict]:
     """The scenario's truth into ``truth_dir``: surface.tif, rut.csv, iri.csv,
     depressions.gpkg, objects.csv and cracks.csv (those it has); returns the
@@ -147,14 +161,7 @@ def write_truth(sc: Scenario, truth_dir: Path, world) -> list[dict]:
     ruts = rut_truth(sc.surface, length_m=sc.length_m)
     np.savetxt(truth_dir / "rut.csv", np.column_stack(list(ruts.values())), delimiter=",",
                header=",".join(ruts), comments="", fmt="%.4f")
-    rows = []
-    for segment in (100.0, 20.0):
-        tr = iri_truth(sc.surface, length_m=sc.length_m, segment_m=segment)
-        for (lane, offset), seg in tr["paths"].items():
-            for a, b, v, i in zip(seg.start_m, seg.end_m, seg.valid_m, seg.iri_m_per_km):
-                rows.append((segment, lane, offset, a, b, v, i))
-    np.savetxt(truth_dir / "iri.csv", np.array(rows), delimiter=",", comments="", fmt="%.4f",
-               header="segment_m,lane,offset_m,start_m,end_m,valid_m,iri_m_per_km")
+    write_iri_truth(sc, truth_dir / "iri.csv")
     deps = depression_truth(sc.surface)
     if deps:
         _write_depressions(sc, deps, truth_dir / "depressions.gpkg")

@@ -175,9 +175,18 @@ def wheel_paths(lanes, fractions=(0.25, 0.75)) -> list[tuple[int, float]]:
     return [(k, t0 + f * (t1 - t0)) for k, (t0, t1) in enumerate(lanes) for f in fractions]
 
 
-def iri_truth(surface, *, length_m: float, segment_m: float = 100.0, dx_m: float = 0.25,
-              fractions=(0.25, 0.75)) -> dict:
-    """IRI per wheel path and segment, and MRI per lane (the mean of its two paths)."""
+#: The truth's IRI samples the wheel-path line this often (m): the standard's 250 mm
+#: moving average then spans 10 samples, and the IRI is that of the continuous profile to
+#: 0.1 % on the simulator's roads (profiles down to 10 cm waves). Point samples 0.25 m apart
+#: (the moving average one sample) alias the short waves: their IRI per 100 m differed by
+#: up to 3 % (`demo`, `rural-1km-uav`).
+TRUTH_IRI_DX_M = 0.025
+
+
+def iri_truth(surface, *, length_m: float, segment_m: float = 100.0,
+              dx_m: float = TRUTH_IRI_DX_M, fractions=(0.25, 0.75)) -> dict:
+    """IRI per wheel path and segment, and MRI per lane (the mean of its two paths), of the
+    surface's heights along each wheel path's line every ``dx_m``."""
     s = np.arange(0.0, length_m + 1e-9, dx_m)
     paths = {}
     for k, t in wheel_paths(surface.lanes, fractions):
