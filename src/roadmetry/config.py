@@ -194,6 +194,10 @@ class DeformationConfig(_Section):
                                "25 mm deep or more (a pothole)")
     rut_window_m: float = Field(20.0, gt=0, description="running median along the road that "
                                 "separates ruts (along the road) from local deformation")
+    depth_window_m: float = Field(0.25, gt=0, description="a region's maximum depth is the "
+                                  "deepest mean of its cells over squares this wide (a "
+                                  "measuring foot; the deepest single cell is its deepest "
+                                  "noise)")
 
 
 class SectionsConfig(_Section):

@@ -139,7 +139,10 @@ def test_deformation_regions_found_measured_and_classed():
     # rho = acos(2 x 10 / 30 - 1) / pi = 0.608 R
     r10 = 1.6 * np.arccos(2 * 10 / 30 - 1) / np.pi
     assert by["depression"].area_m2 == pytest.approx(np.pi * r10 ** 2, rel=0.08)
-    assert by["depression"].max_depth_mm == pytest.approx(30.0, abs=0.5)
+    # its depth, the deepest mean over a 25 cm square (1 x 5 cells here): no deeper than
+    # the bowl's middle, no shallower than the bowl 0.18 m (the square's corner) out from it
+    assert 15 * (1 + np.cos(np.pi * np.hypot(0.125, 0.125) / 1.6)) <= \
+        by["depression"].max_depth_mm <= 30.0
     assert (by["depression"].s_m, by["depression"].t_m) == pytest.approx((20.0, 1.5), abs=0.05)
     assert by["pothole"].area_m2 == pytest.approx(np.pi * 0.3 ** 2, rel=0.15)
     assert by["pothole"].max_depth_mm == pytest.approx(40.0, abs=0.01)
@@ -179,6 +182,25 @@ def test_pothole_in_a_dip_split_out_a_small_deep_bowl_kept_whole():
     bowl = next(r for r in regions if r.s_m > 30)
     r10 = np.arccos(2 * 10 / 45 - 1) / np.pi
     assert bowl.area_m2 == pytest.approx(np.pi * r10 ** 2, rel=0.08)
-    # its deepest cell centre lies 0.125 m along and 0.025 m across from its middle
-    assert bowl.max_depth_mm == pytest.approx(22.5 * (1 + np.cos(np.pi * np.hypot(0.125, 0.025))),
-                                              abs=0.1)
+    # its deepest cell centre lies 0.125 m along and 0.025 m across from its middle; the
+    # deepest 25 cm square's mean lies between that cell's depth and the square's corner's
+    deepest = 22.5 * (1 + np.cos(np.pi * np.hypot(0.125, 0.025)))
+    assert 22.5 * (1 + np.cos(np.pi * np.hypot(0.125, 0.125))) <= bowl.max_depth_mm <= deepest
+
+
+def test_region_depth_is_a_measuring_foot_not_the_deepest_noise():
+    # a 30 mm settlement (R 2 m) on fine cells 12.5 x 5 cm each with 3 mm of noise: its
+    # deepest cell is the deepest noise of the cells near its bottom; the mean of the
+    # 2 x 5 cells of a 25 cm square has a third of a cell's noise
+    surface = RoadSurface(vertical=(VerticalCurve(0, 0),), cross_slope_pct=0.0, length_m=40,
+                          depressions=(Depression(20, 0.0, 2.0, 30, irregularity=0.0),))
+    s = np.arange(0.0625, 40, 0.125)
+    t = np.round(np.arange(-3.475, 3.5, 0.05), 3)
+    z = surface.height(s[:, None], t[None, :])
+    z = z + np.random.default_rng(5).normal(0, 0.003, z.shape)
+    regions = find_regions(z, s, t, threshold_m=0.010, along_road=False)
+    bowl = max(regions, key=lambda r: r.area_m2)
+    assert bowl.max_depth_mm == pytest.approx(30.0, abs=1.5)
+    raw = find_regions(z, s, t, threshold_m=0.010, along_road=False, depth_window_m=0.01)
+    one_cell = max(r.max_depth_mm for r in raw)  # one cell: its deepest noise
+    assert one_cell > 33.0 and one_cell - 30 > 3 * abs(bowl.max_depth_mm - 30)

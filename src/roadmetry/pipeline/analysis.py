@@ -155,7 +155,7 @@ def regions_of(dev, s, t, config: RoadmetryConfig, *, wheel_paths=None) -> list[
     return deformation_regions(dev, s, t, rut_window_m=dc.rut_window_m,
                                threshold_m=dc.threshold_mm / 1000.0, eps_m=dc.eps_m,
                                min_samples=dc.min_samples, min_area_m2=dc.min_area_m2,
-                               wheel_paths=wheel_paths)
+                               wheel_paths=wheel_paths, depth_window_m=dc.depth_window_m)
 
 
 def _profile_key(grids: SurveyGrids, config: RoadmetryConfig) -> str:

@@ -72,6 +72,13 @@ POTHOLE_DEPTH_M = 0.025
 #: A pothole is under 1 m2; a grey closing by a square this wide (m) fills it to its
 #: surroundings (stage 3 of the clustering).
 POTHOLE_SIZE_M = 1.5
+
+#: A region's maximum depth is the deepest of its cells' means over squares this wide (m):
+#: a measuring foot of 25 cm, not the deepest single cell (see :func:`window_depth`).
+DEPTH_WINDOW_M = 0.25
+
+#: The share of a depth window its region's cells must fill.
+WINDOW_SHARE = 0.5
 POTHOLE_AREA_M2 = 1.0
 
 
@@ -138,8 +145,11 @@ def deformation_regions(dev, stations, t_centres, *, rut_window_m: float = 20.0,
 
 def find_regions(dev, stations, t_centres, *, threshold_m: float = 0.010,
                  eps_m: float = 0.15, min_samples: int = 4, min_area_m2: float = 0.25,
-                 wheel_paths=None, along_road: bool | None = None) -> list[Region]:
-    """Regions of ``dev`` (n_s, n_t; deviation in m, NaN off the road). ``wheel_paths``:
+                 wheel_paths=None, along_road: bool | None = None,
+                 depth_window_m: float = DEPTH_WINDOW_M) -> list[Region]:
+    """Regions of ``dev`` (n_s, n_t; deviation in m, NaN off the road), each region's
+    maximum depth the deepest of its cells' means over ``depth_window_m`` squares
+    (:func:`window_depth`). ``wheel_paths``:
     (n_s, m) offsets of the wheel paths per station, for telling ruts apart;
     ``along_road`` True: every sinking region is a rut, every rising one shoving; False:
     never a rut; None: classed by shape."""
@@ -202,11 +212,38 @@ def find_regions(dev, stations, t_centres, *, threshold_m: float = 0.010,
             else:
                 kind = _classify(sign, area, depth, length, width,
                                  near if along_road is None else 0.0, ring)
+            deepest = window_depth(sign * dev, cells, size=(
+                max(1, int(round(depth_window_m / ds))), max(1, int(round(depth_window_m / dt)))))
             regions.append(Region(len(regions) + 1, kind, sign, float(area),
-                                  1000 * float(depth.max()), 1000 * float(depth.mean()),
+                                  1000 * deepest, 1000 * float(depth.mean()),
                                   float(depth.sum() * ds * dt), sc, tc, length, width, cells,
                                   poly))
     return regions
+
+
+def window_depth(depth, cells, *, size) -> float:
+    """The deepest mean of ``depth`` (m, positive down for a sinking region) over a
+    window of ``size`` cells (along, across) centred on a cell of the region ``cells``
+    ((k, 2) indices), taking only the region's own cells, where they fill at least
+    ``WINDOW_SHARE`` of the window; the deepest cell where no window is so full (a region
+    narrower than the window).
+
+    A fine cell holds a few points: the deepest cell of a region of hundreds is its
+    deepest noise (on a 6 mm drone cloud some 10 mm too deep), where the mean of a
+    window's cells has its noise down by the square root of their points; a settlement's
+    bottom, and a pothole's, are flat over a window of 25 cm."""
+    i, j = cells[:, 0], cells[:, 1]
+    a, b = max(0, i.min() - size[0]), max(0, j.min() - size[1])
+    mask = np.zeros((i.max() - a + size[0] + 1, j.max() - b + size[1] + 1))
+    vals = np.zeros_like(mask)
+    mask[i - a, j - b] = 1.0
+    vals[i - a, j - b] = np.nan_to_num(depth[i, j])
+    den = ndimage.uniform_filter(mask, size=size, mode="constant")
+    num = ndimage.uniform_filter(vals, size=size, mode="constant")
+    full = (mask > 0) & (den >= WINDOW_SHARE - 1e-9)
+    if not full.any():
+        return float(np.nanmax(depth[i, j]))
+    return float((num[full] / den[full]).max())
 
 
 def pit_depth(dev, stations, t_centres, *, size_m: float = POTHOLE_SIZE_M):
