@@ -7,7 +7,9 @@ Each preset is simulated once into bench/data/accuracy/<preset>/sim (kept for re
 its IRI truth, which needs no points, is written again each time),
 run with the default configuration, and scored by roadmetry.simulate.score. For the
 car-roof LiDAR presets the first pass alone is run and scored as well. One line of JSON
-per run.
+per run. ``--set KEY=VALUE`` (repeatable) runs again with that setting, in the same
+invocation, after the default run (e.g. ``--set reference.across=plane``); a preset may be a
+scenario YAML (bench/scenarios/).
 """
 
 from __future__ import annotations
@@ -22,10 +24,11 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 
 
-def run(cloud, path, out, half_width):
+def run(cloud, path, out, half_width, setting=None):
     t0 = time.perf_counter()
+    extra = ["--set", setting] if setting else []
     subprocess.run([sys.executable, "-m", "roadmetry.cli", "run", str(cloud), "--path", str(path),
-                    "-o", str(out), "--overwrite", "--half-width", f"{half_width:g}"],
+                    "-o", str(out), "--overwrite", "--half-width", f"{half_width:g}", *extra],
                    check=True, stdout=subprocess.DEVNULL)
     return time.perf_counter() - t0
 
@@ -44,13 +47,15 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("presets", nargs="+")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--set", dest="settings", action="append", default=[],
+                    help="also run with this setting (KEY=VALUE)")
     a = ap.parse_args(argv)
     from roadmetry.simulate.presets import preset
     from roadmetry.simulate.run import write_iri_truth, write_survey
     from roadmetry.simulate.score import score
 
     for name in a.presets:
-        base = HERE / "data" / "accuracy" / name
+        base = HERE / "data" / "accuracy" / Path(name).stem
         sim = base / "sim"
         sc = preset(name, a.seed)
         t_sim = None
@@ -69,14 +74,17 @@ def main(argv=None):
             if not single.exists():
                 one_pass(sim / "cloud.laz", single)
             runs.append(("pass 1", single))
-        for label, cloud in runs:
+        for (label, cloud), setting in [(r, st) for st in [None, *a.settings] for r in runs]:
             out = base / ("run" if label == "all passes" else "run_pass1")
+            if setting:
+                out = out.with_name(out.name + "_" + setting.replace("=", "_"))
             # the frame reaches 2 m past the outer markings (10 m, the default, is too
             # narrow for six lanes)
             half = max(10.0, max(abs(m) for m in summary["markings_m"]) + 2.0)
-            seconds = run(cloud, sim / "centreline.csv", out, half)
+            seconds = run(cloud, sim / "centreline.csv", out, half, setting)
             result = {"preset": name, "sensor": summary["sensor"], "points":
-                      summary["points"], "run": label, "seconds_run": round(seconds, 1),
+                      summary["points"], "run": label, "setting": setting,
+                      "seconds_run": round(seconds, 1),
                       "seconds_simulate": round(t_sim, 1) if t_sim else None}
             result |= {k: (round(v, 3) if isinstance(v, float) else v)
                        for k, v in score(sc, sim, out).items()}

@@ -176,6 +176,10 @@ class ReferenceConfig(_Section):
         "quadric: 2.5D quadric (SfM study), each per section of window_m")
     window_m: float = Field(10.0, gt=0, description="station window of one fit (windows "
                             "overlap by half)")
+    across: Literal["plane", "quadratic"] = Field(
+        "quadratic", description="road: the fit's shape across each lane: quadratic (curved "
+        "across, as crowned and worn lanes are, with a cross slope that may turn along the "
+        "window) or plane (straight across)")
     ransac_distance_m: float = Field(0.02, gt=0, description="RANSAC inlier distance")
     exclude_mm: float = Field(5.0, ge=0, description="road: a second fit leaves out the "
                               "local depressions the first one found deeper than this "

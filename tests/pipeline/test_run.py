@@ -275,11 +275,15 @@ def test_deviation_per_point(demo, tmp_path):
     las = laspy.read(out / "points.laz")
     dev = np.asarray(las.deviation_m)
     s, t = np.asarray(las.station_m), np.asarray(las.offset_m)
-    # at the pothole's centre the points sit about 35 mm below the reference (3 mm noise)
+    # at the pothole's centre the points sit about 35 mm below the pavement around it (3 mm
+    # noise; the class C roughness there leaves that pavement a few mm off the reference)
     pot = sc.surface.depressions[1]
-    near = np.hypot(s - pot.station_m, t - pot.offset_m) < 0.1
+    d = np.hypot(s - pot.station_m, t - pot.offset_m)
+    near, ring = d < 0.1, (d > 0.4) & (d < 1.0)
     assert near.sum() > 10
-    assert np.median(dev[near]) == pytest.approx(-pot.depth_mm / 1000, abs=0.004)
+    assert abs(np.median(dev[ring])) < 0.005
+    assert np.median(dev[near]) - np.median(dev[ring]) == \
+        pytest.approx(-pot.depth_mm / 1000, abs=0.003)
     # on intact pavement between the wheel paths the deviation is the noise and roughness
     flat = (np.abs(t - 1.75) < 0.2) & (s > 20) & (s < 60)
     assert abs(np.nanmedian(dev[flat])) < 0.002

@@ -142,6 +142,21 @@ survey: {spacing_m: 0.1, noise_mm: 2}
         assert result.exit_code == 2 and f"{rough}: " in result.stderr \
             and message in result.stderr, result.output
         assert not (tmp_path / "r").exists()
+    # a parabolic crown and the superelevation's design radius from the file
+    crown = tmp_path / "crown.yaml"
+    body = ("alignment: [{straight: 20}, {clothoid: [20, 0, 0.01]}, {arc: [20, 100]}]\n"
+            "cross_slope_pct: 2.0\ncrown_shape: %s\nsuperelevation_pct: 4\n"
+            "design_radius_m: 100\n")
+    crown.write_text(body % "parabolic")
+    surf = preset(str(crown)).surface
+    # chord from the crown to the 3.5 m edge at 2 %: 35 mm below at 1.75 m on a straight
+    # crown, 17.5 mm on the parabola; full superelevation (4 %) on the 100 m arc
+    assert surf.cross_section_m(0.0, np.array([1.75, 3.5])) == pytest.approx([-0.0175, -0.070])
+    assert surf.cross_section_m(50.0, np.array([-3.5, 3.5])) == pytest.approx([0.14, -0.14])
+    crown.write_text(body % "round")
+    result = runner.invoke(app, ["simulate", str(crown), "-o", str(tmp_path / "c")])
+    assert result.exit_code == 2 and f"{crown}: crown_shape 'round'" in result.stderr
+    assert not (tmp_path / "c").exists()
     ok = runner.invoke(app, ["simulate", str(f), "-o", str(tmp_path / "o"), "--seed", "2"])
     assert ok.exit_code == 0, ok.output
     assert json.loads((tmp_path / "o" / "truth" / "truth.json").read_text())["preset"] == "bend"

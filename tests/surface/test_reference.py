@@ -70,6 +70,32 @@ def test_road_reference_follows_grade_crown_and_curves_not_ruts():
     assert np.nanmax(np.abs(plane_err)) > 0.5  # why the default is not one plane
 
 
+def test_road_reference_follows_a_parabolic_crown_through_superelevation_runoffs():
+    # a crown curved across (a parabola, 2.5 % chord to each edge, 5 % at the edges) turning
+    # into 5 % of superelevation over 30 m clothoids and back: straight across, the lane's
+    # fit rests on its crown and reads its edges 15-25 mm deep; curved across, with the
+    # cross slope turning along the window, it follows within 1.5 mm (95 %), ruts kept out
+    k = lambda s: np.interp(s, [0, 40, 70, 100, 130, 200], [0, 0, 1 / 90, 1 / 90, 0, 0])  # noqa: E731
+    shape = dict(vertical=(VerticalCurve(0, 10), VerticalCurve(100, 12, 80),
+                           VerticalCurve(200, 11)), cross_slope_pct=2.5, crown_shape="parabolic",
+                 superelevation_pct=5.0, design_radius_m=90.0, curvature=k, length_m=200)
+    intact = RoadSurface(**shape)
+    rutted = RoadSurface(**shape, ruts=(Rut(-2.625, (0, 200), (8, 20)),
+                                        Rut(-0.875, (0, 200), (5, 10)), Rut(0.875, (0, 200), (6, 6)),
+                                        Rut(2.625, (0, 200), (12, 12))))
+    s, t, z, edges = _grid(rutted, 200.0, (-3.5, 0.0, 3.5))
+    truth = intact.height(s[:, None], t[None, :])
+    # the crown's parabola, 21.9 mm above its chord in each lane's middle
+    mid = np.argmin(np.abs(t - 1.75))
+    assert intact.cross_section_m(0.0, t[mid]) == pytest.approx(-0.025 * t[mid] ** 2 / 3.5)
+    err = road_reference(z, s, t, edges) - truth
+    assert np.percentile(np.abs(err), 95) < 0.0015
+    assert np.max(np.abs(err)) < 0.010  # at the runoffs' ends, where the turn starts
+    assert np.mean(road_reference(truth, s, t, edges) - truth > 0.010) == 0.0  # no false
+    flat = road_reference(z, s, t, edges, across="plane") - truth
+    assert np.percentile(np.abs(flat), 95) > 0.008  # why the fit is curved across
+
+
 @pytest.mark.parametrize(("radius_m", "depth_mm"), [(3.5, 40.0), (3.0, 25.0)])
 def test_road_reference_not_dragged_into_a_large_settlement(radius_m, depth_mm):
     # a bowl 6-7 m across fills much of a lane's 10 m window: one robust fit sinks into
@@ -89,7 +115,7 @@ def test_road_reference_not_dragged_into_a_large_settlement(radius_m, depth_mm):
     bowl = rutted.depressions[0].height(s[:, None], t[None, :]) < -0.010
     first = road_reference(z, s, t, edges)
     sank = np.mean(err_of(first)[bowl])
-    assert sank < -0.0035  # why a second fit is needed
+    assert sank < -0.003  # why a second fit is needed
     sunk = sunken_cells(z - first, s, t, depth_m=0.005)
     assert sunk[bowl].all()  # the whole deep bowl, grown by its rim
     assert sunk.mean() < 0.05  # and not the ruts: they run along the road
@@ -99,7 +125,7 @@ def test_road_reference_not_dragged_into_a_large_settlement(radius_m, depth_mm):
         ref = road_reference(z, s, t, edges, exclude=sunk)
     assert np.isfinite(ref).all()
     assert abs(np.mean(err_of(ref)[bowl])) < min(0.35 * abs(sank), 0.002)
-    assert np.percentile(np.abs(err_of(ref)), 95) < 0.0006
+    assert np.percentile(np.abs(err_of(ref)), 95) < 0.0007  # 3 mm noise, 7 terms a window
 
 
 def test_tall_cells_find_a_bus_the_road_reference_would_rest_on():

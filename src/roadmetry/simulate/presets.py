@@ -344,7 +344,9 @@ def from_yaml(path, seed: int = 0) -> Scenario:
         vertical: [[0, 10], [100, 12, 80], [200, 11]]   # station, elevation, curve length
         cross_slope_pct: 2.5
         crown_m: 0                       # or null for a one-way slope
+        crown_shape: straight            # or parabolic (chord at cross_slope_pct)
         superelevation_pct: 6
+        design_radius_m: 250             # full superelevation at or below this radius
         ruts: [{offset_m: -2.625, stations_m: [0, 200], depth_mm: [5, 20], width_m: 0.8}]
         depressions: [{station_m: 80, offset_m: 1.5, radius_m: 1, depth_mm: 25}]
         roughness: B                     # ISO 8608 class, or Gd(n0) in m^3, road-wide;
@@ -413,7 +415,9 @@ def from_yaml(path, seed: int = 0) -> Scenario:
             vertical=tuple(VerticalCurve(*v) for v in data.get("vertical", [[0.0, 10.0]])),
             cross_slope_pct=float(data.get("cross_slope_pct", 2.0)),
             crown_offset_m=data.get("crown_m", 0.0),
+            crown_shape=str(data.get("crown_shape", "straight")),
             superelevation_pct=float(data.get("superelevation_pct", 6.0)),
+            design_radius_m=float(data.get("design_radius_m", 250.0)),
             curvature=road.curvature,
             ruts=tuple(Rut(r["offset_m"], tuple(r["stations_m"]), tuple(r["depth_mm"]),
                            r.get("width_m", 0.8), r.get("heave_mm", 0.0))

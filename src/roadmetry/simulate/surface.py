@@ -2,7 +2,11 @@
 """The road surface in the road frame: height z(s, t) in metres, noise free.
 
 z = vertical alignment (grades joined by parabolic crest and sag curves)
-  + cross section (crown or one-way slope, blended into superelevation in curves)
+  + cross section (crown or one-way slope, blended into superelevation in curves; a
+    crown straight on each side or, with ``crown_shape = "parabolic"``, a parabola
+    through the crown whose chord to the farther carriageway edge falls at
+    ``cross_slope_pct``, twice that steep at that edge, as older and urban streets are
+    built and as traffic and re-surfacing leave lanes curved across)
   + ruts (cosine-bell grooves per wheel path, depth varying along s, optional heave)
   + depressions (settlements with irregular outlines, flat-bottomed potholes)
   + roughness (ISO 8608 displacement PSD Gd(n0) (n/n0)^-2, n0 = 0.1 cycle/m), either
@@ -203,6 +207,7 @@ class RoadSurface:
     vertical: tuple[VerticalCurve, ...] = (VerticalCurve(0.0, 10.0),)
     grade_pct: float = 0.0  # when only one vertical point is given
     crown_offset_m: float | None = 0.0  # None: one-way slope
+    crown_shape: str = "straight"  # or "parabolic"
     cross_slope_pct: float = 2.0
     superelevation_pct: float = 6.0
     design_radius_m: float = 250.0  # full superelevation at or below this radius
@@ -229,6 +234,8 @@ class RoadSurface:
     def __post_init__(self):
         if sorted(self.lane_edges_m) != list(self.lane_edges_m) or len(self.lane_edges_m) < 2:
             raise ConfigError("lane_edges_m must rise from the right edge to the left edge")
+        if self.crown_shape not in ("straight", "parabolic"):
+            raise ConfigError(f"crown_shape {self.crown_shape!r}: use straight or parabolic")
         if self.roughness_gd0 > 0:
             rng = np.random.default_rng(self.seed)
             # independent tracks every coherence_m across the road and 5 m beyond its edges
@@ -291,6 +298,10 @@ class RoadSurface:
         slope = self.cross_slope_pct / 100.0
         if self.crown_offset_m is None:
             base = slope * t
+        elif self.crown_shape == "parabolic":
+            reach = max(abs(self.lane_edges_m[0] - self.crown_offset_m),
+                        abs(self.lane_edges_m[-1] - self.crown_offset_m))
+            base = -slope * (t - self.crown_offset_m) ** 2 / reach
         else:
             base = -slope * np.abs(t - self.crown_offset_m)
         if self.curvature is None or self.superelevation_pct == 0:

@@ -62,7 +62,7 @@ def reference_surface(z, s, t, edges, rc: ReferenceConfig, *, switch_m: float, e
     ``fits``: the road reference's fits kept between calls on the same grid."""
     if rc.method == "road":
         return road_reference(z, s, t, edges, window_m=rc.window_m, switch_m=switch_m,
-                              exclude=exclude, fits=fits)
+                              exclude=exclude, fits=fits, across=rc.across)
     ref = np.full(z.shape, np.nan)
     lo, hi = edges[:, :1], edges[:, -1:]
     on_road = (t[None, :] >= lo) & (t[None, :] <= hi)

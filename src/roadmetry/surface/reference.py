@@ -123,7 +123,7 @@ def _robust_lstsq(a, z, iterations: int = 8, c: float = 4.685, c_below: float = 
 
 def road_reference(z, stations, t_centres, edges, *, window_m: float = 10.0,
                    switch_m: float = 0.015, exclude=None, drag_m: float = 0.0025,
-                   fits: dict | None = None) -> np.ndarray:
+                   fits: dict | None = None, across: str = "quadratic") -> np.ndarray:
     """Reference heights (n_s, n_t) per lane of a grid of heights ``z`` (n_s, n_t).
 
     ``edges``: (n_s, n_lanes + 1) lane edges per station (right to left); cells outside
@@ -143,17 +143,25 @@ def road_reference(z, stations, t_centres, edges, *, window_m: float = 10.0,
     n_s, n_t = z.shape
     fits = {} if fits is None else fits
 
-    def fit(k, inside, a, b, i0, *, every_cell):
+    def fit(k, inside, a, b, i0, *, every_cell, turn=None):
         # a fit with every cell, or one with no excluded cell in its rows, is the same in
         # every call on this grid: kept in ``fits``, so a second fit refits only the
         # windows around the excluded cells
         a, b = max(0, a), min(n_s, b)
+        e = None if turn is None else tuple(float(v) for v in turn[0][5:7])
         if every_cell or not exclude[a:b][inside[a:b]].any():
-            key = (k, a, b, i0)
+            key = (k, a, b, i0, e)
             if key not in fits:
-                fits[key] = _window_fit(z, stations, t_centres, inside, a, b, stations[i0])
+                fits[key] = _window_fit(z, stations, t_centres, inside, a, b, stations[i0],
+                                        across, turn=e)
             return fits[key]
-        return _window_fit(z, stations, t_centres, inside & ~exclude, a, b, stations[i0])
+        return _window_fit(z, stations, t_centres, inside & ~exclude, a, b, stations[i0],
+                           across, turn=e)
+
+    def turning(wide):
+        # the narrow window's cross slope turns along it as its wide fit's does: a turn
+        # fitted over 10 m alone tilts into a settlement several metres across
+        return wide if across == "quadratic" and wide is not None else None
 
     ref = np.zeros((n_s, n_t))
     weight = np.zeros((n_s, n_t))
@@ -172,16 +180,16 @@ def road_reference(z, stations, t_centres, edges, *, window_m: float = 10.0,
                 continue
             rows = slice(i0, i1)
             wide_rows = (i0 - 2 * half, i1 + 2 * half)
-            coef = fit(k, inside, i0, i1, i0, every_cell=exclude is None)
             wide = fit(k, inside, *wide_rows, i0, every_cell=exclude is None)
+            coef = fit(k, inside, i0, i1, i0, every_cell=exclude is None, turn=turning(wide))
             if exclude is not None and exclude[rows][inside[rows]].any():
                 # the cells left out are taken as a depression the fit sank into only
                 # where the window's own fit with them lies drag_m below its wide fit (a bowl
                 # drags the short window down more than the long one); elsewhere (the
                 # road's own waves, which the fit was never meant to follow) the fit
                 # with every cell stands
-                first = fit(k, inside, i0, i1, i0, every_cell=True)
                 first_wide = fit(k, inside, *wide_rows, i0, every_cell=True)
+                first = fit(k, inside, i0, i1, i0, every_cell=True, turn=turning(first_wide))
                 if first is not None and first_wide is not None and \
                         not (_below(first, first_wide, stations, t_centres, inside, i0, i1)
                              > drag_m):
@@ -193,10 +201,8 @@ def road_reference(z, stations, t_centres, edges, *, window_m: float = 10.0,
             if wide is not None and coef is not wide and \
                     _below(coef, wide, stations, t_centres, inside, i0, i1) > switch_m:
                 coef = wide
-            coef = coef[0]
             si = stations[rows] - stations[i0]
-            full = coef[0] + coef[1] * si[:, None] + coef[2] * si[:, None] ** 2 + \
-                coef[3] * t_centres[None, :]
+            full = _at(coef, si[:, None], t_centres[None, :])
             # triangular blending weights along the whole window: 1 in its middle, 0 at its
             # ends (which may lie past the road's)
             u = (np.arange(i0, i1) - w0 + 0.5) / (2 * half)
@@ -207,23 +213,48 @@ def road_reference(z, stations, t_centres, edges, *, window_m: float = 10.0,
         return np.where(weight > 0, ref / weight, np.nan)
 
 
-def _window_fit(z, stations, t_centres, inside, i0, i1, origin):
-    """(coefficients of a + b s + c s^2 + d t about ``origin``, share of cells given no
-    weight) over rows i0..i1 of one lane (the cells ``inside``); None with too few
-    cells."""
+def _design(s_c, t_c, across: str):
+    """Columns of the window's fit: a + b s + c s^2 + d t, and with ``across`` =
+    "quadratic" also e t^2 + (f s + g s^2) t (a lane curved across, a cross slope that
+    turns along the window, as through a superelevation runoff)."""
+    cols = [np.ones_like(s_c), s_c, s_c * s_c, t_c]
+    if across == "quadratic":
+        cols += [t_c * t_c, s_c * t_c, s_c * s_c * t_c]
+    return np.column_stack(cols)
+
+
+def _window_fit(z, stations, t_centres, inside, i0, i1, origin, across: str = "plane", *,
+                turn: tuple[float, float] | None = None):
+    """(coefficients about ``origin`` and the cells' mean offset, share of cells given no
+    weight, that mean offset) over rows i0..i1 of one lane (the cells ``inside``); None
+    with too few cells. ``turn``: with ``across`` = "quadratic", the coefficients of s t
+    and s^2 t held at these values (from a longer window about the same origin, which a
+    settlement moves far less)."""
     rows = slice(i0, i1)
     sel = inside[rows] & np.isfinite(z[rows])
-    if sel.sum() < 12:
+    if sel.sum() < (12 if across == "plane" else 24):
         return None
     ii, jj = np.nonzero(sel)
     s_c = stations[rows][ii] - origin
-    a = np.column_stack([np.ones_like(s_c), s_c, s_c * s_c, t_centres[jj]])
-    coef, w = _robust_lstsq(a, z[rows][sel])
-    return coef, float(np.mean(w == 0))
+    t0 = float(np.mean(t_centres[jj]))
+    a = _design(s_c, t_centres[jj] - t0, across)
+    zz = z[rows][sel]
+    if turn is None:
+        coef, w = _robust_lstsq(a, zz)
+    else:
+        free = [0, 1, 2, 3, 4]
+        coef = np.zeros(7)
+        coef[5:7] = turn
+        coef[free], w = _robust_lstsq(a[:, free], zz - a[:, 5:7] @ coef[5:7])
+    return coef, float(np.mean(w == 0)), t0
 
 
-def _at(coef, s, t):
-    return coef[0] + coef[1] * s + coef[2] * s * s + coef[3] * t
+def _at(fit, s, t):
+    """Height of window fit ``fit`` at (s, t) (s about the fit's origin)."""
+    coef, _, t0 = fit
+    s, t = np.broadcast_arrays(np.asarray(s, dtype=float), np.asarray(t, dtype=float) - t0)
+    return _design(s.ravel(), t.ravel(), "plane" if len(coef) == 4 else "quadratic") \
+        .dot(coef).reshape(s.shape)
 
 
 def _below(fit, wide, stations, t_centres, inside, i0, i1) -> float:
@@ -233,7 +264,7 @@ def _below(fit, wide, stations, t_centres, inside, i0, i1) -> float:
     tm = t_centres[inside[(i0 + i1) // 2]]
     if not tm.size:
         return 0.0
-    return float(np.mean(_at(wide[0], mid, tm) - _at(fit[0], mid, tm)))
+    return float(np.mean(_at(wide, mid, tm) - _at(fit, mid, tm)))
 
 
 def sunken_cells(dev, stations, t_centres, *, depth_m: float, core_m: float = 0.010,
