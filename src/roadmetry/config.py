@@ -76,6 +76,12 @@ class GridConfig(_Section):
                                   "the survey has two passes or more")
     pass_source: Literal["auto", "point_source_id", "trajectory", "none"] = Field(
         "auto", description="where a point's pass comes from")
+    ring_calibration: bool = Field(True, description="where the points carry their laser "
+                                   "(a ring attribute, two lasers or more), estimate each "
+                                   "laser's height bias from the road and remove it before "
+                                   "gridding (ring_calibration.csv)")
+    ring_cell_m: tuple[float, float] = Field((0.5, 0.25), description="calibration cell, along "
+                                             "and across the road (m)")
 
 
 class AlignConfig(_Section):

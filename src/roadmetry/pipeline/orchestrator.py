@@ -195,7 +195,8 @@ def run_survey(cloud, path, out_dir, config: RoadmetryConfig, *, overwrite: bool
     pass_ids = stats["pass_ids"]
     names = ["grid.tif", "grid.csv", "config.yaml"] + \
         (["path.csv", "summary.json"] if with_summary else []) + extra + \
-        [f"grid_pass_{p}.tif" for p in pass_ids] + (["grid_passes.csv"] if pass_ids else [])
+        [f"grid_pass_{p}.tif" for p in pass_ids] + (["grid_passes.csv"] if pass_ids else []) + \
+        (["ring_calibration.csv"] if "ring_calibration" in stats else [])
     result.outputs = {n: out_dir / n for n in names}
     return result
 

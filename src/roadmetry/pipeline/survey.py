@@ -32,6 +32,7 @@ from roadmetry.road.path import CleanPath, RoadPath, assign_passes, clean_path, 
 from roadmetry.road.windows import WindowStore, map_windows
 from roadmetry.surface.deviation import reference_at
 from roadmetry.surface.grid import ATTR_STATS, Z_STATS, GridSpec, SurfaceGrid, grid_points
+from roadmetry.surface.rings import RingCalibration, RingSums, ring_biases
 from roadmetry.surface.survey_grid import PROFILE_STATS, GridAssembler, SurveyGrids
 
 log = logging.getLogger(__name__)
@@ -213,37 +214,52 @@ def bucket_survey(survey: Survey, store: WindowStore, config: RoadmetryConfig, p
                   timers=None) -> dict:
     """Map every chunk into the frame and add it to the window store.
 
-    Returns which attributes the points carry and the pass ids seen (per-pass grids only).
+    Returns which attributes the points carry, the pass ids seen (per-pass grids only) and,
+    where the points carry their laser (``ring``) and ``grid.ring_calibration`` is on, the
+    lasers' height biases (:mod:`roadmetry.surface.rings`; else None).
     """
-    kept = {"has_rgb": None, "has_intensity": None, "passes": set()}
+    kept = {"has_rgb": None, "has_intensity": None, "passes": set(), "rings": None}
     per_pass = config.grid.per_pass is not False  # None (auto): decided once the passes are known
+    sums = None
     for chunk, s, t in frame_chunks(survey, config, progress, timers):
         a = chunk.attrs
         if kept["has_rgb"] is None:
             kept["has_rgb"] = all(c in a for c in ("red", "green", "blue"))
             kept["has_intensity"] = "intensity" in a
+            if config.grid.ring_calibration and "ring" in a:
+                sums = RingSums(*config.grid.ring_cell_m)
         passes = pass_ids(chunk, survey, config.grid.pass_source) if per_pass else None
         if per_pass:
             kept["passes"].update(np.unique(passes).tolist())
         tb, cb = time.perf_counter(), time.process_time()
         rgb = kept["has_rgb"]
+        if sums is not None:
+            sums.add(s, t, chunk.z, a["ring"], passes)
         store.add_points(s, t, chunk.z,
                          intensity=a.get("intensity") if kept["has_intensity"] else None,
                          red=a.get("red") if rgb else None, green=a.get("green") if rgb else None,
-                         blue=a.get("blue") if rgb else None, **{"pass": passes})
+                         blue=a.get("blue") if rgb else None, ring=a.get("ring") if sums else None,
+                         **{"pass": passes})
         if timers is not None:
             _tick(timers, "bucket", tb, cb)
     kept["passes"] = sorted(p for p in kept["passes"] if p >= 0)
     if config.grid.per_pass is None and len(kept["passes"]) < 2:
         kept["passes"] = []
+    if sums is not None:
+        cal = ring_biases(*sums.means())
+        kept["rings"] = cal if len(cal.lasers) >= 2 else None
     return kept
 
 
 def grid_window(cols: dict, spec: GridSpec, *, has_rgb: bool, has_intensity: bool,
-                passes: list[int], fine: GridSpec | None = None):
+                passes: list[int], fine: GridSpec | None = None,
+                rings: RingCalibration | None = None):
     """The grid of one station window, and of each pass in it (``passes`` empty: none);
     with ``fine``, also the fine profile grid (:data:`PROFILE_STATS`) as a third, and
-    that of each pass as a fourth."""
+    that of each pass as a fourth. With ``rings``, each point's laser bias is taken out of
+    its height first."""
+    if rings is not None and "ring" in cols:
+        cols = cols | {"z": cols["z"] - rings.of(cols["ring"])}
     rgb = np.column_stack([cols["red"], cols["green"], cols["blue"]]) if has_rgb else None
     inten = cols["intensity"] if has_intensity else None
     whole = grid_points(cols["s"], cols["t"], cols["z"], spec=spec, intensity=inten, rgb=rgb)[0]
@@ -366,7 +382,7 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
         c0 = time.thread_time()
         grids = grid_window(cols, specs[0], has_rgb=kept["has_rgb"],
                             has_intensity=kept["has_intensity"], passes=kept["passes"],
-                            fine=specs[1])
+                            fine=specs[1], rings=kept["rings"])
         return grids, time.thread_time() - c0
 
     cpu_grid = t_write = 0.0
@@ -389,6 +405,8 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
         tw = time.perf_counter()
         files.close()
         t_write += time.perf_counter() - tw
+    if kept["rings"] is not None:
+        write_ring_calibration(kept["rings"], out_dir / "ring_calibration.csv")
     spec = layout.spec
     stats = {"points_in_frame": store.total, "points_spilled": store.spilled,
              "cells_filled": files.grids.cells, "cells_total": spec.n_s * spec.n_t,
@@ -402,7 +420,26 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
              "cpu_seconds_bucket": round(timers.get("cpu_bucket", 0.0), 3),
              "cpu_seconds_grid": round(cpu_grid, 3),
              "seconds_total": round(time.perf_counter() - t0, 3)}
-    return (memory.grids() if memory is not None else None), stats
+    if kept["rings"] is not None:
+        cal = kept["rings"]
+        stats["ring_calibration"] = {
+            "lasers": len(cal.lasers), "max_abs_bias_mm": round(1000 * float(
+                np.max(np.abs(cal.bias_m))), 2),
+            "rms_bias_mm": round(1000 * float(np.sqrt(np.mean(cal.bias_m ** 2))), 2),
+            "residual_mm": round(1000 * cal.residual_m, 2)}
+    grids = memory.grids() if memory is not None else None
+    if grids is not None:
+        grids = replace(grids, rings=kept["rings"])
+    return grids, stats
+
+
+def write_ring_calibration(cal: RingCalibration, path: Path) -> None:
+    """ring_calibration.csv: each laser's height bias (mm, taken out of its points) and the
+    points and cells it was estimated from."""
+    with atomic_file(path) as tmp, open(tmp, "w", encoding="utf-8") as fh:
+        fh.write("ring,bias_mm,points,cells\n")
+        for r, b, n, c in zip(cal.lasers, cal.bias_m, cal.points, cal.cells):
+            fh.write(f"{int(r)},{1000 * b:.2f},{int(n)},{int(c)}\n")
 
 
 def write_reference(survey: Survey, path: Path) -> None:
@@ -488,6 +525,8 @@ def write_point_deviation(survey: Survey, grids: SurveyGrids, reference_m, stati
 
     def add(chunk, s, t):
         z = chunk.z
+        if grids.rings is not None and "ring" in chunk.attrs:  # as it was gridded
+            z = z - grids.rings.of(chunk.attrs["ring"])
         if corr:  # a point of an aligned pass: moved as its pass's grids were
             pid = pass_ids(chunk, survey, config.grid.pass_source)
             t = np.array(t, dtype=float)

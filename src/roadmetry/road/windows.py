@@ -25,7 +25,8 @@ import numba
 import numpy as np
 
 #: The optional attributes and their stored types.
-ATTRIBUTES = {"intensity": "f4", "red": "u2", "green": "u2", "blue": "u2", "pass": "i4"}
+ATTRIBUTES = {"intensity": "f4", "red": "u2", "green": "u2", "blue": "u2", "pass": "i4",
+              "ring": "u2"}
 
 
 class WindowStore:

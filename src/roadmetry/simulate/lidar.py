@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from roadmetry.errors import ConfigError
 from roadmetry.io.base import PointChunk
 from roadmetry.io.pcd import write_pcd
 from roadmetry.road.frame import RoadFrame
@@ -37,6 +38,18 @@ from roadmetry.simulate import objects
 from roadmetry.simulate.sensors import classes_of, intensity_of
 
 VLP16_ELEVATIONS_DEG = tuple(float(e) for e in range(-15, 16, 2))
+#: Elevation spans (deg, lowest and highest laser, evenly spaced between) of common
+#: multi-beam sensors by their number of lasers: VLP-16, HDL-32E, HDL-64E, OS-1-128.
+BEAM_SPANS_DEG = {16: (-15.0, 15.0), 32: (-30.67, 10.67), 64: (-24.9, 2.0), 128: (-22.5, 22.5)}
+
+
+def elevations_deg(beams: int) -> tuple[float, ...]:
+    """The lasers' elevation angles (deg) of a sensor with ``beams`` lasers (16, 32, 64
+    or 128: :data:`BEAM_SPANS_DEG`)."""
+    if beams not in BEAM_SPANS_DEG:
+        raise ConfigError(f"lidar beams {beams}: use one of {', '.join(map(str, BEAM_SPANS_DEG))}")
+    lo, hi = BEAM_SPANS_DEG[beams]
+    return tuple(float(e) for e in np.round(np.linspace(lo, hi, beams), 4))
 
 
 @dataclass(frozen=True)

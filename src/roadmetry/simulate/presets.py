@@ -13,7 +13,7 @@ import yaml
 from roadmetry.errors import ConfigError
 from roadmetry.simulate.alignment import Alignment, arc, clothoid, straight
 from roadmetry.simulate.imagery import Flight
-from roadmetry.simulate.lidar import LidarModel
+from roadmetry.simulate.lidar import LidarModel, elevations_deg
 from roadmetry.simulate.objects import Obstacle, random_clutter
 from roadmetry.simulate.surface import (
     Crack,
@@ -364,6 +364,11 @@ def from_yaml(path, seed: int = 0) -> Scenario:
                                          #   length_m: 4.4, width_m: 1.8, height_m: 1.5}]
         survey: {sensor: mms, spacing_m: 0.02, noise_mm: 3, crs: EPSG:28992,
                  round_trips: 2, yellow_centre: false, pose_error_m: 0.02}
+        lidar: {beams: 64, elevation_error_deg: 0.1, range_error_m: 0.015,
+                azimuth_step_deg: 0.35, height_m: 1.9, speed_kmh: 20}
+                                         # the car-roof sensor (sensor: vlp16): 16, 32,
+                                         # 64 or 128 lasers, its calibration errors (std,
+                                         # per laser, the same every pass); VLP-16 default
     """
     try:
         with open(path, encoding="utf-8") as fh:
@@ -448,5 +453,25 @@ def from_yaml(path, seed: int = 0) -> Scenario:
                     crs=survey.get("crs", "EPSG:28992"), obstacles=tuple(obstacles),
                     sensor=sensor, round_trips=trips,
                     yellow_centre=bool(survey.get("yellow_centre", False)),
-                    pose_error_m=float(survey.get("pose_error_m", 0.02)))
+                    pose_error_m=float(survey.get("pose_error_m", 0.02)),
+                    lidar=_lidar(data.get("lidar") or {}, path))
+
+
+def _lidar(spec: dict, path) -> LidarModel:
+    """The car-roof sensor of a scenario file's ``lidar`` entry."""
+    fields = {"elevation_error_deg", "range_error_m", "azimuth_step_deg", "height_m",
+              "speed_kmh", "rate_hz", "noise_m", "lane_offset_m"}
+    unknown = set(spec) - fields - {"beams"}
+    if unknown:
+        raise ConfigError(f"{path}: lidar has no {', '.join(sorted(unknown))}; use beams or "
+                          f"{', '.join(sorted(fields))}")
+    try:
+        kw = {k: float(v) for k, v in spec.items() if k in fields}
+        if "beams" in spec:
+            kw["elevations_deg"] = elevations_deg(int(spec["beams"]))
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{path}: lidar values must be numbers ({exc})") from None
+    return LidarModel(**kw)
 

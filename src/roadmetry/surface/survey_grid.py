@@ -30,7 +30,9 @@ class SurveyGrids:
     ``fine_*``: the fine grid's median, robust mean and count, and its stations;
     ``fine_passes``: pass id -> (count, median, robust mean or None) on the fine grid;
     ``alignment``: pass id -> :class:`roadmetry.surface.align.PassCorrection` once the
-    passes are aligned (empty before).
+    passes are aligned (empty before); ``rings``: the lasers' height biases
+    (:class:`roadmetry.surface.rings.RingCalibration`) taken out of the points before they
+    were gridded, or None.
     """
 
     stats: dict
@@ -43,6 +45,7 @@ class SurveyGrids:
     alignment: dict = field(default_factory=dict)
     fine_robust: np.ndarray | None = None
     fine_count: np.ndarray | None = None
+    rings: object = None
 
 
 def centres(spec: GridSpec) -> tuple[np.ndarray, np.ndarray]:
