@@ -157,6 +157,21 @@ survey: {spacing_m: 0.1, noise_mm: 2}
     result = runner.invoke(app, ["simulate", str(crown), "-o", str(tmp_path / "c")])
     assert result.exit_code == 2 and f"{crown}: crown_shape 'round'" in result.stderr
     assert not (tmp_path / "c").exists()
+    # the car-roof sensor: its lasers and calibration errors from the file
+    sensor = tmp_path / "sensor.yaml"
+    body = "alignment: [{straight: 30}]\nsurvey: {sensor: vlp16}\nlidar: %s\n"
+    sensor.write_text(body % "{beams: 64, elevation_error_deg: 0.1, range_error_m: 0.015}")
+    lidar = preset(str(sensor)).lidar
+    assert len(lidar.elevations_deg) == 64 and lidar.elevations_deg[0] == -24.9 \
+        and lidar.elevations_deg[-1] == 2.0
+    assert (lidar.elevation_error_deg, lidar.range_error_m) == (0.1, 0.015)
+    assert len(preset(str(f)).lidar.elevations_deg) == 16  # VLP-16 by default
+    for value, message in (("{beams: 48}", "lidar beams 48: use one of 16, 32, 64, 128"),
+                           ("{lasers: 64}", "lidar has no lasers")):
+        sensor.write_text(body % value)
+        result = runner.invoke(app, ["simulate", str(sensor), "-o", str(tmp_path / "l")])
+        assert result.exit_code == 2 and f"{sensor}: {message}" in result.stderr, result.output
+        assert not (tmp_path / "l").exists()
     ok = runner.invoke(app, ["simulate", str(f), "-o", str(tmp_path / "o"), "--seed", "2"])
     assert ok.exit_code == 0, ok.output
     assert json.loads((tmp_path / "o" / "truth" / "truth.json").read_text())["preset"] == "bend"
