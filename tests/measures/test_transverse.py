@@ -14,9 +14,21 @@ def test_relative_rows_cancel_each_stations_grade_and_crossfall():
     z = np.stack([5.0 + 0.1 * i + (0.02 + 0.005 * i) * T + rut for i in range(4)])
     lo, hi = np.zeros(4), np.full(4, 3.5)
     rel = relative_rows(z, T, lo, hi)
-    # the edge line goes through the mean of the 3 cells within 7.5 cm of each edge,
+    # the edge line goes through the mean of the cells within 7.5 cm inside each edge,
     # where the rut is nil: what is left is the rut, at every station alike
     np.testing.assert_allclose(rel, np.tile(rut, (4, 1)), atol=1e-12)
+
+
+def test_relative_rows_never_take_an_edge_from_outside_the_lane():
+    # the lane from 0.5 to 3.0 m on a wider grid: a kerb 12 cm up beyond its left edge and
+    # a car 1.4 m up beyond its right one, in the cells just outside (the edges' band
+    # reaches 7.5 cm): the line still goes through the lane's own edge heights
+    z = np.stack([0.02 * T + 0.1 * i for i in range(3)])
+    z[:, T > 3.0] += 0.12
+    z[:, T < 0.5] += 1.4
+    rel = relative_rows(z, T, np.full(3, 0.5), np.full(3, 3.0))
+    inside = (T > 0.5) & (T < 3.0)
+    np.testing.assert_allclose(rel[:, inside], 0.0, atol=1e-12)
 
 
 def test_section_profile_median_and_offsets_too_few_stations_see():

@@ -370,3 +370,29 @@ def test_two_passes_measure_the_noise_from_their_differences(demo, tmp_path):
     # white noise alone: both ways see about the same (a 10 cm footprint of two passes)
     assert np.all(noise["passes"] > 0)
     assert np.median(noise["passes"] / noise["beside"]) == pytest.approx(1.0, abs=0.2)
+
+
+def test_unmarked_street_lanes_inside_the_kerbs_parked_cars_not_ruts(tmp_path):
+    # no paint: the carriageway is found between the parking strips (cars stand there) and
+    # inside the kerbs, two lanes of 3 m by the stated rule; a van parked against the lane's
+    # edge neither tilts its transverse profiles nor reads as a rut
+    from conftest import ROOT
+
+    sc = preset(str(ROOT / "tests" / "data" / "scenarios" / "unmarked-street.yaml"), 0)
+    sim, out = simulated_run(tmp_path, sc, seed=0)
+    lanes = np.genfromtxt(out / "lanes.csv", delimiter=",", names=True)
+    for name, truth in (("edge_0_t_m", -3.0), ("edge_1_t_m", 0.0), ("edge_2_t_m", 3.0)):
+        np.testing.assert_allclose(lanes[name], truth, atol=0.11)
+    truth = np.genfromtxt(sim / "truth" / "rut.csv", delimiter=",", names=True)
+    rows = [r for r in _rows(out / "sections.csv") if float(r["section_m"]) == 10]
+    assert all("lanes_assumed" in r["flags"] for r in rows)
+    checked = 0
+    for r in rows:
+        s0, k = float(r["s_start_m"]), int(r["lane"]) - 1
+        inside = (truth["lane"] == k) & (truth["s_m"] >= s0) & (truth["s_m"] < s0 + 10)
+        if inside.sum() < 10 or r["rut_max_mm"] == "":
+            continue  # the frame's ends, past the simulated road
+        checked += 1
+        for side, col in (("right", "wire_low_mm"), ("left", "wire_high_mm")):
+            assert abs(float(r[f"rut_{side}_mm"]) - truth[col][inside].mean()) < 1.5, r
+    assert checked >= 10

@@ -119,3 +119,34 @@ def test_lanes_assumed_over_the_paved_extent_between_curbs():
     lay = find_lanes({"count": count, "z_median_m": z}, S, T)
     assert lay.source == "assumed" and lay.n_lanes == 2
     np.testing.assert_allclose(lay.edges_m[0], [-3.5, 0.4, 4.2], atol=0.11)
+
+
+def test_unmarked_street_lanes_between_kerbs_and_parking_strips():
+    # a 6 m carriageway, 2.2 m parking strips either side up to 12 cm kerbs at +-5.2 m,
+    # sidewalks beyond; cars parked on the left strip over a third of the street, on the
+    # right over 6 % of it (two cars in 150 m): the carriageway is the object-free run that
+    # holds the path (t = 0), split into round(6 / 3.5) = 2 lanes, none across a kerb
+    from roadmetry.surface.lanes import paved_lanes
+
+    s = S[:150]
+    count = np.full((len(s), len(T)), 5)
+    z = np.where(np.abs(T) > 5.2, 0.12, -0.025 * np.abs(T))[None, :] * np.ones((len(s), 1))
+    cars = np.zeros(z.shape, dtype=bool)
+    for s0 in range(0, 150, 15):  # left strip: a 4.5 m car every 15 m
+        cars[(s >= s0) & (s < s0 + 4.5)] |= \
+            (T > 3.1) & (T < 4.9)
+    cars[(s >= 40) & (s < 45)] |= (T < -3.1) & (T > -4.9)  # right strip: two cars
+    cars[(s >= 100) & (s < 104.5)] |= (T < -3.1) & (T > -4.9)
+    z = np.where(cars, z + 1.5, z)
+    lay = find_lanes({"count": count, "z_median_m": z}, s, T)
+    assert lay.source == "assumed" and lay.n_lanes == 2
+    np.testing.assert_allclose(lay.edges_m[0], [-3.1, 0.0, 3.1], atol=0.11)
+    # without the cars the strips are carriageway too: 10.4 m between the kerbs, 3 lanes
+    plain = np.where(np.abs(T) > 5.2, 0.12, -0.025 * np.abs(T))[None, :] * np.ones((len(s), 1))
+    lay = find_lanes({"count": count, "z_median_m": plain}, s, T)
+    assert lay.n_lanes == 3
+    assert lay.edges_m[0, 0] >= -5.25 and lay.edges_m[0, -1] <= 5.25  # not across a kerb
+    # the path beside the widest run: the run that holds it is taken
+    edges = paved_lanes(count, None, s, T, [[] for _ in s], path_t_m=-6.0,
+                        objects=np.broadcast_to((np.abs(T) > 3.0) & (np.abs(T) < 3.2), z.shape))
+    assert edges[0, 0] == pytest.approx(-7.975 - 0.025) and edges[0, -1] == pytest.approx(-3.2)

@@ -91,17 +91,19 @@ class LongitudinalProfiles:
 
 def relative_rows(z, t_centres, lo, hi, *, band_m: float = EDGE_BAND_M):
     """Heights of each row (station) between its lane edges ``lo[i]``..``hi[i]``, less
-    the line through the mean heights within ``band_m`` of the edges (where those cells
-    are empty, of the nearest valid cells up to 0.3 m inside the lane); NaN outside the
-    lane and where an edge has no valid height."""
+    the line through the mean heights within ``band_m`` inside each edge (the marking's
+    inner half; where those cells are empty, of the nearest valid cells up to 0.3 m inside
+    the lane); NaN outside the lane and where an edge has no valid height. Cells outside
+    the lane never define its edge: a kerb's face or a car parked beside the lane would
+    tilt the line by decimetres."""
     out = np.full(z.shape, np.nan)
     for i in range(z.shape[0]):
         if not (np.isfinite(lo[i]) and np.isfinite(hi[i])):
             continue
         row = z[i]
         ok = np.isfinite(row)
-        a = (np.abs(t_centres - lo[i]) <= band_m) & ok
-        b = (np.abs(t_centres - hi[i]) <= band_m) & ok
+        a = (t_centres >= lo[i] - 1e-9) & (t_centres - lo[i] <= band_m) & ok
+        b = (t_centres <= hi[i] + 1e-9) & (hi[i] - t_centres <= band_m) & ok
         if not a.any():
             a = _nearest_inside(t_centres, ok, lo[i], +1.0, band_m)
         if not b.any():

@@ -354,6 +354,7 @@ def from_yaml(path, seed: int = 0) -> Scenario:
                                          # share of power a lane's two have in common:
                                          # {wheel_paths: [B, C, B, B], shared: 0.6}
         marking_mm: 2                    # raised markings; 0: flush
+        markings: true                   # false: an unmarked street
         roadside: {shoulder_m: 0.3, curb_mm: 150, sidewalk_m: 2}   # curb 0: a verge only
         patches: [{s0_m: 40, s1_m: 48, t0_m: -3, t1_m: -0.5, step_mm: 5}]
         cracks: {random: {longitudinal: 10, transverse: 10, alligator: 2}}
@@ -432,6 +433,7 @@ def from_yaml(path, seed: int = 0) -> Scenario:
             roughness_gd0=gd0, wheel_path_gd0=wheel, wheel_path_shared=shared,
             length_m=length, seed=seed,
             marking_mm=float(data.get("marking_mm", 0.0)),
+            markings=bool(data.get("markings", True)),
             patches=tuple(Patch(**q) for q in data.get("patches", [])), cracks=cracks,
             roadside=roadside is not None, **(roadside or {}))
         clutter = data.get("clutter", {})

@@ -224,6 +224,7 @@ class RoadSurface:
     patches: tuple[Patch, ...] = ()
     cracks: tuple[Crack, ...] = ()
     marking_mm: float = 0.0  # raised markings (thermoplastic: 2-3 mm); 0: flush paint
+    markings: bool = True  # False: an unmarked street (no paint at all)
     roadside: bool = False  # curb, sidewalk and verge beyond the carriageway
     shoulder_m: float = 0.3
     curb_mm: float = 0.0
@@ -373,7 +374,8 @@ class RoadSurface:
         if self.cracks:
             z = z + self.cracks_m(s, t)
         if self.marking_mm:
-            z = z + np.where(marking_mask(s, t, self.lane_edges_m), self.marking_mm / 1000.0,
+            z = z + np.where(self.markings & marking_mask(s, t, self.lane_edges_m),
+                             self.marking_mm / 1000.0,
                              0.0)
         if self.roadside:
             z = z + self.roadside_m(s, t)
@@ -417,7 +419,8 @@ class RoadSurface:
         m = np.full(shape, ASPHALT, dtype=np.uint8)
         for patch in self.patches:
             m[np.broadcast_to(patch.contains(s, t), shape)] = PATCH
-        m[np.broadcast_to(marking_mask(s, t, self.lane_edges_m), shape)] = MARKING
+        if self.markings:
+            m[np.broadcast_to(marking_mask(s, t, self.lane_edges_m), shape)] = MARKING
         if self.roadside:
             for edge, side in zip(self.carriageway_m, (-1.0, 1.0)):
                 u = np.broadcast_to((t - edge) * side, shape)

@@ -26,8 +26,9 @@ span (bright bits of cars and debris in a row) are dropped.
 Lanes lie between neighbouring markings 2.4-5.5 m apart; they are numbered from the
 rightmost in the direction of rising station (t positive to the left). Fixed lane
 edges replace the markings where a road has none. Where neither is there,
-:func:`paved_lanes` assumes lanes: the road's paved extent (offsets with heights at 40 %
-of the stations or more, inside any curbs) split into lanes of about 3.5 m.
+:func:`paved_lanes` assumes lanes over the carriageway: the offsets with heights at 40 %
+of the stations or more that hold the path, bounded by curbs and by parking strips (where
+cars stand at 5 % of the stations or more), split into round(width / 3.5 m) lanes.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ import numpy as np
 from scipy.ndimage import median_filter
 
 from roadmetry.measures.profiles import quiet
+from roadmetry.surface.reference import tall_cells
 
 #: Lane widths accepted between neighbouring markings, m.
 LANE_WIDTH_M = (2.4, 5.5)
@@ -296,24 +298,36 @@ def lanes_from_markings(markings, stations, *, widths=LANE_WIDTH_M) -> np.ndarra
 
 
 def paved_lanes(count, z, stations, t_centres, curb_offsets, *, lane_m: float = 3.5,
-                min_share: float = 0.4) -> np.ndarray:
-    """Assumed lane edges (n_s, k + 1) over the paved extent; (n_s, 0) if none."""
+                min_share: float = 0.4, path_t_m: float = 0.0, objects=None,
+                parked_share: float = 0.05) -> np.ndarray:
+    """Assumed lane edges (n_s, k + 1) over the carriageway; (n_s, 0) if none.
+
+    The carriageway: the offsets with heights at ``min_share`` of the stations or more,
+    uninterrupted by a curb (a step at that offset, give or take 10 cm, on a fifth of the
+    stations or more) or by a parking strip (``objects``, cells where something stands on
+    the road, at ``parked_share`` of the stations or more: parked cars), the run of them
+    that holds the path (``path_t_m``: the vehicle drove on it), else the widest. The rule:
+    ``round(width / lane_m)`` lanes (at least one) of equal width."""
     covered = (count > 0).mean(axis=0) >= min_share
     if not covered.any():
         return np.zeros((len(stations), 0))
-    # the longest run of covered offsets that no curb interrupts (a curb: a step found at
-    # that offset, give or take 10 cm, on a fifth of the stations or more)
     hits = np.zeros(len(t_centres))
     for row in curb_offsets:
         for c in row:
             hits[np.abs(t_centres - c) <= 0.1] += 1
     cut = hits >= 0.2 * max(1, len(curb_offsets))
+    if objects is not None:
+        cut |= (objects.mean(axis=0) >= parked_share) & (np.abs(t_centres - path_t_m) > 1.0)
     run = covered & ~cut
+    if not run.any():
+        return np.zeros((len(stations), 0))
     pad = np.concatenate([[False], run, [False]])
     edges = np.diff(pad.astype(np.int8))
     starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-    a, b = max(zip(starts, ends), key=lambda ab: ab[1] - ab[0])
     dt = float(t_centres[1] - t_centres[0])
+    holding = [(a, b) for a, b in zip(starts, ends)
+               if t_centres[a] - dt / 2 <= path_t_m <= t_centres[b - 1] + dt / 2]
+    a, b = holding[0] if holding else max(zip(starts, ends), key=lambda ab: ab[1] - ab[0])
     lo, hi = t_centres[a] - dt / 2, t_centres[b - 1] + dt / 2
     n = max(1, int(round((hi - lo) / lane_m)))
     return np.tile(np.linspace(lo, hi, n + 1), (len(stations), 1))
@@ -338,5 +352,7 @@ def find_lanes(stats: dict, stations, t_centres, *, fixed_edges=None, **kw) -> L
     if edges.shape[1] >= 2:
         return LaneLayout(stations, edges, markings, curb_offsets, source="markings")
     if "count" in stats:
-        edges = paved_lanes(stats["count"], z, stations, t_centres, curb_offsets)
+        objects = tall_cells(z, stations, t_centres) if len(stations) > 1 else None
+        edges = paved_lanes(stats["count"], z, stations, t_centres, curb_offsets,
+                            objects=objects)
     return LaneLayout(stations, edges, markings, curb_offsets, source="assumed")
