@@ -14,7 +14,7 @@ def test_relative_rows_cancel_each_stations_grade_and_crossfall():
     z = np.stack([5.0 + 0.1 * i + (0.02 + 0.005 * i) * T + rut for i in range(4)])
     lo, hi = np.zeros(4), np.full(4, 3.5)
     rel = relative_rows(z, T, lo, hi)
-    # the edge line goes through the mean of the cells within 7.5 cm inside each edge,
+    # the edge line goes through the mean of the cells within 15 cm inside each edge,
     # where the rut is nil: what is left is the rut, at every station alike
     np.testing.assert_allclose(rel, np.tile(rut, (4, 1)), atol=1e-12)
 

@@ -91,8 +91,8 @@ class LongitudinalProfiles:
 
 def relative_rows(z, t_centres, lo, hi, *, band_m: float = EDGE_BAND_M):
     """Heights of each row (station) between its lane edges ``lo[i]``..``hi[i]``, less
-    the line through the mean heights within ``band_m`` inside each edge (the marking's
-    inner half; where those cells are empty, of the nearest valid cells up to 0.3 m inside
+    the line through the mean heights within ``2 band_m`` inside each edge (as many cells
+    as a band of ``band_m`` either side, none outside; where those cells are empty, of the nearest valid cells up to 0.3 m inside
     the lane); NaN outside the lane and where an edge has no valid height. Cells outside
     the lane never define its edge: a kerb's face or a car parked beside the lane would
     tilt the line by decimetres."""
@@ -102,8 +102,8 @@ def relative_rows(z, t_centres, lo, hi, *, band_m: float = EDGE_BAND_M):
             continue
         row = z[i]
         ok = np.isfinite(row)
-        a = (t_centres >= lo[i] - 1e-9) & (t_centres - lo[i] <= band_m) & ok
-        b = (t_centres <= hi[i] + 1e-9) & (hi[i] - t_centres <= band_m) & ok
+        a = (t_centres >= lo[i] - 1e-9) & (t_centres - lo[i] <= 2 * band_m) & ok
+        b = (t_centres <= hi[i] + 1e-9) & (hi[i] - t_centres <= 2 * band_m) & ok
         if not a.any():
             a = _nearest_inside(t_centres, ok, lo[i], +1.0, band_m)
         if not b.any():
