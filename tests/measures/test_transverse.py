@@ -21,8 +21,8 @@ def test_relative_rows_cancel_each_stations_grade_and_crossfall():
 
 def test_relative_rows_never_take_an_edge_from_outside_the_lane():
     # the lane from 0.5 to 3.0 m on a wider grid: a kerb 12 cm up beyond its left edge and
-    # a car 1.4 m up beyond its right one, in the cells just outside (the edges' band
-    # reaches 7.5 cm): the line still goes through the lane's own edge heights
+    # a car 1.4 m up beyond its right one, in the cells just outside (a band either
+    # side of the edge would take them in): the line still goes through the lane's own edge heights
     z = np.stack([0.02 * T + 0.1 * i for i in range(3)])
     z[:, T > 3.0] += 0.12
     z[:, T < 0.5] += 1.4
