@@ -7,7 +7,10 @@
   + f y^2 by least squares, with its RMS.
 * ``road_reference`` (the default): a surface that follows the road, for long, curved
   and graded roads where one plane fails (as the SfM study found): in the road frame,
-  per lane and station window of ``window_m``, z = a + b s + c s^2 + d t fitted with
+  per lane and station window of ``window_m``, z = a + b s + c s^2 + d t, with ``across``
+  = "quadratic" (the default) + e t^2 + (f s + g s^2) t (a lane curved across, as a
+  parabolic crown is, and a cross slope turning along the window, as through a
+  superelevation runoff; f and g from the window's wide fit), fitted with
   Tukey biweights, harder on cells below the fit (so ruts, settlements and objects do
   not pull it: it rests on the intact pavement), the windows
   overlapping by half and blended with triangular weights so the surface is
