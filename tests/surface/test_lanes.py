@@ -150,3 +150,22 @@ def test_unmarked_street_lanes_between_kerbs_and_parking_strips():
     edges = paved_lanes(count, None, s, T, [[] for _ in s], path_t_m=-6.0,
                         objects=np.broadcast_to((np.abs(T) > 3.0) & (np.abs(T) < 3.2), z.shape))
     assert edges[0, 0] == pytest.approx(-7.975 - 0.025) and edges[0, -1] == pytest.approx(-3.2)
+
+
+def test_assumed_lanes_follow_kerbs_the_path_is_not_parallel_to():
+    # a 6.5 m street whose kerbs drift 1.5 m across the path over 150 m (the vehicle
+    # changed its place in the street): the carriageway's edges follow the kerbs at every
+    # station, within 20 cm inside them (a running median over 20 m), two lanes between
+    # them; one pair of edges for
+    # the whole street would take in a sidewalk at one end
+    s = S[:150]
+    shift = 0.01 * s[:, None]
+    right, left = -3.5 + shift, 3.0 + shift
+    z = np.where((T[None, :] < right) | (T[None, :] > left), 0.12, 0.0)
+    count = np.full(z.shape, 5)
+    lay = find_lanes({"count": count, "z_median_m": z}, s, T)
+    assert lay.source == "assumed" and lay.n_lanes == 2
+    inner = slice(10, -10)  # the running median's ends hold their last values
+    np.testing.assert_allclose(lay.edges_m[inner, 0], right[inner, 0] + 0.1, atol=0.1)
+    np.testing.assert_allclose(lay.edges_m[inner, 2], left[inner, 0] - 0.1, atol=0.1)
+    np.testing.assert_allclose(lay.edges_m[:, 1], (right + left)[:, 0] / 2, atol=0.12)

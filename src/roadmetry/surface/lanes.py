@@ -27,8 +27,9 @@ Lanes lie between neighbouring markings 2.4-5.5 m apart; they are numbered from 
 rightmost in the direction of rising station (t positive to the left). Fixed lane
 edges replace the markings where a road has none. Where neither is there,
 :func:`paved_lanes` assumes lanes over the carriageway: the offsets with heights at 40 %
-of the stations or more that hold the path, bounded by curbs and by parking strips (where
-cars stand at 5 % of the stations or more), split into round(width / 3.5 m) lanes.
+of the stations around each station (20 m) that hold the path, bounded by curbs (followed
+along the road) and by parking strips (where cars stand at 5 % of the stations or more),
+split into round(width / 3.5 m) lanes.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.ndimage import median_filter
+from scipy.ndimage import median_filter, uniform_filter1d
 
 from roadmetry.measures.profiles import quiet
 from roadmetry.surface.reference import tall_cells
@@ -299,38 +300,57 @@ def lanes_from_markings(markings, stations, *, widths=LANE_WIDTH_M) -> np.ndarra
 
 def paved_lanes(count, z, stations, t_centres, curb_offsets, *, lane_m: float = 3.5,
                 min_share: float = 0.4, path_t_m: float = 0.0, objects=None,
-                parked_share: float = 0.05) -> np.ndarray:
+                parked_share: float = 0.05, window_m: float = 20.0) -> np.ndarray:
     """Assumed lane edges (n_s, k + 1) over the carriageway; (n_s, 0) if none.
 
-    The carriageway: the offsets with heights at ``min_share`` of the stations or more,
-    uninterrupted by a curb (a step at that offset, give or take 10 cm, on a fifth of the
-    stations or more) or by a parking strip (``objects``, cells where something stands on
-    the road, at ``parked_share`` of the stations or more: parked cars), the run of them
-    that holds the path (``path_t_m``: the vehicle drove on it), else the widest. The rule:
-    ``round(width / lane_m)`` lanes (at least one) of equal width."""
-    covered = (count > 0).mean(axis=0) >= min_share
-    if not covered.any():
-        return np.zeros((len(stations), 0))
-    hits = np.zeros(len(t_centres))
-    for row in curb_offsets:
+    The carriageway at each station, over ``window_m`` of road around it: the offsets with
+    heights at ``min_share`` of those stations or more, uninterrupted by a curb (a step at
+    that offset, give or take 10 cm, on a fifth of the stations within a quarter of
+    ``window_m``) or by a parking
+    strip (``objects``, cells where something stands on the road, at ``parked_share`` of
+    all the stations or more: parked cars, two or three along 100 m; never within 1 m of
+    the path, where the traffic ahead of the vehicle stands); of those the run that holds
+    the path (``path_t_m``: the vehicle drove on it), else the widest. Its edges follow the
+    curbs along the road (a running median over ``window_m``), as the path need not run
+    parallel to them. The rule: ``round(width / lane_m)`` lanes (at least one, the median
+    width) of equal width."""
+    count = np.asarray(count)
+    n_s, n_t = count.shape
+    ds = float(stations[1] - stations[0]) if n_s > 1 else 1.0
+    rows = max(1, int(round(window_m / ds))) | 1
+
+    def local(mask, size=rows):  # share of the stations within window_m
+        return uniform_filter1d(mask.astype(float), size=size, axis=0, mode="nearest")
+
+    kerb = np.zeros((n_s, n_t), dtype=bool)
+    for i, row in enumerate(curb_offsets):
         for c in row:
-            hits[np.abs(t_centres - c) <= 0.1] += 1
-    cut = hits >= 0.2 * max(1, len(curb_offsets))
+            kerb[i, np.abs(t_centres - c) <= 0.1] = True
+    # a kerb over a quarter of the window: it may run at an angle to the path
+    run = (local(count > 0) >= min_share) & ~(local(kerb, max(1, rows // 4) | 1) >= 0.2)
     if objects is not None:
-        cut |= (objects.mean(axis=0) >= parked_share) & (np.abs(t_centres - path_t_m) > 1.0)
-    run = covered & ~cut
-    if not run.any():
-        return np.zeros((len(stations), 0))
-    pad = np.concatenate([[False], run, [False]])
-    edges = np.diff(pad.astype(np.int8))
-    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+        run &= ~((objects.mean(axis=0) >= parked_share)
+                 & (np.abs(t_centres - path_t_m) > 1.0))[None, :]
     dt = float(t_centres[1] - t_centres[0])
-    holding = [(a, b) for a, b in zip(starts, ends)
-               if t_centres[a] - dt / 2 <= path_t_m <= t_centres[b - 1] + dt / 2]
-    a, b = holding[0] if holding else max(zip(starts, ends), key=lambda ab: ab[1] - ab[0])
-    lo, hi = t_centres[a] - dt / 2, t_centres[b - 1] + dt / 2
-    n = max(1, int(round((hi - lo) / lane_m)))
-    return np.tile(np.linspace(lo, hi, n + 1), (len(stations), 1))
+    lo, hi = np.full(n_s, np.nan), np.full(n_s, np.nan)
+    pad = np.zeros((n_s, 1), dtype=bool)
+    steps = np.diff(np.hstack([pad, run, pad]).astype(np.int8), axis=1)
+    for i in range(n_s):
+        starts, ends = np.flatnonzero(steps[i] == 1), np.flatnonzero(steps[i] == -1)
+        if not len(starts):
+            continue
+        holding = [(a, b) for a, b in zip(starts, ends)
+                   if t_centres[a] - dt / 2 <= path_t_m <= t_centres[b - 1] + dt / 2]
+        a, b = holding[0] if holding else max(zip(starts, ends), key=lambda ab: ab[1] - ab[0])
+        lo[i], hi[i] = t_centres[a] - dt / 2, t_centres[b - 1] + dt / 2
+    ok = np.isfinite(lo)
+    if not ok.any():
+        return np.zeros((n_s, 0))
+    idx = np.arange(n_s)
+    lo, hi = (median_filter(np.interp(idx, idx[ok], v[ok]), size=rows, mode="nearest")
+              for v in (lo, hi))
+    n = max(1, int(round(float(np.median(hi - lo)) / lane_m)))
+    return lo[:, None] + (hi - lo)[:, None] * np.linspace(0.0, 1.0, n + 1)[None, :]
 
 
 def find_lanes(stats: dict, stations, t_centres, *, fixed_edges=None, **kw) -> LaneLayout:
