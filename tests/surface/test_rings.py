@@ -51,3 +51,16 @@ def test_cells_seen_by_one_laser_say_nothing():
     sums.add(s, t, z, ring)
     cal = ring_biases(*sums.means())
     assert len(cal.lasers) == 0
+
+
+def test_unique_rows_by_one_key_as_numpy_sorts_rows():
+    from roadmetry.surface.rings import _unique_rows
+
+    rng = np.random.default_rng(2)
+    keys = np.column_stack([rng.integers(-5_000, 900_000, 200_000),
+                            rng.integers(0, 64, 200_000), rng.integers(0, 3, 200_000)])
+    for k in (keys, keys * np.array([1, 1, 2 ** 40])):  # one key per row, and too wide for it
+        u, inv = _unique_rows(k)
+        ref, ref_inv = np.unique(k, axis=0, return_inverse=True)
+        np.testing.assert_array_equal(u, ref)
+        np.testing.assert_array_equal(inv, ref_inv.ravel())

@@ -56,8 +56,7 @@ class RingSums:
         ct = np.floor(np.asarray(t) / self.cell_t_m).astype(np.int64)
         cell = cs * 100_003 + ct  # ct stays well inside +-50,000 (a frame of 10 km across)
         keys = np.column_stack([cell, ring, group])
-        u, inv = np.unique(keys, axis=0, return_inverse=True)
-        inv = inv.ravel()
+        u, inv = _unique_rows(keys)
         sums = np.bincount(inv, weights=np.asarray(z, dtype=float), minlength=len(u))
         counts = np.bincount(inv, minlength=len(u)).astype(np.int64)
         if self.keys is None:
@@ -70,8 +69,7 @@ class RingSums:
             self._merge()
 
     def _merge(self) -> None:
-        u, inv = np.unique(self.keys, axis=0, return_inverse=True)
-        inv = inv.ravel()
+        u, inv = _unique_rows(self.keys)
         self.sums = np.bincount(inv, weights=self.sums, minlength=len(u))
         self.counts = np.bincount(inv, weights=self.counts, minlength=len(u)).astype(np.int64)
         self.keys = u
@@ -82,6 +80,24 @@ class RingSums:
             return np.zeros((0, 3), np.int64), np.zeros(0), np.zeros(0, np.int64)
         self._merge()
         return self.keys, self.sums / self.counts, self.counts
+
+
+def _unique_rows(keys: np.ndarray):
+    """The distinct rows of an (n, 3) int64 array and each row's index among them, by one
+    int64 key per row where the columns' ranges allow (many times faster than sorting
+    rows)."""
+    if not len(keys):
+        return keys, np.zeros(0, np.int64)
+    lo = keys.min(axis=0)
+    span = keys.max(axis=0) - lo + 1
+    if float(np.prod(span.astype(float))) >= 2.0 ** 62:
+        u, inv = np.unique(keys, axis=0, return_inverse=True)
+        return u, inv.ravel()
+    k = keys - lo
+    flat = (k[:, 0] * span[1] + k[:, 1]) * span[2] + k[:, 2]
+    uf, inv = np.unique(flat, return_inverse=True)
+    u = np.column_stack([uf // (span[1] * span[2]), (uf // span[2]) % span[1], uf % span[2]])
+    return u + lo, inv.ravel()
 
 
 @dataclass
