@@ -310,7 +310,9 @@ def paved_lanes(count, z, stations, t_centres, curb_offsets, *, lane_m: float = 
     strip (``objects``, cells where something stands on the road, at ``parked_share`` of
     all the stations or more: parked cars, two or three along 100 m; never within 1 m of
     the path, where the traffic ahead of the vehicle stands); of those the run that holds
-    the path (``path_t_m``: the vehicle drove on it), else the widest. Its edges follow the
+    the path (``path_t_m``: the vehicle drove on it; a station where none does takes its
+    neighbours' edges; where none does anywhere, the path runs beside the road and each
+    station's widest run is taken). Its edges follow the
     curbs along the road (a running median over ``window_m``), as the path need not run
     parallel to them. The rule: ``round(width / lane_m)`` lanes (at least one, the median
     width) of equal width."""
@@ -335,19 +337,28 @@ def paved_lanes(count, z, stations, t_centres, curb_offsets, *, lane_m: float = 
     lo, hi = np.full(n_s, np.nan), np.full(n_s, np.nan)
     pad = np.zeros((n_s, 1), dtype=bool)
     steps = np.diff(np.hstack([pad, run, pad]).astype(np.int8), axis=1)
+    widest = [None] * n_s
     for i in range(n_s):
         starts, ends = np.flatnonzero(steps[i] == 1), np.flatnonzero(steps[i] == -1)
         if not len(starts):
             continue
         holding = [(a, b) for a, b in zip(starts, ends)
                    if t_centres[a] - dt / 2 <= path_t_m <= t_centres[b - 1] + dt / 2]
-        a, b = holding[0] if holding else max(zip(starts, ends), key=lambda ab: ab[1] - ab[0])
-        lo[i], hi[i] = t_centres[a] - dt / 2, t_centres[b - 1] + dt / 2
+        widest[i] = max(zip(starts, ends), key=lambda ab: ab[1] - ab[0])
+        if holding:
+            a, b = holding[0]
+            lo[i], hi[i] = t_centres[a] - dt / 2, t_centres[b - 1] + dt / 2
+    if not np.isfinite(lo).any():  # the path runs beside the road: its widest run
+        for i, ab in enumerate(widest):
+            if ab is not None:
+                lo[i], hi[i] = t_centres[ab[0]] - dt / 2, t_centres[ab[1] - 1] + dt / 2
+    # a station whose run does not hold the path (the data thins out at the frame's
+    # ends) takes its neighbours' edges, never a sidewalk's
     ok = np.isfinite(lo)
     if not ok.any():
         return np.zeros((n_s, 0))
     idx = np.arange(n_s)
-    lo, hi = (median_filter(np.interp(idx, idx[ok], v[ok]), size=rows, mode="nearest")
+    lo, hi = (median_filter(np.interp(idx, idx[ok], v[ok]), size=rows, mode="reflect")
               for v in (lo, hi))
     n = max(1, int(round(float(np.median(hi - lo)) / lane_m)))
     return lo[:, None] + (hi - lo)[:, None] * np.linspace(0.0, 1.0, n + 1)[None, :]

@@ -20,8 +20,9 @@ modelled as
 ``h`` the road in the cell, ``b`` the laser's bias, ``p`` the pass's height offset (its pose
 error, which pass alignment also handles). The terms are found by alternating medians
 (each cell's, then each laser's, then each pass's median residual), which leave out a
-car's roof or a kerb's face that only some lasers see; cells seen by fewer than two
-lasers say nothing and are dropped. An offset common to all lasers cannot be told from
+car's roof or a kerb's face that only some lasers see; cells whose lasers' means spread
+over more than 0.5 m (a wall or a vehicle: the lasers meet it metres apart in height) and
+cells seen by fewer than two lasers say nothing and are dropped. An offset common to all lasers cannot be told from
 the road's height, so the biases are made to average zero over the points (the cloud stays
 at its mean height). Each laser's bias is removed from its points before gridding.
 """
@@ -140,11 +141,24 @@ def _group_median(groups: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
 
 
 def ring_biases(keys: np.ndarray, means: np.ndarray, counts: np.ndarray, *,
-                iterations: int = 20, tolerance_m: float = 1e-5) -> RingCalibration:
+                iterations: int = 20, tolerance_m: float = 1e-5,
+                max_spread_m: float = 0.5) -> RingCalibration:
     """The lasers' biases and the passes' offsets from (cell, laser, pass) mean heights
-    (:meth:`RingSums.means`); see the module docstring."""
+    (:meth:`RingSums.means`); see the module docstring. Cells whose lasers' means spread
+    over more than ``max_spread_m`` (a wall or a vehicle, not the road; an uncalibrated
+    laser is off by 0.2 m at most at 60 m) are left out."""
     keep = counts >= MIN_POINTS
     keys, z, n = keys[keep], means[keep], counts[keep]
+    cell_ids, cell = np.unique(keys[:, 0], return_inverse=True)
+    cell = cell.ravel()
+    # a wall, a pole or a car: the lasers see it at heights metres apart; only the road
+    # (the lasers within ``max_spread_m`` of one another) says what a laser's bias is
+    low = np.full(len(cell_ids), np.inf)
+    high = np.full(len(cell_ids), -np.inf)
+    np.minimum.at(low, cell, z)
+    np.maximum.at(high, cell, z)
+    flat = (high - low)[cell] <= max_spread_m
+    keys, z, n = keys[flat], z[flat], n[flat]
     cell_ids, cell = np.unique(keys[:, 0], return_inverse=True)
     cell = cell.ravel()
     # cells seen by two lasers or more
