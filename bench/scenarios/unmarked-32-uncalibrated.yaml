@@ -4,9 +4,11 @@
 # 2 cm (std) per laser, the same on both passes.
 name: unmarked-32-uncalibrated
 length_m: 80
-alignment:
-  - {straight: 40}
-  - {arc: [40, 300]}
+alignment:                       # the curve entered by a clothoid, over which the
+  - {straight: 30}               # crown turns into the curve's superelevation
+  - {clothoid: [20, 0, 0.00333]}
+  - {arc: [30, 300]}
+design_radius_m: 300
 lanes_m: [-3.0, 0, 3.0]
 markings: false
 vertical: [[0, 4], [80, 4.4]]
