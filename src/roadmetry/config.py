@@ -155,8 +155,8 @@ class ProfilesConfig(_Section):
         "passes (where two or more aligned passes see the wheel path: from each pass's "
         "own profile's departure from the combined one, which holds the passes' pose and "
         "mapping errors as well as their points' noise; beside the line with one pass) "
-        "or beside (always by the even-odd split of the cells beside the line, which sees "
-        "only the points' noise)")
+        "or beside (always by the third differences across of the cells beside the line, "
+        "which see only the points' noise)")
     iri_noise_correction: Literal["auto", "on", "off"] = Field(
         "auto", description="take the noise's own IRI out of the IRI in quadrature: on, "
         "off, or auto (wherever it was measured from the passes; measured beside the line, "

@@ -344,7 +344,7 @@ def pass_noise(z_passes, counts_passes, t_centres, offsets, *, footprint_m: floa
     Each pass p gives heights h_p with footprint weight W_p (the sum of its cells' tent
     weights times points); the combined profile is h = sum W_p h_p / W. A pass's
     departure h_p - h holds no road, only that pass's errors: its points' noise and what
-    the pass as a whole got wrong (its pose, its mapping), which the even-odd split beside
+    the pass as a whole got wrong (its pose, its mapping), which the third differences beside
     the line cannot see as it is the same in neighbouring cells. Row j is
     sum_p s_jp W_p (h_p - h) / W with the signs s_jp of Walsh row j
     (:func:`walsh_signs`), scaled by sqrt(N / (N - 1)) for the departures' own loss of

@@ -373,9 +373,8 @@ class RoadSurface:
             z = z + self.patches_m(s, t)
         if self.cracks:
             z = z + self.cracks_m(s, t)
-        if self.marking_mm:
-            z = z + np.where(self.markings & marking_mask(s, t, self.lane_edges_m),
-                             self.marking_mm / 1000.0,
+        if self.marking_mm and self.markings:
+            z = z + np.where(marking_mask(s, t, self.lane_edges_m), self.marking_mm / 1000.0,
                              0.0)
         if self.roadside:
             z = z + self.roadside_m(s, t)

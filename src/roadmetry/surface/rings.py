@@ -84,7 +84,7 @@ class RingSums:
 
 
 def _unique_rows(keys: np.ndarray):
-    """The distinct rows of an (n, 3) int64 array and each row's index among them, by one
+    """The distinct rows of an (n, k) int64 array and each row's index among them, by one
     int64 key per row where the columns' ranges allow (many times faster than sorting
     rows)."""
     if not len(keys):
@@ -94,11 +94,9 @@ def _unique_rows(keys: np.ndarray):
     if float(np.prod(span.astype(float))) >= 2.0 ** 62:
         u, inv = np.unique(keys, axis=0, return_inverse=True)
         return u, inv.ravel()
-    k = keys - lo
-    flat = (k[:, 0] * span[1] + k[:, 1]) * span[2] + k[:, 2]
+    flat = np.ravel_multi_index(tuple((keys - lo).T), tuple(span))
     uf, inv = np.unique(flat, return_inverse=True)
-    u = np.column_stack([uf // (span[1] * span[2]), (uf // span[2]) % span[1], uf % span[2]])
-    return u + lo, inv.ravel()
+    return np.column_stack(np.unravel_index(uf, tuple(span))) + lo, inv.ravel()
 
 
 @dataclass
@@ -162,7 +160,7 @@ def ring_biases(keys: np.ndarray, means: np.ndarray, counts: np.ndarray, *,
     cell_ids, cell = np.unique(keys[:, 0], return_inverse=True)
     cell = cell.ravel()
     # cells seen by two lasers or more
-    pairs = np.unique(np.column_stack([cell, keys[:, 1]]), axis=0)
+    pairs, _ = _unique_rows(np.column_stack([cell, keys[:, 1]]))
     distinct = np.bincount(pairs[:, 0], minlength=len(cell_ids))
     ok = distinct[cell] >= 2
     keys, z, n, cell = keys[ok], z[ok], n[ok], cell[ok]
