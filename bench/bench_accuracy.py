@@ -9,7 +9,8 @@ run with the default configuration, and scored by roadmetry.simulate.score. For 
 car-roof LiDAR presets the first pass alone is run and scored as well. One line of JSON
 per run. ``--set KEY=VALUE`` (repeatable) runs again with that setting, in the same
 invocation, after the default run (e.g. ``--set reference.across=plane``); a preset may be a
-scenario YAML (bench/scenarios/).
+scenario YAML (bench/scenarios/). Where the run estimated the lasers' biases
+(ring_calibration.csv), how far they lie from the simulator's calibration errors too.
 """
 
 from __future__ import annotations
@@ -31,6 +32,33 @@ def run(cloud, path, out, half_width, setting=None):
                     "-o", str(out), "--overwrite", "--half-width", f"{half_width:g}", *extra],
                    check=True, stdout=subprocess.DEVNULL)
     return time.perf_counter() - t0
+
+
+def ring_agreement(sc, out):
+    """How far the run's laser biases (ring_calibration.csv) lie from what the simulator's
+    calibration errors make of each laser on level ground (the true beam meets the road,
+    the measured range is placed along the nominal one), both made to average zero over
+    the points: RMS weighted by points and largest difference, mm; {} without the file."""
+    import numpy as np
+
+    from roadmetry.simulate.lidar import calibration
+
+    f = out / "ring_calibration.csv"
+    if not f.exists():
+        return {}
+    rows = np.genfromtxt(f, delimiter=",", names=True, ndmin=1)
+    ring, bias, n = rows["ring"].astype(int), rows["bias_mm"], rows["points"]
+    m = sc.lidar
+    d_elev, d_range = calibration(m)
+    elev = np.deg2rad(np.asarray(m.elevations_deg))[ring]
+    expected = 1000 * (m.height_m + (m.height_m / np.sin(-(elev + d_elev[ring]))
+                                     + d_range[ring]) * np.sin(elev))
+    expected -= np.average(expected, weights=n)
+    diff = bias - expected
+    return {"ring_lasers": len(ring), "ring_bias_range_mm": [round(float(expected.min()), 1),
+                                                             round(float(expected.max()), 1)],
+            "ring_bias_rms_error_mm": round(float(np.sqrt(np.average(diff ** 2, weights=n))), 2),
+            "ring_bias_max_error_mm": round(float(np.abs(diff).max()), 2)}
 
 
 def one_pass(cloud, out, pass_id=1):
@@ -88,6 +116,7 @@ def main(argv=None):
                       "seconds_simulate": round(t_sim, 1) if t_sim else None}
             result |= {k: (round(v, 3) if isinstance(v, float) else v)
                        for k, v in score(sc, sim, out).items()}
+            result |= ring_agreement(sc, out)
             print(json.dumps(result), flush=True)
 
 
