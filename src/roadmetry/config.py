@@ -81,7 +81,14 @@ class GridConfig(_Section):
                                    "laser's height bias from the road and remove it before "
                                    "gridding (ring_calibration.csv)")
     ring_cell_m: tuple[float, float] = Field((0.5, 0.25), description="calibration cell, along "
-                                             "and across the road (m)")
+                                             "and across the road (m), each > 0")
+
+    @field_validator("ring_cell_m")
+    @classmethod
+    def _positive_cell(cls, v):
+        if not all(x > 0 for x in v):
+            raise ValueError("both sides of the calibration cell must be > 0 m")
+        return v
 
 
 class AlignConfig(_Section):

@@ -317,13 +317,15 @@ def test_section_rut_on_its_median_profile_or_the_mean_of_its_stations(demo, tmp
             assert mean - 1.0 < _f(r[col]) <= mean + 0.1
 
 
-def test_bad_section_lengths_are_refused_before_anything_is_written(tmp_path):
+@pytest.mark.parametrize("setting", ["sections.lengths_m=[10,0]", "grid.ring_cell_m=[0,0.25]"])
+def test_bad_section_lengths_are_refused_before_anything_is_written(tmp_path, setting):
     out = tmp_path / "o"
     result = runner.invoke(app, ["run", str(AMSTERDAM), "--path", str(AMSTERDAM_PATH), "--crs",
-                                 "EPSG:7415", "-o", str(out), "--set", "sections.lengths_m=[10,0]"])
+                                 "EPSG:7415", "-o", str(out), "--set", setting])
     assert result.exit_code == 2
     lines = [ln for ln in result.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1 and "sections.lengths_m" in lines[0] and "> 0 m" in lines[0]
+    name = setting.split("=")[0]
+    assert len(lines) == 1 and name in lines[0] and "> 0 m" in lines[0]
     assert not out.exists()
 
 
