@@ -11,6 +11,20 @@ POTHOLE = DATA / "pothole-casts" / "model3_model_1.ply"
 VLP16_PCD = DATA / "vlp16" / "1673400472138016708_decoded.pcd"
 
 
+def postgres_url() -> str:
+    """The test server's URL (ROADMETRY_TEST_POSTGRES), else skip (fail where
+    ROADMETRY_REQUIRE_POSTGRES is set, as in CI)."""
+    import os
+
+    url = os.environ.get("ROADMETRY_TEST_POSTGRES")
+    if url:
+        return url
+    if os.environ.get("ROADMETRY_REQUIRE_POSTGRES"):
+        pytest.fail("a PostgreSQL server with PostGIS is required here: set "
+                    "ROADMETRY_TEST_POSTGRES (.ci/run starts one)")
+    pytest.skip("no PostgreSQL server given (ROADMETRY_TEST_POSTGRES; .ci/run starts one)")
+
+
 @pytest.fixture
 def rng():
     import numpy as np

@@ -4,13 +4,12 @@ is idempotent and a failed add leaves the database as it was."""
 
 import hashlib
 import json
-import os
 from dataclasses import replace
 
 import numpy as np
 import pyogrio
 import pytest
-from conftest import simulated_run
+from conftest import postgres_url, simulated_run
 from typer.testing import CliRunner
 
 from roadmetry.cli import app
@@ -47,16 +46,6 @@ def runs(tmp_path_factory):
     return folder, run_a, run_b
 
 
-def _postgres_url():
-    url = os.environ.get("ROADMETRY_TEST_POSTGRES")
-    if url:
-        return url
-    if os.environ.get("ROADMETRY_REQUIRE_POSTGRES"):
-        pytest.fail("a PostgreSQL server with PostGIS is required here: set "
-                    "ROADMETRY_TEST_POSTGRES (.ci/run starts one)")
-    pytest.skip("no PostgreSQL server given (ROADMETRY_TEST_POSTGRES; .ci/run starts one)")
-
-
 @pytest.fixture(scope="module", params=["gpkg", "postgis"])
 def network(request, runs):
     folder, run_a, run_b = runs
@@ -65,9 +54,10 @@ def network(request, runs):
     else:
         import psycopg
 
-        db = _postgres_url()
+        db = postgres_url()
         with psycopg.connect(db, autocommit=True) as conn:
-            conn.execute("DROP TABLE IF EXISTS trends, sections, profiles, surveys CASCADE")
+            conn.execute("DROP TABLE IF EXISTS trends, sections, profiles, surveys, "
+                         "roadmetry_meta CASCADE")
     for run, day in ((run_a, "2025-05-01"), (run_b, "2026-05-01")):
         r = runner.invoke(app, ["db", "add", str(run), "--road", "Demo St", "--date", day,
                                 "--db", db])
@@ -98,7 +88,7 @@ def test_second_survey_matched_to_the_first(network):
     db, run_a, run_b = network
     if "://" not in db:
         assert set(dict(pyogrio.list_layers(db))) == {"surveys", "sections", "profiles",
-                                                      "trends"}
+                                                      "trends", "roadmetry_meta"}
         assert pyogrio.read_info(db, layer="trends")["geometry_type"] == "MultiPolygon"
     surveys = {k: [r[k] for r in sorted(_rows(db, "surveys"), key=lambda r: r["date"])]
                for k in ("date", "station_offset_m")}

@@ -45,7 +45,8 @@ def add(folder: Annotated[Path, typer.Argument(help="a finished `roadmetry run` 
 
     with reported_errors():
         row = add_survey(_check(db), folder, road=road, date=date, max_shift_m=max_shift)
-    Console().print(f"{db}: survey {row['survey_id']} of {road} on {row['date']} added "
+    done = "replaced" if row["replaced"] else "added"
+    Console().print(f"{db}: survey {row['survey_id']} of {road} on {row['date']} {done} "
                     f"(station offset to the first survey {row['station_offset_m']:+.2f} m)")
 
 

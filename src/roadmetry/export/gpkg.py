@@ -46,7 +46,13 @@ def section_polygon(run: RunView, s0, s1, t0, t1, step_m: float = 1.0):
     s_ring = np.concatenate([ss, ss[::-1], ss[:1]])
     t_ring = np.concatenate([np.full(n, t0), np.full(n, t1), [t0]])
     x, y = run.world(s_ring, t_ring)
-    return shapely.make_valid(shapely.Polygon(np.column_stack([x, y])))
+    shape = shapely.make_valid(shapely.Polygon(np.column_stack([x, y])))
+    # a sharp curve can fold the inner side over itself: the areas are kept, the folds'
+    # lines dropped, so that the layer holds polygons only
+    parts = [p for p in shapely.get_parts(shape) if p.geom_type in ("Polygon",
+                                                                    "MultiPolygon")]
+    return shapely.multipolygons(shapely.get_parts(parts)) if parts else \
+        shapely.MultiPolygon()
 
 
 def _column(rows, name):

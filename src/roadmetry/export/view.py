@@ -51,12 +51,25 @@ class RunView:
     _cache: dict = field(default_factory=dict, repr=False)
 
     def world(self, s, t):
-        """Road (s, t) in metres -> map (x, y) in the CRS's units; clamped into the frame
-        (cell outlines reach half a cell past its ends and sides)."""
+        """Road (s, t) in metres -> map (x, y) in the CRS's units. Offsets are clamped into
+        the frame's width; stations past its ends (cell outlines and the last section reach
+        past them) go on straight along the path's direction at that end, so that an
+        outline there keeps its area."""
         f = self.frame
-        s = np.clip(np.asarray(s, dtype=float), 0.0, f.length_m)
+        s = np.asarray(s, dtype=float)
+        inside = np.clip(s, 0.0, f.length_m)
         t = np.clip(np.asarray(t, dtype=float), -f.half_width_m, f.half_width_m)
-        x, y = f.to_world(s.ravel(), t.ravel())
+        x, y = f.to_world(inside.ravel(), t.ravel())
+        past = (s - inside).ravel()
+        if np.any(past != 0):
+            step = min(0.5, f.length_m)
+            ex, ey = f.to_world(np.array([0.0, step, f.length_m - step, f.length_m]),
+                                np.zeros(4))
+            ends = np.array([[ex[1] - ex[0], ey[1] - ey[0]], [ex[3] - ex[2], ey[3] - ey[2]]])
+            ends /= np.hypot(ends[:, 0], ends[:, 1])[:, None]
+            d = ends[(past > 0).astype(int)]
+            x = x + past * d[:, 0]
+            y = y + past * d[:, 1]
         return (x / self.xy_unit_m).reshape(s.shape), (y / self.xy_unit_m).reshape(s.shape)
 
     def crs_wkt(self) -> str:
