@@ -383,3 +383,72 @@ def test_empty_and_nan_clouds(tmp_path):
         list(iter_points(open_cloud(f)))
     kept = list(iter_points(open_cloud(f), drop_invalid=True))
     assert sum(len(c) for c in kept) == 1
+
+
+def _patched(src, dst, at, fmt, value):
+    raw = bytearray(src.read_bytes())
+    struct.pack_into(fmt, raw, at, value)
+    dst.write_bytes(bytes(raw))
+    return dst
+
+
+@pytest.mark.parametrize("suffix", [".las", ".laz"])
+def test_damaged_header_fields_refused_at_once(tmp_path, suffix):
+    import time
+
+    f = tmp_path / f"good{suffix}"
+    _las("1.4", 6, n=20_000).write(f)
+    cases = [
+        # the VLR count's top byte (byte 103): 2^24 records announced
+        (100, "<I", 0x01000002, "VLRs announced"),
+        # a header point count of 100 where the data holds 20,000
+        (107, "<I", 100, "announces 100 points"),
+        (247, "<Q", 100, "announces 100 points"),
+        # an EVLR announced at an offset beyond the file
+        (235, "<Q", 10**12, "EVLR at byte"),
+        (243, "<I", 5, "EVLR"),
+    ]
+    for at, fmt, value, words in cases:
+        bad = _patched(f, tmp_path / f"bad_{at}{suffix}", at, fmt, value)
+        if at == 107:  # LAS 1.4 keeps the count twice: both damaged
+            bad = _patched(bad, bad, 247, "<Q", 100)
+        if at == 235:  # with one EVLR announced
+            bad = _patched(bad, bad, 243, "<I", 1)
+        t0 = time.perf_counter()
+        with pytest.raises(FormatError, match=words):
+            reader = open_cloud(bad)
+            reader.info()
+            list(iter_points(reader))
+        assert time.perf_counter() - t0 < 2.0
+
+
+def test_nan_heights_written_to_las_are_not_ground(tmp_path):
+    las = _las("1.4", 6, n=1000)
+    z = np.array(las.z)
+    z[[5, 17]] = np.nan
+    with np.errstate(invalid="ignore"):
+        las.z = z  # what laspy writes for NaN: the integers' lowest value
+    f = tmp_path / "nan.las"
+    las.write(f)
+    assert (laspy.read(f).Z == np.iinfo(np.int32).min).sum() == 2
+    with pytest.raises(InputError, match="2 point\\(s\\) have NaN"):
+        list(iter_points(open_cloud(f)))
+    kept = np.concatenate([c.z for c in iter_points(open_cloud(f), drop_invalid=True)])
+    assert len(kept) == 998 and kept.min() > -1.0
+
+
+@pytest.mark.parametrize("content,words", [
+    (b"", "the file is empty"), (b"\x00\x01\x02binary\x00", "binary content"),
+    (b"t_m,z_m\nabc,def\n", "unreadable profile row"), (None, "is a folder")])
+def test_profile_inputs_checked_by_kind(tmp_path, content, words):
+    from roadmetry.io.profile import read_profile, read_transverse_csv
+
+    f = tmp_path / "in.csv"
+    if content is None:
+        f.mkdir()
+    else:
+        f.write_bytes(content)
+    for reader in (read_profile, read_transverse_csv):
+        with pytest.raises(InputError, match=words) as err:
+            reader(f)
+        assert err.value.args[0].isascii() and "\n" not in err.value.args[0]

@@ -4,13 +4,15 @@
 from __future__ import annotations
 
 import abc
+import contextlib
+import functools
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from roadmetry.errors import InputError
+from roadmetry.errors import FormatError, InputError, RoadmetryError
 
 #: Default number of points per chunk when streaming.
 DEFAULT_CHUNK_POINTS = 2_000_000
@@ -75,6 +77,81 @@ class CloudInfo:
     details: dict = field(default_factory=dict)
 
 
+def passes_through(exc: BaseException) -> bool:
+    """Whether ``exc`` is not a sign of a bad file: roadmetry's own errors (already worded),
+    interrupts, and running out of memory. Everything else a parser raises on a damaged
+    file (a ValueError from a number, an IndexError, a library's own exception, a Rust
+    panic from a decoder, which derives from BaseException) is reported as a bad file."""
+    return isinstance(exc, (RoadmetryError, KeyboardInterrupt, SystemExit, GeneratorExit,
+                            MemoryError))
+
+
+def short_reason(exc: BaseException) -> str:
+    """An exception's text on one line, at most 120 characters, printable ASCII."""
+    text = " ".join(str(exc).split())
+    text = (text[:120] + "...") if len(text) > 120 else text or type(exc).__name__
+    return "".join(c if " " <= c <= "~" else "?" for c in text)
+
+
+def unreadable(reader, exc: BaseException) -> FormatError:
+    return FormatError(f"{reader.path}: corrupt or unreadable {reader.format_name} file "
+                       f"({short_reason(exc)}); re-export or re-download the file")
+
+
+def text_input(path, what: str, expected: str) -> Path:
+    """``path`` checked as a text input before it is parsed: it exists, is a file, is not
+    empty, and holds no NUL bytes in its first 4 KiB (binary content)."""
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: no such {what}; check the path")
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder; give {expected}")
+    if path.stat().st_size == 0:
+        raise InputError(f"{path}: the file is empty; give {expected}")
+    with open(path, "rb") as fh:
+        if b"\x00" in fh.read(4096):
+            raise FormatError(f"{path}: binary content where text is expected; give "
+                              f"{expected}")
+    return path
+
+
+@contextlib.contextmanager
+def reported_as_format(path, what: str):
+    """Anything a parser raises on a damaged text file (other than roadmetry's own errors
+    and interrupts) becomes one FormatError naming the file."""
+    try:
+        yield
+    except BaseException as exc:
+        if passes_through(exc):
+            raise
+        raise FormatError(f"{path}: unreadable {what} ({short_reason(exc)}); check or "
+                          "re-export the file") from None
+
+
+def _guarded(method):
+    @functools.wraps(method)
+    def info(self, *args, **kwargs):
+        try:
+            return method(self, *args, **kwargs)
+        except BaseException as exc:
+            if passes_through(exc):
+                raise
+            raise unreadable(self, exc) from None
+    return info
+
+
+def _guarded_iter(method):
+    @functools.wraps(method)
+    def chunks(self, *args, **kwargs):
+        try:
+            yield from method(self, *args, **kwargs)
+        except BaseException as exc:
+            if passes_through(exc):
+                raise
+            raise unreadable(self, exc) from None
+    return chunks
+
+
 class CloudReader(abc.ABC):
     """One point-cloud file. Subclasses implement :meth:`info` and :meth:`chunks`."""
 
@@ -82,6 +159,15 @@ class CloudReader(abc.ABC):
     format_name: str = ""
     #: File name endings handled (lower case, with the dot).
     extensions: tuple[str, ...] = ()
+
+    def __init_subclass__(cls, **kwargs):
+        # every reader, present and future, behind one guard: a damaged file is a
+        # FormatError naming it, whatever the parser underneath raises
+        super().__init_subclass__(**kwargs)
+        if "info" in cls.__dict__:
+            cls.info = _guarded(cls.__dict__["info"])
+        if "chunks" in cls.__dict__:
+            cls.chunks = _guarded_iter(cls.__dict__["chunks"])
 
     def __init__(self, path: Path, *, crs=None, xy_unit_m: float | None = None,
                  z_unit_m: float | None = None, columns: dict[str, str] | None = None):

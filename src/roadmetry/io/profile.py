@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from roadmetry.errors import InputError
+from roadmetry.io.base import reported_as_format, short_reason, text_input
 from roadmetry.io.crs import unit_factor
 
 
@@ -55,12 +56,16 @@ def read_profile(path, *, distance_units="m", height_units="m") -> Profile:
     ERD files (first line ``ERDFILEV``) carry their own units; the unit arguments
     apply to plain text only.
     """
-    path = Path(path)
-    if not path.exists():
-        raise InputError(f"{path}: no such profile file; check the path")
+    path = text_input(path, "profile file", "a profile (CSV, TXT or ERD)")
     with open(path, "rb") as fh:
-        if fh.read(8).upper() == b"ERDFILEV":
+        erd = fh.read(8).upper() == b"ERDFILEV"
+    with reported_as_format(path, "profile file"):
+        if erd:
             return read_erd(path)
+        return _read_plain_profile(path, distance_units, height_units)
+
+
+def _read_plain_profile(path, distance_units, height_units) -> Profile:
     with open(path, encoding="utf-8", errors="replace") as fh:
         lines = [ln for ln in fh if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
@@ -216,10 +221,14 @@ def read_transverse_csv(path, *, height_units: str = "m"):
     profiles, a station column (found by name: :data:`OFFSET_COLUMNS`,
     :data:`HEIGHT_COLUMNS`, :data:`STATION_COLUMNS`; e.g. a run's grid.csv): (stations,
     offsets, heights in metres); stations 0 without a station column."""
-    path = Path(path)
-    if not path.exists():
-        raise InputError(f"{path}: no such profile file; check the path")
-    header = path.read_text(encoding="utf-8").splitlines()[0].split(",")
+    path = text_input(path, "profile file", "a transverse profile CSV (offset and height "
+                      "columns)")
+    with reported_as_format(path, "transverse profile CSV"):
+        return _read_transverse(path, height_units)
+
+
+def _read_transverse(path, height_units):
+    header = path.read_text(encoding="utf-8", errors="replace").splitlines()[0].split(",")
     names = [h.strip().lower() for h in header]
 
     def column(options, what):
@@ -232,7 +241,13 @@ def read_transverse_csv(path, *, height_units: str = "m"):
 
     ti, zi = column(OFFSET_COLUMNS, "offset"), column(HEIGHT_COLUMNS, "height")
     si = column(STATION_COLUMNS, "station")
-    table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    try:
+        table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except ValueError as exc:
+        raise InputError(f"{path}: unreadable profile row ({short_reason(exc)}); rows need "
+                         "numbers in every column") from None
+    if len(table) == 0:
+        raise InputError(f"{path}: the profile file holds no rows")
     stations = table[:, si] if si is not None else np.zeros(len(table))
     return stations, table[:, ti], table[:, zi] * unit_factor(height_units)
 
