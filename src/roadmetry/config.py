@@ -43,6 +43,9 @@ class PathConfig(_Section):
     gap_time_s: float = Field(1.0, gt=0, description="pose interval reported as a gap")
     min_pass_length_m: float = Field(10.0, ge=0, description="shorter passes are dropped")
     reference_pass: int = Field(0, ge=0, description="pass whose path defines the road frame")
+    min_cloud_coverage: float = Field(0.5, ge=0, le=1, description="share of the path's "
+                                      "metres that must hold points; below it the path and "
+                                      "the cloud are refused as not of one survey")
 
 
 class CentrelineConfig(_Section):

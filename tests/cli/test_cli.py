@@ -213,7 +213,8 @@ def test_empty_cloud(tmp_path, line_csv):
 
 def test_nan_coordinates(tmp_path):
     f = tmp_path / "nan.xyz"
-    f.write_text("0 0 0\n1 nan 0\n2 0 0\n")
+    rows = [f"{x / 2:g} {y:g} 0" for x in range(21) for y in (-1, 0, 1)]
+    f.write_text("\n".join(rows[:4] + ["1 nan 0"] + rows[4:]) + "\n")
     line = tmp_path / "l.csv"
     line.write_text("x,y\n0,0\n10,0\n")
     result = cli("run", f, "--path", line, "-o", tmp_path / "o")

@@ -40,6 +40,7 @@ def iri(profile: Annotated[Path, typer.Argument(help="profile file: distance, el
     from rich.console import Console
     from rich.table import Table
 
+    from roadmetry.checks import positive
     from roadmetry.errors import ConfigError
     from roadmetry.export import atomic_file, check_output
     from roadmetry.io.profile import read_profile, wheel_paths
@@ -47,6 +48,8 @@ def iri(profile: Annotated[Path, typer.Argument(help="profile file: distance, el
     from roadmetry.measures.iri import iri as run_iri
 
     with reported_errors():
+        positive("--dx", dx, "the resampling interval in metres > 0 (0.25 m is the "
+                 "standard's)")
         if units not in ("m/km", "in/mi"):
             raise ConfigError(f"--units {units!r}: use m/km or in/mi")
         try:
@@ -55,6 +58,7 @@ def iri(profile: Annotated[Path, typer.Argument(help="profile file: distance, el
         except ValueError:
             raise ConfigError(f"--segment {segment!r}: give metres (100) or miles (0.1mi)"
                               ) from None
+        positive("--segment", segment_m, "a segment length > 0: metres (100) or miles (0.1mi)")
         if output is not None:
             check_output(output, overwrite=overwrite, inputs=(profile,))
         prof = read_profile(profile, distance_units=distance_units, height_units=height_units)

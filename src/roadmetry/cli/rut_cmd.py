@@ -41,21 +41,15 @@ def rut(profile: Annotated[Path, typer.Argument(help="CSV of transverse profiles
     from rich.console import Console
     from rich.table import Table
 
-    from roadmetry.errors import ConfigError, InputError
+    from roadmetry.checks import interval
+    from roadmetry.errors import InputError
     from roadmetry.export import atomic_file, check_output
     from roadmetry.io.profile import read_transverse_csv
     from roadmetry.measures.rutting import RUT_TABLE_COLUMNS, rut_method, rut_table
 
     with reported_errors():
         rut_method(method, straightedge_m=straightedge)  # refused before any work
-        lanes = []
-        for item in lane:
-            a, sep, b = item.partition(":")
-            try:
-                lanes.append((float(a), float(b)))
-            except ValueError:
-                raise ConfigError(f"--lane {item!r}: write T0:T1 in metres, e.g. -1.75:1.75"
-                                  ) from None
+        lanes = [interval("--lane", item) for item in lane]
         if output is not None:
             check_output(output, overwrite=overwrite, inputs=(profile,))
         stations, t, z = read_transverse_csv(profile, height_units=height_units)

@@ -50,6 +50,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from roadmetry.checks import positive
 from roadmetry.errors import ConfigError, InputError
 
 #: Default straightedge length, m (FHWA-RD-01-024, LTPP rut indices).
@@ -375,6 +376,9 @@ def rut_method(method: str, *, straightedge_m: float = STRAIGHTEDGE_M):
                                                                    length_m=straightedge_m)}
     if method not in methods:
         raise ConfigError(f"--method {method!r}: use wire, straightedge, r48, 3point or mlit")
+    if method == "straightedge":
+        positive("--straightedge", straightedge_m, "the straightedge's length in metres > 0 "
+                 "(1.2 m or 1.8 m are usual)")
     return methods[method]
 
 

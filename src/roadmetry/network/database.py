@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 from pyproj import CRS
 
+from roadmetry.checks import count, non_negative, positive
 from roadmetry.condition.classes import as_float as _num
 from roadmetry.condition.classes import condition
 from roadmetry.errors import ConfigError, InputError
@@ -109,9 +110,8 @@ def add_survey(db, run_folder, *, road: str, date: str, max_shift_m: float = 5.0
         raise InputError(f"--date {date!r}: give the survey's date as YYYY-MM-DD") from None
     if not road.strip():
         raise InputError("--road: give the road's name")
-    if not np.isfinite(max_shift_m) or max_shift_m < 0:
-        raise ConfigError(f"--max-shift {max_shift_m}: give the largest station offset to "
-                          "the road's first survey as a distance >= 0 m")
+    non_negative("--max-shift", max_shift_m, "the largest station offset to the road's "
+                 "first survey, a distance >= 0 m")
     run = open_run(run_folder)
     ours = read_our_profiles(Path(run_folder))
     crs = run.crs_wkt()
@@ -196,12 +196,9 @@ def rank(db, measure: str = "rut_max_mm", *, top: int = 20, section_m: float = 1
          worst: str | None = None) -> list[dict]:
     """The ``top`` worst sections of the network by ``measure`` (a column of sections.csv,
     or a trend such as ``rut_max_mm_per_year``), on each road's latest survey."""
-    if isinstance(top, bool) or int(top) != top or top < 1:
-        raise ConfigError(f"--top {top}: give how many sections to list as a whole number "
-                          ">= 1")
-    if not np.isfinite(section_m) or section_m <= 0:
-        raise ConfigError(f"--section {section_m}: give a section length in metres > 0 "
-                          "(one the surveys were run with, such as 10 or 100)")
+    top = count("--top", top, 1, "how many sections to list, a whole number >= 1")
+    positive("--section", section_m, "a section length in metres > 0 (one the surveys "
+             "were run with, such as 10 or 100)")
     with open_store(db) as store:
         trend = measure.endswith("_per_year") or measure.endswith("_latest")
         if trend:

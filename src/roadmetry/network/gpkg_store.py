@@ -28,6 +28,7 @@ import pyogrio.raw
 import shapely
 
 from roadmetry.errors import InputError
+from roadmetry.export.files import remove_leftovers, temp_prefix
 
 SCHEMA_VERSION = 2
 #: Columns that are not REAL.
@@ -108,7 +109,8 @@ def _q(name: str) -> str:
 def _create(path: Path, crs_wkt: str) -> None:
     """A new, empty database at ``path``, created beside it and linked into place, so that
     of two processes creating it at once one wins and the other uses its file."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp.gpkg", dir=path.parent)
+    remove_leftovers(path)
+    fd, tmp = tempfile.mkstemp(prefix=temp_prefix(path), suffix=".tmp.gpkg", dir=path.parent)
     os.close(fd)
     os.unlink(tmp)
     try:

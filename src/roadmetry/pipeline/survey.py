@@ -17,6 +17,7 @@ import numba
 import numpy as np
 
 from roadmetry import __version__
+from roadmetry.checks import grid_fits
 from roadmetry.config import RoadmetryConfig, dump_config
 from roadmetry.errors import ConfigError, CRSError, InputError, PathError
 from roadmetry.export import atomic_file, check_output
@@ -221,8 +222,12 @@ def bucket_survey(survey: Survey, store: WindowStore, config: RoadmetryConfig, p
     kept = {"has_rgb": None, "has_intensity": None, "passes": set(), "rings": None}
     per_pass = config.grid.per_pass is not False  # None (auto): decided once the passes are known
     sums = None
+    length = survey.frame.length_m
+    covered = np.zeros(max(1, int(np.ceil(length))), dtype=bool)  # metres of path with points
     for chunk, s, t in frame_chunks(survey, config, progress, timers):
         a = chunk.attrs
+        inside = (s >= 0) & (s < length)
+        covered[np.floor(s[inside]).astype(np.int64)] = True
         if kept["has_rgb"] is None:
             kept["has_rgb"] = all(c in a for c in ("red", "green", "blue"))
             kept["has_intensity"] = "intensity" in a
@@ -242,6 +247,14 @@ def bucket_survey(survey: Survey, store: WindowStore, config: RoadmetryConfig, p
                          **{"pass": passes})
         if timers is not None:
             _tick(timers, "bucket", tb, cb)
+    share = float(covered.mean())
+    kept["path_covered_pct"] = round(100 * share, 1)
+    if share < config.path.min_cloud_coverage:
+        raise PathError(
+            f"{survey.reference.source or '--path'}: the cloud covers {covered.sum()} of the "
+            f"path's {length:.0f} m ({100 * share:.0f} %); the path and the cloud are not of one "
+            "survey, or the path runs far past it: trim the path to the surveyed road (or "
+            f"--set path.min_cloud_coverage=0 to run on the {100 * share:.0f} %)")
     kept["passes"] = sorted(p for p in kept["passes"] if p >= 0)
     if config.grid.per_pass is None and len(kept["passes"]) < 2:
         kept["passes"] = []
@@ -366,6 +379,12 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
     """
     if config.run.threads:
         numba.set_num_threads(config.run.threads)
+    g = config.grid
+    n_s = survey.frame.length_m / g.cell_s_m
+    n_t = 2 * survey.frame.half_width_m / g.cell_t_m
+    fine = survey.frame.length_m / config.profiles.longitudinal_dx_m if profile_grid else 0
+    grid_fits((n_s + fine) * n_t, cell_s_m=g.cell_s_m, cell_t_m=g.cell_t_m,
+              shape=(max(n_s, fine), n_t))
     t0 = time.perf_counter()
     store = WindowStore(window_m=config.run.window_m, scratch=out_dir / ".windows",
                         memory_points=config.run.memory_points)
@@ -410,6 +429,7 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
     spec = layout.spec
     stats = {"points_in_frame": store.total, "points_spilled": store.spilled,
              "cells_filled": files.grids.cells, "cells_total": spec.n_s * spec.n_t,
+             "path_covered_pct": kept["path_covered_pct"],
              "grid_shape": [spec.n_s, spec.n_t], "pass_ids": kept["passes"],
              "seconds_read_frame_bucket": round(t_read_frame, 3),
              "seconds_frame": round(timers.get("frame", 0.0), 3),

@@ -205,6 +205,9 @@ def read_path(path, *, fmt: str | None = None, timestamps=None, layer=None) -> R
     path = Path(path)
     if not path.exists():
         raise PathError(f"{path}: no such path file; check the --path argument")
+    if path.is_dir() and path.suffix.lower() != ".gdb":
+        raise PathError(f"{path}: is a folder; give the trajectory or centreline file in it "
+                        "to --path")
     if fmt is None:
         suffix = path.suffix.lower()
         if suffix in (".geojson", ".json", ".gpkg", ".shp", ".fgb", ".gml", ".kml"):
@@ -342,8 +345,14 @@ def clean_path(path: RoadPath, *, min_spacing_m: float = 1.5, reversal_angle_deg
     if len(kept) < 2:
         raise PathError(f"{path.source}: fewer than 2 distinct poses ({n} given, all within "
                         f"{spacing:g} m of the first); give a path along the road")
-    cuts = reversal_splits(kept.xy, angle_deg=reversal_angle_deg, turn_length_m=turn_length_m) \
-        if path.kind == "trajectory" else []
+    cuts = reversal_splits(kept.xy, angle_deg=reversal_angle_deg, turn_length_m=turn_length_m)
+    if cuts and path.kind != "trajectory":
+        # a line without times cannot be split into passes: it would fold the frame
+        along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(kept.xy, axis=0).T))])
+        raise PathError(f"{path.source}: the centreline doubles back at {along[cuts[0]]:.1f} m "
+                        f"along it (a turn of {reversal_angle_deg:g} deg or more within "
+                        f"{turn_length_m:g} m); give a line that runs along the road once, or "
+                        "a trajectory with times (it is split into passes)")
     bounds = [0] + cuts + [len(kept) - 1]
     passes = []
     for a, b in zip(bounds[:-1], bounds[1:]):
