@@ -269,6 +269,13 @@ class MappingConfig(_Section):
                                    "similarity fit of the odometry to the GNSS track")
     georef_step_m: float = Field(5.0, gt=0, description="with GNSS: spacing of those fits, "
                                  "interpolated between (slow odometry drift removed)")
+    track_slide_m: float = Field(0.05, ge=0, description="with GNSS: a scan whose "
+                                 "registered step departs from the track's along the track "
+                                 "by more than this (plus track_slide_share of the step) is "
+                                 "moved along the track by it (scan matching slides along an "
+                                 "open road)")
+    track_slide_share: float = Field(0.1, ge=0, description="with GNSS: that tolerance's "
+                                     "share of the track's step between scans")
     gnss_smooth_s: float = Field(0.3, ge=0, description="with GNSS: each scan's position "
                                  "follows the track, its residual smoothed over this time "
                                  "(Gaussian sigma; 0: windows only)")
@@ -283,6 +290,9 @@ class MappingConfig(_Section):
                                "scene (ICP) before they are combined")
     min_speed_m_s: float = Field(0.5, ge=0, description="a recording slower than this over its "
                                  "whole length has no motion to map")
+    slow_speed_m_s: float = Field(2.0, ge=0, description="without GNSS: a recording slower "
+                                  "than this over its whole length is mapped with a warning "
+                                  "(scan matching may have slid along an open road)")
     imu: bool = Field(True, description="use the IMU where there is one (--imu or the bag's "
                       "sensor_msgs/Imu): its rates predict each scan's turn, its gravity "
                       "levels the odometry's roll and pitch")

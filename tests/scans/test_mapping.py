@@ -351,3 +351,78 @@ def test_ouster_capture_mapped_as_its_poses_say(tmp_path):
     # the building walls on either side above it
     assert -2.3 < np.percentile(ground, 5) and np.percentile(ground, 95) < -1.7
     assert np.median(other) > 0.5
+
+
+# ---- an open road: nothing beside it but a verge ----------------------------------------
+
+OPEN_ROAD = DATA / "scenarios" / "open-road.yaml"
+
+
+@pytest.fixture(scope="module")
+def open_road(tmp_path_factory):
+    """The open road (25 m straight, 35 m of 200 m-radius arc, a grass verge, no walls or
+    poles) simulated with raw scans, one round trip, mapped with each pass's GNSS track and
+    IMU; the map and the simulator's pre-mapped cloud both run along the map's trajectory,
+    so that the two differ only in the cloud."""
+    from roadmetry.scans.job import map_inputs, write_outputs
+    from roadmetry.simulate.presets import from_yaml
+    from roadmetry.simulate.run import write_survey
+
+    folder = tmp_path_factory.mktemp("open")
+    sc = from_yaml(OPEN_ROAD)
+    sim = folder / "sim"
+    sim.mkdir()
+    write_survey(sc, sim, seed=0, raw_scans=True)
+    tr = sim / "trajectories"
+    cfg = load_config()
+    result, masks, track = map_inputs([sim / "scans" / "pass1", sim / "scans" / "pass2"], cfg,
+                                      gnss=[tr / "pass1_gnss.txt", tr / "pass2_gnss.txt"],
+                                      imu=[tr / "pass1_imu.txt", tr / "pass2_imu.txt"])
+    write_outputs(result, masks, track, folder / "map", cfg)
+    runs = {}
+    for name, cloud in (("map", folder / "map" / "ground.laz"), ("pre", sim / "cloud.laz")):
+        runs[name] = folder / f"run_{name}"
+        run = CliRunner().invoke(app, ["run", str(cloud), "--path",
+                                       str(folder / "map" / "trajectory.tum"), "-o",
+                                       str(runs[name]), "--set", "report.html=false"])
+        assert run.exit_code == 0, run.output
+    return sc, sim, folder / "map", runs
+
+
+def test_open_road_mapped_with_gnss_and_imu(open_road):
+    """Scan matching slides along the open road (most scans depart from the track by more
+    than the tolerance); the track carries the plan position, the IMU the heading: each pass
+    is one pass of the road's 60 m, within 0.5 % of the true trajectory, its poses proper
+    rotations; the mapped cloud's rut depths are as good as the pre-mapped cloud's."""
+    from scipy.spatial.transform import Rotation
+
+    from roadmetry.simulate.score import score, trajectory_error
+
+    sc, sim, out, runs = open_road
+    summary = json.loads((out / "map_summary.json").read_text())
+    assert len(summary["passes"]) == 2
+    for row in summary["passes"]:
+        assert row["track_carried_pct"] > 30
+        assert row["length_m"] == pytest.approx(59.5, abs=1.5)
+    for k in (1, 2):
+        err, travelled = trajectory_error(sim, out / "passes" / f"pass{k}.tum", k)
+        assert travelled == pytest.approx(59, abs=1.5) and err / travelled < 0.005, (k, err)
+        q = np.loadtxt(out / "passes" / f"pass{k}.tum")[:, 4:8]
+        m = Rotation.from_quat(q).as_matrix()
+        np.testing.assert_allclose(np.linalg.det(m), 1.0, atol=1e-9)
+    mapped, pre = score(sc, sim, runs["map"]), score(sc, sim, runs["pre"])
+    assert mapped["lanes_found"] == 2 and mapped["rut_sections"] == pre["rut_sections"] >= 16
+    assert mapped["rut_mae_mm"] < pre["rut_mae_mm"] + 0.5, (mapped, pre)
+    assert mapped["rut_worst_mm"] < pre["rut_worst_mm"] + 1.5, (mapped, pre)
+
+
+def test_open_road_without_gnss_is_refused(open_road, tmp_path):
+    """Without the track the odometry slides: the recording (with its IMU) is refused as
+    showing no motion, in a line naming --gnss."""
+    _, sim, _, _ = open_road
+    tr = sim / "trajectories"
+    result = CliRunner().invoke(app, ["map", str(sim / "scans" / "pass1"), "--imu",
+                                      str(tr / "pass1_imu.txt"), "-o", str(tmp_path / "m")])
+    assert result.exit_code == 2 and "no motion" in result.stderr and "--gnss" in \
+        result.stderr, result.output
+    assert not (tmp_path / "m").exists()

@@ -118,6 +118,8 @@ def quality_rows(result, counts) -> list[dict]:
             "drift_estimate_m": round(max(geo["rms_m_similarity"], geo["rms_m_windows"],
                                           geo["largest_window_shift_m"]), 4) if geo else "",
             "drift_estimate_deg": round(geo["largest_window_rotation_deg"], 4) if geo else "",
+            "track_carried_pct": round(100 * float(np.mean(geo["track_carried"])), 1)
+            if "track_carried" in geo else "",
             "offset_to_pass1_m": round(float(np.linalg.norm(a["shift_m"])), 4),
             "offset_dx_m": round(a["shift_m"][0], 4), "offset_dy_m": round(a["shift_m"][1], 4),
             "offset_dz_m": round(a["shift_m"][2], 4),

@@ -25,6 +25,7 @@ mapping stage, KISS-ICP in the role of its NDT mapping).
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -40,6 +41,8 @@ from roadmetry.road.path import load_table, read_csv_path, read_kitti, reversal_
 from roadmetry.scans import inertial
 from roadmetry.scans.base import Scan, Track, track_at
 from roadmetry.scans.ground import above_road, csf_ground, ground_plane, ray_ground, sensor_height
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -74,7 +77,9 @@ class PassMap:
         return PassMap(self.source, self.stamp_s[index], self.poses[index],
                        [self.scans[i] for i in index],
                        [self.ground[i] for i in index] if self.ground else [],
-                       self.seconds, dict(self.georef), self.pass_id, dict(self.imu))
+                       self.seconds, {k: (v[index] if k == "track_carried" else v)
+                                      for k, v in self.georef.items()},
+                       self.pass_id, dict(self.imu))
 
 
 def _kiss_config(cfg: MappingConfig):
@@ -103,18 +108,26 @@ def _direction(xyz: np.ndarray) -> np.ndarray:
     return u if np.dot(u, xyz[-1] - xyz[0]) >= 0 else -u
 
 
-def _track_pose(track: Track, t: float, half_s: float = 2.0, ground_slope: float = 0.0):
-    """A pose on the track at ``t``: position interpolated, heading from the line through
-    the fixes within ``half_s``, pitch such that the ground ahead of the sensor, rising by
-    ``ground_slope`` in its own frame, rises along the road as the track does (the sensor's
-    tilt on the car kept), roll zero; None where too few fixes."""
+def _track_direction(track: Track, t: float, half_s: float = 2.0) -> np.ndarray | None:
+    """The track's unit direction of travel at ``t``, through the fixes within ``half_s``;
+    None where too few fixes or too little motion."""
     near = np.abs(track.time_s - t) <= half_s
     if near.sum() < 5:
         return None
     xyz = track.xyz[near][np.argsort(track.time_s[near])]
     if np.linalg.norm(xyz[-1, :2] - xyz[0, :2]) < 0.5:
         return None
-    u = _direction(xyz)
+    return _direction(xyz)
+
+
+def _track_pose(track: Track, t: float, half_s: float = 2.0, ground_slope: float = 0.0):
+    """A pose on the track at ``t``: position interpolated, heading from the line through
+    the fixes within ``half_s``, pitch such that the ground ahead of the sensor, rising by
+    ``ground_slope`` in its own frame, rises along the road as the track does (the sensor's
+    tilt on the car kept), roll zero; None where too few fixes."""
+    u = _track_direction(track, t, half_s)
+    if u is None:
+        return None
     at = track_at(track, np.array([t]))[0]
     if not np.isfinite(at).all():
         return None
@@ -159,6 +172,7 @@ def odometry(scans: Iterable[Scan], cfg: MappingConfig, *, track: Track | None =
     stamps, poses, kept, masks = [], [], [], []
     t_start = time.perf_counter()
     travelled, last, heights = 0.0, None, []
+    carried_flags = []  # per scan: the track carried its position (open road)
     for scan in scans:
         if len(scan) < 100:
             continue
@@ -172,6 +186,7 @@ def odometry(scans: Iterable[Scan], cfg: MappingConfig, *, track: Track | None =
         if seeded:
             slope = ground_plane(scan.xyz)[1]
             prior = _track_pose(track, ref_t, ground_slope=slope if np.isfinite(slope) else 0.0)
+        step, carried = None, False
         if prior is not None:
             frame = odo.preprocessor.preprocess(scan.xyz, times, odo.last_delta)
             _, down = odo.voxelize(frame)
@@ -182,14 +197,30 @@ def odometry(scans: Iterable[Scan], cfg: MappingConfig, *, track: Track | None =
             odo.local_map.update(down, prior)
             odo.last_pose = prior
         else:
-            if orientation is not None and stamps and orientation.covers(stamps[-1], ref_t):
+            imu_turn = orientation is not None and bool(stamps) and \
+                orientation.covers(stamps[-1], ref_t)
+            if imu_turn:
                 delta = odo.last_delta.copy()
                 delta[:3, :3] = orientation.turn(stamps[-1], ref_t)
                 odo.last_delta = delta
-            frame, _ = odo.register_frame(scan.xyz, times)
+            step = _track_step(track, stamps[-1], ref_t) if track is not None and stamps \
+                else None
+            at = track_at(track, np.array([ref_t]))[0] if step is not None else None
+            if step is not None and not imu_turn:
+                dyaw = _track_turn(track, stamps[-1], ref_t)
+                if dyaw is not None:  # the constant-turn guess replaced by the track's turn
+                    delta = odo.last_delta.copy()
+                    r = odo.last_pose[:3, :3]
+                    delta[:3, :3] = r.T @ _rot_z(dyaw) @ r
+                    odo.last_delta = delta
+            if step is None:
+                frame, _ = odo.register_frame(scan.xyz, times)
+            else:
+                frame, carried = _register_aided(odo, scan.xyz, times, at, step, cfg)
         if len(frame) != len(scan):
             raise RuntimeError("KISS-ICP's preprocessing dropped points; the attributes "
                                "would no longer match (ranges are cut before it)")
+        carried_flags.append(carried)
         pose = odo.last_pose.copy()
         if last is not None:
             travelled += float(np.linalg.norm(pose[:3, 3] - last))
@@ -216,12 +247,89 @@ def odometry(scans: Iterable[Scan], cfg: MappingConfig, *, track: Track | None =
                          f"{cfg.min_range_m:g}-{cfg.max_range_m:g} m; check the input and "
                          "mapping.min_range_m / max_range_m")
     pm = PassMap(source, np.asarray(stamps), np.asarray(poses), kept, masks, seconds)
+    if track is not None:
+        pm.georef["track_carried"] = np.asarray(carried_flags, dtype=bool)
     duration = pm.stamp_s[-1] - pm.stamp_s[0]
     if len(pm) < 2 or pm.length_m < max(cfg.min_speed_m_s * duration, 0.05):
+        hint = ("check that the recording is not of a parked car; on an open road (no walls "
+                "or poles beside it) scan matching slides along the road: give the vehicle's "
+                "GNSS/INS track with --gnss, which then carries the motion") if track is None \
+            else "check that the recording is not of a parked car"
         raise InputError(f"{source}: the scans show no motion ({pm.length_m:.2f} m in "
-                         f"{duration:.1f} s); a map needs a moving vehicle (check that the "
-                         "recording is not of a parked car)")
+                         f"{duration:.1f} s); a map needs a moving vehicle ({hint})")
+    if track is None and pm.length_m < cfg.slow_speed_m_s * duration:
+        log.warning("%s: the scans show %.1f m in %.1f s (%.1f m/s); if the vehicle drove "
+                    "faster, scan matching slid along an open road: give its GNSS/INS track "
+                    "with --gnss", source, pm.length_m, duration, pm.length_m / duration)
     return pm
+
+
+def _track_step(track: Track, t0: float, t1: float) -> np.ndarray | None:
+    """The track's displacement from ``t0`` to ``t1`` (map axes), None without fixes."""
+    a, b = track_at(track, np.array([t0, t1]))
+    if not (np.isfinite(a).all() and np.isfinite(b).all()):
+        return None
+    return b - a
+
+
+def _yaw(pose: np.ndarray) -> float:
+    """Heading of a pose's forward (x) axis in plan, rad."""
+    return float(np.arctan2(pose[1, 0], pose[0, 0]))
+
+
+def _rot_z(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _track_turn(track: Track, t0: float, t1: float, half_s: float = 2.0) -> float | None:
+    """The track's change of heading from ``t0`` to ``t1`` (rad; its direction through the
+    fixes within ``half_s`` of each), None where too few fixes."""
+    heads = []
+    for t in (t0, t1):
+        u = _track_direction(track, t, half_s)
+        if u is None:
+            return None
+        heads.append(np.arctan2(u[1], u[0]))
+    return float(np.angle(np.exp(1j * (heads[1] - heads[0]))))
+
+
+def _register_aided(odo, xyz, times, at: np.ndarray, step: np.ndarray, cfg: MappingConfig):
+    """KISS-ICP's registration of one scan with the GNSS/INS track's position ``at`` the
+    scan's time as the initial guess (``step``: the track's displacement since the last scan;
+    the rotation stays the odometry's or the IMU's prediction). Along a road without walls or poles scan matching is degenerate along the
+    road and slides; where the registered step departs from the track's along the track by
+    more than ``cfg.track_slide_m`` plus ``cfg.track_slide_share`` of the step, the track
+    carries the position in plan and the prediction the heading (the registration's height,
+    roll and pitch kept). The local map is updated with that pose. Returns the deskewed
+    frame and whether the track carried."""
+    guess = odo.last_pose @ odo.last_delta  # height: the odometry's constant motion
+    guess[:2, 3] = at[:2]  # in plan the track's, absolute: no drift kept from scan to scan
+    odo.last_delta = np.linalg.inv(odo.last_pose) @ guess  # the deskew's constant motion
+    frame = odo.preprocessor.preprocess(xyz, times, odo.last_delta)
+    source, down = odo.voxelize(frame)
+    sigma = odo.adaptive_threshold.get_threshold()
+    pose = odo.registration.align_points_to_map(points=source, voxel_map=odo.local_map,
+                                                initial_guess=guess,
+                                                max_correspondance_distance=3 * sigma,
+                                                kernel=sigma)
+    length = float(np.linalg.norm(step))
+    carried = False
+    if length > 1e-6:
+        off = float(np.linalg.norm(pose[:2, 3] - guess[:2, 3]))
+        if off > cfg.track_slide_m + cfg.track_slide_share * length:
+            # the registration slid: a flat road fixes the height, roll and pitch, not the
+            # position in plan or the heading; the track carries the one, the prediction
+            # (the IMU's turn, else the track's) the other
+            pose = pose.copy()
+            pose[:2, 3] = guess[:2, 3]
+            pose[:3, :3] = _rot_z(_yaw(guess) - _yaw(pose)) @ pose[:3, :3]
+            carried = True
+    odo.adaptive_threshold.update_model_deviation(np.linalg.inv(guess) @ pose)
+    odo.local_map.update(down, pose)
+    odo.last_delta = np.linalg.inv(odo.last_pose) @ pose
+    odo.last_pose = pose
+    return frame, carried
 
 
 def _rotvec(m):
@@ -242,10 +350,11 @@ def georeference(pm: PassMap, track: Track, cfg: MappingConfig) -> PassMap:
         raise InputError(f"{track.source}: fewer than 10 GNSS fixes fall within the scans of "
                          f"{pm.source}; check the track's time base")
     p = pm.positions
-    s2, r2, t2 = umeyama(np.c_[p[ok, :2], np.zeros(ok.sum())], np.c_[g[ok, :2],
-                                                                  np.zeros(ok.sum())])
+    # in plan: a 2 x 2 rotation (a plan fit padded to 3D with zero heights is rank 2, and
+    # its determinant fix may flip the height axis, leaving a reflection in plan)
+    s2, r2, t2 = umeyama(p[ok, :2], g[ok, :2])
     rot = np.eye(3)
-    rot[:2, :2] = r2[:2, :2]
+    rot[:2, :2] = r2
     shift = np.r_[t2[:2], np.mean(g[ok, 2] - p[ok, 2])]
     poses = pm.poses.copy()
     poses[:, :3, :3] = rot @ poses[:, :3, :3]
@@ -291,7 +400,8 @@ def georeference(pm: PassMap, track: Track, cfg: MappingConfig) -> PassMap:
                   "rms_m_windows": rms_windows,
                   "rms_m": float(np.sqrt(np.mean(np.sum(res ** 2, axis=1)))),
                   "largest_window_shift_m": largest[0], "largest_window_rotation_deg": largest[1],
-                  "fixes": int(ok.sum())}
+                  "fixes": int(ok.sum()),
+                  **{k: v for k, v in pm.georef.items() if k.startswith("track_")}}
     return out
 
 
