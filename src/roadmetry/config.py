@@ -341,6 +341,15 @@ class RunConfig(_Section):
     memory_points: int = Field(20_000_000, gt=0, description="points held in memory before the "
                                "windows spill to disk")
     threads: int | None = Field(None, gt=0, description="threads for the numba kernels")
+    workers: int | None = Field(None, gt=0, description="run the station windows (and a "
+                                "network's surveys) as Dask tasks on a local cluster of this "
+                                "many worker processes (pip install 'roadmetry[dask]')")
+    scheduler: str | None = Field(None, description="an existing Dask scheduler, "
+                                  "tcp://HOST:PORT (default: DASK_SCHEDULER_ADDRESS / Dask's "
+                                  "scheduler-address setting)")
+    scratch: str | None = Field(None, description="on a cluster: the folder the windows are "
+                                "spilled to, which every worker must read (a shared "
+                                "filesystem); default: the output's temporary folder")
     point_deviation: bool = Field(False, description="run: also write points.laz, every "
                                   "point in the frame with station_m, offset_m and its "
                                   "deviation_m from the reference (one more pass over the "

@@ -18,6 +18,7 @@ from roadmetry.cli import (
     info_cmd,
     iri_cmd,
     map_cmd,
+    network_cmd,
     photo_cmd,
     report_cmd,
     run_cmd,
@@ -53,6 +54,7 @@ report_cmd.register(app)
 compare_cmd.register(app)
 cloudcompare_cmd.register(app)
 db_cmd.register(app)
+network_cmd.register(app)
 iri_cmd.register(app)
 rut_cmd.register(app)
 simulate_cmd.register(app)

@@ -32,10 +32,12 @@ from roadmetry.cli.options import (
     PathOpt,
     PerPass,
     Poses,
+    Scheduler,
     Set,
     Timestamps,
     Topic,
     Units,
+    Workers,
     ZUnits,
     build_config,
     parse_columns,
@@ -59,7 +61,8 @@ def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str
                 drop_invalid: DropInvalid = False, lanes: Lanes = None, gnss: Gnss = None,
                 imu: ImuOpt = None, topic: Topic = None, meta: Meta = None, model: Model = None,
                 poses: Poses = None, gcp: Gcp = None, masks: Masks = None,
-                detector: Detector = None):
+                detector: Detector = None, workers: Workers = None,
+                scheduler: Scheduler = None):
         from functools import partial
 
         from roadmetry.pipeline import RunInputs, run
@@ -69,7 +72,8 @@ def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str
                 "read.crs": crs, "read.units": units, "read.z_units": z_units,
                 "read.drop_invalid": drop_invalid or None, "frame.half_width_m": half_width,
                 "grid.cell_s_m": cell_s, "grid.cell_t_m": cell_t, "grid.per_pass": per_pass,
-                "lanes.fixed_edges_m": parse_lanes(lanes)})
+                "lanes.fixed_edges_m": parse_lanes(lanes), "run.workers": workers,
+                "run.scheduler": scheduler})
             inputs = RunInputs(cloud, path, path_format=path_format, timestamps=timestamps,
                                columns=parse_columns(columns), gnss=gnss or (), imu=imu or (),
                                topic=topic, meta=meta, model=model, poses=poses, gcps=gcp,

@@ -65,6 +65,12 @@ CellT = Annotated[Optional[float], typer.Option("--cell-t", help="cell width acr
                                                 "(default 0.05)")]
 PerPass = Annotated[Optional[bool], typer.Option("--per-pass/--no-per-pass",
                                                  help="also grid each pass apart")]
+Workers = Annotated[Optional[int], typer.Option(
+    "--workers", help="run on a local Dask cluster of this many worker processes "
+    "(pip install 'roadmetry[dask]')", show_default=False)]
+Scheduler = Annotated[Optional[str], typer.Option(
+    "--scheduler", help="run on an existing Dask cluster, tcp://HOST:PORT (default: "
+    "DASK_SCHEDULER_ADDRESS)", show_default=False)]
 Lanes = Annotated[Optional[str], typer.Option("--lanes", help="fixed lane edges right to left, "
                                               "m, e.g. -3.5,0,3.5 (a road without markings)",
                                               show_default=False)]

@@ -97,7 +97,7 @@ def _rebuilt_polygon(row: dict, folder: str | None):
 
 
 def add_survey(db, run_folder, *, road: str, date: str, max_shift_m: float = 5.0,
-               busy_timeout_s: float = 600.0) -> dict:
+               busy_timeout_s: float = 600.0, input_sha256: str | None = None) -> dict:
     """Add (or replace) the survey in ``run_folder`` as road ``road`` on ``date``
     (YYYY-MM-DD) to the database ``db`` (a GeoPackage path, or a ``postgresql://`` URL);
     returns its row in ``surveys`` (with ``replaced``: whether it took an earlier copy's
@@ -140,6 +140,8 @@ def add_survey(db, run_folder, *, road: str, date: str, max_shift_m: float = 5.0
                "crs": run.summary.get("crs", ""), "points": int(run.summary.get("points", 0)),
                "passes": int(len(run.summary.get("pass_ids", [])) or 1),
                "station_offset_m": round(offset, 3)}
+        if input_sha256 is not None:
+            row["input_sha256"] = input_sha256
         sections, geoms, profiles = _survey_rows(run, run_folder, ours, road=road, day=day,
                                                  sid=sid, offset=offset)
         store.insert_survey(dict(row, crs_wkt=crs), sections, geoms, profiles)
@@ -148,6 +150,17 @@ def add_survey(db, run_folder, *, road: str, date: str, max_shift_m: float = 5.0
         trend_rows, trend_geoms = _trends(road_surveys, road_sections, road_geoms)
         store.replace_trends(road, trend_rows, trend_geoms)
     return dict(row, replaced=bool(old))
+
+
+def survey_checksums(db) -> dict[tuple[str, str], str]:
+    """(road, date) -> the input checksum each survey was added with (``network run``);
+    empty where the database does not exist yet."""
+    text = str(db)
+    if not text.startswith(("postgresql://", "postgres://")) and not Path(text).exists():
+        return {}
+    with open_store(db) as store:
+        return {(sv["road"], sv["date"]): sv.get("input_sha256") or ""
+                for sv in store.surveys()}
 
 
 def open_store(db, *, write: bool = False, crs_wkt: str | None = None,

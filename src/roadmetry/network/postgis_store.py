@@ -89,6 +89,8 @@ class PostgisStore:
                     "road text NOT NULL, date text NOT NULL, folder text, software text, "
                     "crs text, crs_wkt text, points bigint, passes integer, "
                     "station_offset_m double precision, UNIQUE (road, date))")
+        # the input's checksum (network run): added to tables made before it
+        cur.execute("ALTER TABLE surveys ADD COLUMN IF NOT EXISTS input_sha256 text")
         cur.execute("CREATE TABLE IF NOT EXISTS profiles (survey_id integer REFERENCES "
                     "surveys ON DELETE CASCADE, lane integer, s_m double precision, "
                     "t_m double precision, height_mm double precision)")
@@ -138,8 +140,11 @@ class PostgisStore:
 
     def surveys(self, road: str | None = None) -> list[dict]:
         sql, args = self._where({"road": road} if road is not None else None)
-        return self._dicts("SELECT survey_id, road, date, folder, software, crs, points, "
-                           "passes, station_offset_m FROM surveys" + sql, args)
+        # every column but the WKT (input_sha256 is missing from tables made before it)
+        rows = self._dicts("SELECT * FROM surveys" + sql + " ORDER BY survey_id", args)
+        for r in rows:
+            r.pop("crs_wkt", None)
+        return rows
 
     def profiles(self, survey_id: int) -> list[dict]:
         return self._dicts("SELECT survey_id, lane, s_m, t_m, height_mm FROM profiles "
@@ -208,11 +213,11 @@ class PostgisStore:
         crs = row["crs_wkt"]
         with self.conn.cursor() as cur:
             cur.execute("INSERT INTO surveys (survey_id, road, date, folder, software, crs, "
-                        "crs_wkt, points, passes, station_offset_m) VALUES "
-                        "(%s, %s, %s, %s, %s, %s, %s, %s, %s, %s)",
+                        "crs_wkt, points, passes, station_offset_m, input_sha256) VALUES "
+                        "(%s, %s, %s, %s, %s, %s, %s, %s, %s, %s, %s)",
                         (row["survey_id"], row["road"], row["date"], row["folder"],
                          row["software"], row["crs"], crs, row["points"], row["passes"],
-                         row["station_offset_m"]))
+                         row["station_offset_m"], row.get("input_sha256")))
             with cur.copy("COPY profiles (survey_id, lane, s_m, t_m, height_mm) FROM STDIN") \
                     as cp:
                 for p in profiles:

@@ -25,6 +25,7 @@ from contextlib import nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from roadmetry.cluster import cluster_client
 from roadmetry.config import RoadmetryConfig, dump_config
 from roadmetry.export import atomic_dir, check_output
 from roadmetry.export import outputs as out
@@ -106,13 +107,17 @@ class RunResult:
 
 
 def run(inputs, config: RoadmetryConfig, *, out_dir, overwrite: bool = False, progress=None,
-        with_summary: bool = True, analysis: bool = True) -> RunResult:
+        with_summary: bool = True, analysis: bool = True, client=None) -> RunResult:
     """Run the method on a survey into ``out_dir`` (see the module docstring).
 
     ``inputs``: :class:`RunInputs`, or what its ``source`` takes. ``progress``: a function
     of the number of points returning a context manager that yields the function to call
     with each chunk's count (e.g. a progress bar). ``analysis`` false: frame and grid only;
     ``with_summary`` false: without path.csv and summary.json (``roadmetry grid``).
+    ``client``: a :class:`distributed.Client` whose workers grid the station windows;
+    without one, ``run.workers`` starts a local cluster for the run and ``run.scheduler``
+    (or ``DASK_SCHEDULER_ADDRESS``) connects to an existing one
+    (:func:`roadmetry.cluster.cluster_client`); else everything runs in this process.
     Raw scans and images are mapped or reconstructed beside ``out_dir`` first and kept in
     it as ``map/`` or ``photo/``.
 
@@ -127,11 +132,12 @@ def run(inputs, config: RoadmetryConfig, *, out_dir, overwrite: bool = False, pr
     try:
         reader = open_survey_cloud(cloud, config, columns=inputs.columns)
         bar = progress(reader.info().point_count) if progress is not None else nullcontext()
-        with bar as advance:
+        with cluster_client(workers=config.run.workers, scheduler=config.run.scheduler,
+                            client=client) as dask_client, bar as advance:
             result = run_survey(reader, path, out_dir, config, overwrite=overwrite,
                                 path_format=inputs.path_format, timestamps=inputs.timestamps,
                                 progress=advance, with_summary=with_summary,
-                                analysis=analysis)
+                                analysis=analysis, client=dask_client)
     finally:
         if front is not None:  # into the finished output; a failed run keeps none
             if result is not None and not (out_dir / kept_as).exists():
@@ -164,7 +170,7 @@ def acquire(inputs: RunInputs, config: RoadmetryConfig, out_dir: Path, *, overwr
 
 def run_survey(cloud, path, out_dir, config: RoadmetryConfig, *, overwrite: bool = False,
                path_format=None, timestamps=None, columns=None, progress=None,
-               with_summary: bool = True, analysis: bool = True) -> RunResult:
+               with_summary: bool = True, analysis: bool = True, client=None) -> RunResult:
     """Steps 2-6 on a point cloud (a file or a reader) and its path (see :func:`run`)."""
     check_output(out_dir, overwrite=overwrite, inputs=input_files(cloud, path))
     t0 = time.perf_counter()
@@ -174,7 +180,8 @@ def run_survey(cloud, path, out_dir, config: RoadmetryConfig, *, overwrite: bool
     out_dir = Path(out_dir)
     extra: list[str] = []
     with atomic_dir(out_dir, overwrite=overwrite) as tmp:
-        grids, stats = grid_survey(survey, tmp, config, progress, profile_grid=analysis)
+        grids, stats = grid_survey(survey, tmp, config, progress, profile_grid=analysis,
+                                   client=client)
         result = RunResult({}, survey_summary(survey) | stats, survey, grids)
         (tmp / "config.yaml").write_text(dump_config(config), encoding="utf-8")
         if analysis:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import os
+import shutil
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -30,7 +31,7 @@ from roadmetry.io.crs import crs_label, crs_units_m, same_crs
 from roadmetry.road.centreline import derive_centreline, occupancy
 from roadmetry.road.frame import RoadFrame, frame_for
 from roadmetry.road.path import CleanPath, RoadPath, assign_passes, clean_path, read_path
-from roadmetry.road.windows import WindowStore, map_windows
+from roadmetry.road.windows import WindowStore, map_windows, read_window
 from roadmetry.surface.deviation import reference_at
 from roadmetry.surface.grid import ATTR_STATS, Z_STATS, GridSpec, SurfaceGrid, grid_points
 from roadmetry.surface.rings import RingCalibration, RingSums, ring_biases
@@ -369,10 +370,53 @@ class GridFiles:
             w.close()
 
 
+def grid_window_files(files, z_ref_m: float, specs, *, has_rgb, has_intensity, passes,
+                      rings, threads: int = 1):
+    """A Dask task: one station window's grids from its spilled columns (``files``, on a
+    folder every worker reads), as :func:`grid_survey` grids it in one process."""
+    if threads:
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    cols = read_window(files, z_ref_m)
+    return grid_window(cols, specs[0], has_rgb=has_rgb, has_intensity=has_intensity,
+                       passes=passes, fine=specs[1], rings=rings)
+
+
+def _windows_on_cluster(client, store: WindowStore, layout, kept, threads: int):
+    """The windows' grids as tasks on ``client``, in station order (see
+    :func:`grid_window_files`); each window's files are removed once its grids are in."""
+    store.spill_all()
+    token = os.urandom(6).hex()
+    jobs = []
+    for k in store.window_keys:
+        files = store.window_files(k)
+        specs = layout.window(k)
+        if specs is None:
+            for path, _ in files.values():
+                os.unlink(path)
+            continue
+        fut = client.submit(grid_window_files, files, store.z_ref_m, specs,
+                            has_rgb=kept["has_rgb"], has_intensity=kept["has_intensity"],
+                            passes=kept["passes"], rings=kept["rings"], threads=threads,
+                            key=f"roadmetry-grid-window-{k}-{token}", pure=False)
+        jobs.append((files, fut))
+    for files, fut in jobs:
+        grids = fut.result()
+        fut.release()
+        for path, _ in files.values():
+            os.unlink(path)
+        yield grids, 0.0
+
+
 def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress=None, *,
-                profile_grid: bool = False) -> tuple[SurveyGrids | None, dict]:
+                profile_grid: bool = False, client=None) -> tuple[SurveyGrids | None, dict]:
     """Map, bucket and grid the cloud; write grid.tif, grid.csv (and per-pass grids; with
     ``profile_grid`` the fine grid of the longitudinal profiles, profile_grid.tif).
+
+    With ``client`` (a :class:`distributed.Client`) the station windows are gridded as
+    Dask tasks: the windows are spilled to ``run.scratch`` (default: the output's own
+    temporary folder), which every worker must read, and each task returns its window's
+    grids; the grids are assembled here in station order, so the outputs are those of one
+    process.
 
     Returns the grids in memory (with ``profile_grid``; else None) and the counts and
     timings of the steps (``summary.json``).
@@ -386,7 +430,10 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
     grid_fits((n_s + fine) * n_t, cell_s_m=g.cell_s_m, cell_t_m=g.cell_t_m,
               shape=(max(n_s, fine), n_t))
     t0 = time.perf_counter()
-    store = WindowStore(window_m=config.run.window_m, scratch=out_dir / ".windows",
+    scratch = out_dir / ".windows"
+    if client is not None and config.run.scratch is not None:
+        scratch = Path(config.run.scratch) / f"roadmetry-{os.getpid()}-{os.urandom(4).hex()}"
+    store = WindowStore(window_m=config.run.window_m, scratch=scratch,
                         memory_points=config.run.memory_points)
     timers: dict[str, float] = {}
     kept = bucket_survey(survey, store, config, progress, timers)
@@ -409,9 +456,12 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
     files = GridFiles(out_dir, layout, kept["passes"])
     memory = GridAssembler(layout.spec, layout.names, kept["passes"], layout.fine) \
         if profile_grid else None
+    results = _windows_on_cluster(client, store, layout, kept, config.run.threads or 1) \
+        if client is not None else \
+        map_windows(one_window, store.windows(), workers=config.run.threads or os.cpu_count()
+                    or 1)
     try:
-        for result in map_windows(one_window, store.windows(),
-                                  workers=config.run.threads or os.cpu_count() or 1):
+        for result in results:
             if result is not None:
                 grids, seconds = result
                 cpu_grid += seconds
@@ -424,6 +474,8 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
         tw = time.perf_counter()
         files.close()
         t_write += time.perf_counter() - tw
+        if scratch != out_dir / ".windows":
+            shutil.rmtree(scratch, ignore_errors=True)
     if kept["rings"] is not None:
         write_ring_calibration(kept["rings"], out_dir / "ring_calibration.csv")
     spec = layout.spec

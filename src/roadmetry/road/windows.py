@@ -118,6 +118,19 @@ class WindowStore:
     def window_keys(self) -> list[int]:
         return sorted(set(self._mem) | set(self._disk))
 
+    def spill_all(self) -> None:
+        """Write every window still in memory to ``scratch`` (for workers that read the
+        windows from there)."""
+        for k in list(self._mem):
+            self._spill(k)
+
+    def window_files(self, k: int) -> dict[str, tuple[str, str]]:
+        """Window ``k``'s columns on disk (after :meth:`spill_all`): name -> (file, dtype)."""
+        if k in self._mem:
+            raise ValueError(f"window {k} is still in memory; call spill_all() first")
+        return {name: (str(self._file(k, name)), np.dtype(dtype).str)
+                for name, dtype in self.columns.items()}
+
     def windows(self) -> Iterator[tuple[int, dict[str, np.ndarray]]]:
         """(window number, its columns) in station order; each is released once yielded.
 
@@ -136,6 +149,15 @@ class WindowStore:
                 cols[name] = np.concatenate(pieces) if len(pieces) > 1 else pieces[0]
             cols["z"] = cols["z"] + np.float64(self.z_ref_m)
             yield k, cols
+
+
+def read_window(files: dict[str, tuple[str, str]], z_ref_m: float) -> dict[str, np.ndarray]:
+    """A spilled window's columns from :meth:`WindowStore.window_files` (``z`` in metres
+    again), as :meth:`WindowStore.windows` gives them; the files are left in place."""
+    cols = {name: np.fromfile(path, dtype=np.dtype(dtype)) for name, (path, dtype)
+            in files.items()}
+    cols["z"] = cols["z"] + np.float64(z_ref_m)
+    return cols
 
 
 @numba.njit(cache=True, parallel=True)
