@@ -434,3 +434,30 @@ def test_torch_sweep_is_the_numba_sweep(survey):
     with pytest.raises(ConfigError, match="numba backend runs on the CPU"):
         mvs.sweep(small[ref], img(ref), [small[nb[0]]], [img(nb[0])], z_guess=0.0,
                   device="cuda")
+
+
+def test_depth_maps_on_a_cluster_are_those_of_one_process(survey, tmp_path):
+    """`photo --workers 2`: every depth map a Dask task whose worker reads its images
+    itself; the fused cloud and the quality rows are those of one process."""
+    import shutil
+
+    import laspy
+
+    pytest.importorskip("distributed")
+    sc, sim = survey
+    images = tmp_path / "images"
+    images.mkdir()
+    for f in sorted((sim / "images").glob("*.png"))[:6]:
+        shutil.copy(f, images / f.name)
+    args = ["photo", str(images), "--poses", str(sim / "cameras_true.csv"), "--gcp",
+            str(sim / "gcps.csv"), "--crs", "EPSG:28992", "--depth-scale", "4"]
+    one = CliRunner().invoke(app, args + ["-o", str(tmp_path / "one")])
+    assert one.exit_code == 0, one.output
+    two = CliRunner().invoke(app, args + ["-o", str(tmp_path / "two"), "--workers", "2"])
+    assert two.exit_code == 0, two.output
+    a, b = laspy.read(tmp_path / "one" / "cloud.laz"), laspy.read(tmp_path / "two" / "cloud.laz")
+    assert len(a.points) > 10_000
+    for dim in ("X", "Y", "Z", "red", "green", "blue"):
+        np.testing.assert_array_equal(np.asarray(a[dim]), np.asarray(b[dim]))
+    assert (tmp_path / "one" / "quality.csv").read_text() == \
+        (tmp_path / "two" / "quality.csv").read_text()

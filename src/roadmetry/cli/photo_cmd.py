@@ -14,7 +14,9 @@ from roadmetry.cli.options import (
     Detector,
     Masks,
     Overwrite,
+    Scheduler,
     Set,
+    Workers,
     build_config,
     reported_errors,
 )
@@ -46,7 +48,8 @@ def photo(images: Annotated[Path, typer.Argument(help="folder of the survey's im
               "--device", help="where the depth maps are computed: cpu (numba) or cuda "
               "(torch on the GPU; pip install 'roadmetry[gpu]')", show_default=False)] = None,
           crs: Crs = None, config: ConfigFile = None, set_: Set = None,
-          overwrite: Overwrite = False):
+          overwrite: Overwrite = False, workers: Workers = None,
+          scheduler: Scheduler = None):
     """Drone images to a dense, metric, vehicle-free road cloud: plane-sweep stereo over
     road-parallel surfaces per image, fused across views.
 
@@ -64,7 +67,8 @@ def photo(images: Annotated[Path, typer.Argument(help="folder of the survey's im
         cfg = build_config(config, set_, **{
             "photo.resolution_m": None if resolution_cm is None else resolution_cm / 100.0,
             "photo.focal_px": focal_px, "photo.device": device,
-            "photo.depth_scale": depth_scale})
+            "photo.depth_scale": depth_scale, "run.workers": workers,
+            "run.scheduler": scheduler})
         with Progress(transient=True) as bar:
             task = bar.add_task("depth maps", total=None)
             summary = run_photo(images, output, cfg, poses=poses, gcps=gcp, masks=masks,

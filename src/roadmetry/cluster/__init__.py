@@ -24,6 +24,12 @@ from roadmetry.errors import ConfigError, require
 
 log = logging.getLogger(__name__)
 
+#: Give as ``client`` to run in this process whatever the settings and the environment say
+#: (a task on a cluster's worker, whose environment names the scheduler, must not submit
+#: tasks of its own).
+IN_PROCESS = object()
+
+
 def scheduler_address(scheduler: str | None = None) -> str | None:
     """The scheduler to use: ``scheduler``, else Dask's ``scheduler-address`` setting
     (``DASK_SCHEDULER_ADDRESS``), read without importing Dask where it is not set."""
@@ -42,6 +48,9 @@ def scheduler_address(scheduler: str | None = None) -> str | None:
 def cluster_client(*, workers: int | None = None, scheduler: str | None = None, client=None,
                    threads_per_worker: int = 1):
     """The Dask client of a job (see the module docstring); None: run in this process."""
+    if client is IN_PROCESS:
+        yield None
+        return
     if client is not None:
         yield client
         return

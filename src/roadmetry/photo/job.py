@@ -35,6 +35,7 @@ import numpy as np
 import shapely
 from scipy.spatial import cKDTree
 
+from roadmetry.cluster import cluster_client
 from roadmetry.config import RoadmetryConfig, dump_config
 from roadmetry.errors import InputError
 from roadmetry.export import atomic_dir, check_output
@@ -108,10 +109,12 @@ def strips_of(cameras) -> np.ndarray:
 
 def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=None, gcps=None,
               masks=None, detector=None, crs=None, overwrite: bool = False,
-              progress=None) -> dict:
+              progress=None, client=None) -> dict:
     """Reconstruct ``images`` into ``out_dir`` (see the module docstring). ``masks``: a
     folder of the user's masks, or ``detector``: ``yolo:MODEL.pt``
-    (:func:`roadmetry.photo.detect.masker`)."""
+    (:func:`roadmetry.photo.detect.masker`). ``client``: a :class:`distributed.Client`
+    whose workers compute the depth maps (else ``run.workers`` / ``run.scheduler``, else
+    this process; :func:`roadmetry.cluster.cluster_client`)."""
     timers = {}
     t0 = time.perf_counter()
     out_dir = check_output(out_dir, overwrite=overwrite, inputs=[images])
@@ -142,9 +145,11 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
     z_ground = float(np.median(gcp_pts[:, 2])) if len(gcp_pts) else None
 
     tick = time.perf_counter()
-    maps, dimgs, rows = depth_maps(files, cams, imgs, vehicle, pc, strips=strips,
-                                   gcp_pts=gcp_pts, z_ground=z_ground, backend=backend,
-                                   progress=progress)
+    with cluster_client(workers=config.run.workers, scheduler=config.run.scheduler,
+                        client=client) as dask_client:
+        maps, dimgs, rows = depth_maps(files, cams, imgs, vehicle, pc, strips=strips,
+                                       gcp_pts=gcp_pts, z_ground=z_ground, backend=backend,
+                                       progress=progress, client=dask_client)
     timers["depth_maps"] = time.perf_counter() - tick
 
     tick = time.perf_counter()
@@ -212,17 +217,50 @@ def camera_poses(files, config: RoadmetryConfig, *, poses=None, gcp=None, gcps=N
     return cams, source, sfm_info, crs
 
 
+def _estimate(pc, backend, cam, im, ncams, nimgs, *, base, guess):
+    """One image's depth map against its neighbours (the settings ``pc``)."""
+    estimate = mvs.ESTIMATORS[pc.estimator]
+    return estimate(cam, im, ncams, nimgs, base=base, z_guess=guess, band_m=pc.band_m,
+                    planes=pc.planes, window=pc.window, aggregate=pc.aggregate,
+                    best_of=pc.best_of, min_confidence=pc.min_confidence,
+                    min_texture=pc.min_texture, guide=pc.guide,
+                    guide_band_m=pc.guide_band_m, backend=backend, device=pc.device)
+
+
+def depth_map_task(files, i: int, nb, dcams, pc, backend, *, base, guess, mask=None,
+                   threads: int = 1):
+    """A Dask task: image ``i``'s depth map against its neighbours ``nb``, the images
+    read from ``files`` by the worker itself (shrunk as :func:`depth_maps` shrinks them);
+    ``mask`` (shrunk) takes out the vehicles."""
+    import numba
+
+    numba.set_num_threads(min(max(1, threads), numba.config.NUMBA_NUM_THREADS))
+    f = pc.depth_scale
+
+    def load(k):
+        im = read_image(files[k])
+        return mvs.shrink_image(im, f) if f > 1 else im
+
+    dm = _estimate(pc, backend, dcams[i], load(i), [dcams[k] for k in nb],
+                   [load(k) for k in nb], base=base, guess=guess)
+    if mask is not None:
+        dm.z[mask] = np.nan
+    return dm
+
+
 def depth_maps(files, cams, imgs, vehicle, pc, *, strips, gcp_pts, z_ground, backend,
-               progress=None):
+               progress=None, client=None):
     """A depth map of every image against its neighbours (``pc``: the photo settings), on
-    the images shrunk ``pc.depth_scale`` times; vehicles masked out. Returns the maps with
+    the images shrunk ``pc.depth_scale`` times; vehicles masked out. With ``client`` (a
+    :class:`distributed.Client`) each map is a task (:func:`depth_map_task`) whose worker
+    reads its images from ``files`` (a folder every worker sees). Returns the maps with
     their neighbours, the images they were taken on, and a quality row per image."""
     f = pc.depth_scale  # depth maps on images shrunk f times each way, their cameras scaled
     dcams = [mvs.scaled(c, f) for c in cams] if f > 1 else cams
     dimgs = [mvs.shrink_image(im, f) for im in imgs] if f > 1 else imgs
     dveh = [None if m is None else mvs.shrink_mask(m, f) for m in vehicle]
-    maps, rows = [], []
-    for i, (cam, im) in enumerate(zip(dcams, dimgs)):
+    plan = []
+    for i, cam in enumerate(dcams):
         guess = z_ground if z_ground is not None else cam.C[2] - pc.height_m
         nb = mvs.neighbours(dcams, i, count=pc.neighbours, ground_z=guess,
                             min_overlap=pc.min_overlap)
@@ -230,16 +268,24 @@ def depth_maps(files, cams, imgs, vehicle, pc, *, strips, gcp_pts, z_ground, bac
             raise InputError(f"{files[i]}: no other image overlaps it by "
                              f"{pc.min_overlap:.0%}; fly with 75 % forward and 60 % side "
                              "overlap, or remove it")
-        base, base_src = _ground_plane(cam, guess, gcp_pts)
-        estimate = mvs.ESTIMATORS[pc.estimator]
-        dm = estimate(cam, im, [dcams[k] for k in nb], [dimgs[k] for k in nb], base=base,
-                      z_guess=guess, band_m=pc.band_m, planes=pc.planes, window=pc.window,
-                      aggregate=pc.aggregate, best_of=pc.best_of,
-                      min_confidence=pc.min_confidence, min_texture=pc.min_texture,
-                      guide=pc.guide, guide_band_m=pc.guide_band_m, backend=backend,
-                      device=pc.device)
-        if dveh[i] is not None:
-            dm.z[dveh[i]] = np.nan
+        plan.append((nb, guess) + _ground_plane(cam, guess, gcp_pts))
+    if client is not None:
+        token = np.random.default_rng().integers(1 << 62)
+        futures = [client.submit(depth_map_task, [str(x) for x in files], i, nb, dcams, pc,
+                                 backend, base=base, guess=guess, mask=dveh[i],
+                                 key=f"roadmetry-depth-map-{i}-{token}", pure=False)
+                   for i, (nb, guess, base, _) in enumerate(plan)]
+    maps, rows = [], []
+    for i, (cam, im) in enumerate(zip(dcams, dimgs)):
+        nb, guess, base, base_src = plan[i]
+        if client is not None:
+            dm = futures[i].result()
+            futures[i].release()
+        else:
+            dm = _estimate(pc, backend, cam, im, [dcams[k] for k in nb],
+                           [dimgs[k] for k in nb], base=base, guess=guess)
+            if dveh[i] is not None:
+                dm.z[dveh[i]] = np.nan
         maps.append((dm, nb))
         good = np.isfinite(dm.z)
         rows.append({"image": files[i].name, "strip": int(strips[i]),

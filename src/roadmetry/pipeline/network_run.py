@@ -27,7 +27,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from roadmetry.cluster import cluster_client, dashboard
+from roadmetry.cluster import IN_PROCESS, cluster_client, dashboard
 from roadmetry.config import RoadmetryConfig
 from roadmetry.errors import InputError, RoadmetryError
 from roadmetry.export import atomic_file
@@ -64,7 +64,7 @@ def run_one(survey: ManifestSurvey, out_dir: str, config: RoadmetryConfig) -> di
         if survey.sensor is not None and survey.sensor != inputs.kind:
             raise InputError(f"{survey.input}: the manifest says sensor {survey.sensor} but "
                              f"the input is {inputs.kind}; correct line {survey.line}")
-        result = run(inputs, config, out_dir=out_dir, overwrite=True)
+        result = run(inputs, config, out_dir=out_dir, overwrite=True, client=IN_PROCESS)
     except RoadmetryError as exc:
         return {"error": str(exc)}
     s = result.summary
@@ -75,7 +75,16 @@ def run_one(survey: ManifestSurvey, out_dir: str, config: RoadmetryConfig) -> di
 
 
 def _peak_rss_mb() -> float:
-    """This process's peak resident memory so far, MB (the worker's, on a cluster)."""
+    """This process's peak resident memory so far, MB (the worker's, on a cluster): Linux's
+    VmHWM (getrusage's maximum survives exec, so a worker started by a big process would
+    report its parent's peak), elsewhere getrusage's."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
     import resource
 
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
@@ -153,9 +162,9 @@ def run_network(manifest, out_root, db, config: RoadmetryConfig, *, client=None,
     cfg = _worker_config(config)
     with cluster_client(workers=config.run.workers, scheduler=config.run.scheduler,
                         client=client) as dask_client:
-        if dask_client is None:
+        if dask_client is None:  # one after the other, each with this machine's threads
             for sv, row in todo:
-                finish(row, run_one(sv, row["run_folder"], cfg))
+                finish(row, run_one(sv, row["run_folder"], config))
             return done
         from distributed import as_completed
 

@@ -127,17 +127,25 @@ def run(inputs, config: RoadmetryConfig, *, out_dir, overwrite: bool = False, pr
     """
     inputs = inputs if isinstance(inputs, RunInputs) else RunInputs(inputs)
     out_dir = Path(out_dir)
-    cloud, path, front, kept_as = acquire(inputs, config, out_dir, overwrite=overwrite)
+    with cluster_client(workers=config.run.workers, scheduler=config.run.scheduler,
+                        client=client) as dask_client:
+        return _run(inputs, config, out_dir, overwrite=overwrite, progress=progress,
+                    with_summary=with_summary, analysis=analysis, client=dask_client)
+
+
+def _run(inputs: RunInputs, config: RoadmetryConfig, out_dir: Path, *, overwrite, progress,
+         with_summary, analysis, client) -> RunResult:
+    cloud, path, front, kept_as = acquire(inputs, config, out_dir, overwrite=overwrite,
+                                          client=client)
     result = None
     try:
         reader = open_survey_cloud(cloud, config, columns=inputs.columns)
         bar = progress(reader.info().point_count) if progress is not None else nullcontext()
-        with cluster_client(workers=config.run.workers, scheduler=config.run.scheduler,
-                            client=client) as dask_client, bar as advance:
+        with bar as advance:
             result = run_survey(reader, path, out_dir, config, overwrite=overwrite,
                                 path_format=inputs.path_format, timestamps=inputs.timestamps,
                                 progress=advance, with_summary=with_summary,
-                                analysis=analysis, client=dask_client)
+                                analysis=analysis, client=client)
     finally:
         if front is not None:  # into the finished output; a failed run keeps none
             if result is not None and not (out_dir / kept_as).exists():
@@ -147,7 +155,8 @@ def run(inputs, config: RoadmetryConfig, *, out_dir, overwrite: bool = False, pr
     return result
 
 
-def acquire(inputs: RunInputs, config: RoadmetryConfig, out_dir: Path, *, overwrite: bool):
+def acquire(inputs: RunInputs, config: RoadmetryConfig, out_dir: Path, *, overwrite: bool,
+            client=None):
     """The point cloud and path of a survey: raw scans mapped and images reconstructed
     into a folder beside ``out_dir`` (``.<name>.map`` or ``.<name>.photo``), which the
     finished run takes in. Returns (cloud, path, that folder or None, its name in the
@@ -160,7 +169,7 @@ def acquire(inputs: RunInputs, config: RoadmetryConfig, out_dir: Path, *, overwr
         where = out_dir.parent / f".{out_dir.name}.photo"
         run_photo(inputs.source, where, config, poses=inputs.poses, gcps=inputs.gcps,
                   crs=inputs.crs, masks=inputs.masks, detector=inputs.detector,
-                  overwrite=True)
+                  overwrite=True, client=client)
         return where / "cloud.laz", inputs.path or where / "path.csv", where, "photo"
     where = out_dir.parent / f".{out_dir.name}.map"
     run_map([inputs.source], where, config, gnss=inputs.gnss or (), imu=inputs.imu or (),
