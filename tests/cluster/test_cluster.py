@@ -78,7 +78,7 @@ def test_windows_on_a_cluster_equal_one_process_with_a_worker_killed(demo_sparse
     for name in SAME:
         assert filecmp.cmp(one / name, tmp_path / "two" / name, shallow=False), name
     assert result.summary["deformation_regions"] >= 2
-    assert not list((tmp_path / "two").glob(".windows/*"))
+    assert not (tmp_path / "two" / ".windows").exists()
 
 
 def test_local_cluster_from_the_command_line(demo_sparse, tmp_path):

@@ -474,7 +474,7 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
         tw = time.perf_counter()
         files.close()
         t_write += time.perf_counter() - tw
-        if scratch != out_dir / ".windows":
+        if client is not None:  # the spilled windows, all read by now
             shutil.rmtree(scratch, ignore_errors=True)
     if kept["rings"] is not None:
         write_ring_calibration(kept["rings"], out_dir / "ring_calibration.csv")
