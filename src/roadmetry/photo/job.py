@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import time
 from pathlib import Path
 
@@ -35,7 +36,7 @@ import numpy as np
 import shapely
 from scipy.spatial import cKDTree
 
-from roadmetry.cluster import cluster_client
+from roadmetry.cluster import cluster_client, ordered_results
 from roadmetry.config import RoadmetryConfig, dump_config
 from roadmetry.errors import InputError
 from roadmetry.export import atomic_dir, check_output
@@ -270,17 +271,18 @@ def depth_maps(files, cams, imgs, vehicle, pc, *, strips, gcp_pts, z_ground, bac
                              "overlap, or remove it")
         plan.append((nb, guess) + _ground_plane(cam, guess, gcp_pts))
     if client is not None:
-        token = np.random.default_rng().integers(1 << 62)
-        futures = [client.submit(depth_map_task, [str(x) for x in files], i, nb, dcams, pc,
-                                 backend, base=base, guess=guess, mask=dveh[i],
-                                 key=f"roadmetry-depth-map-{i}-{token}", pure=False)
-                   for i, (nb, guess, base, _) in enumerate(plan)]
+        token = os.urandom(4).hex()
+        names = [str(x) for x in files]
+        futures = ordered_results([
+            client.submit(depth_map_task, names, i, nb, dcams, pc, backend, base=base,
+                          guess=guess, mask=dveh[i], key=f"roadmetry-depth-map-{i}-{token}",
+                          pure=False)
+            for i, (nb, guess, base, _) in enumerate(plan)])
     maps, rows = [], []
     for i, (cam, im) in enumerate(zip(dcams, dimgs)):
         nb, guess, base, base_src = plan[i]
         if client is not None:
-            dm = futures[i].result()
-            futures[i].release()
+            dm = next(futures)
         else:
             dm = _estimate(pc, backend, cam, im, [dcams[k] for k in nb],
                            [dimgs[k] for k in nb], base=base, guess=guess)

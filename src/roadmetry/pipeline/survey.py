@@ -19,6 +19,7 @@ import numpy as np
 
 from roadmetry import __version__
 from roadmetry.checks import grid_fits
+from roadmetry.cluster import ordered_results
 from roadmetry.config import RoadmetryConfig, dump_config
 from roadmetry.errors import ConfigError, CRSError, InputError, PathError
 from roadmetry.export import atomic_file, check_output
@@ -399,9 +400,7 @@ def _windows_on_cluster(client, store: WindowStore, layout, kept, threads: int):
                             passes=kept["passes"], rings=kept["rings"], threads=threads,
                             key=f"roadmetry-grid-window-{k}-{token}", pure=False)
         jobs.append((files, fut))
-    for files, fut in jobs:
-        grids = fut.result()
-        fut.release()
+    for (files, _), grids in zip(jobs, ordered_results(fut for _, fut in jobs)):
         for path, _ in files.values():
             os.unlink(path)
         yield grids, 0.0

@@ -203,9 +203,9 @@ def odometry(scans: Iterable[Scan], cfg: MappingConfig, *, track: Track | None =
                 delta = odo.last_delta.copy()
                 delta[:3, :3] = orientation.turn(stamps[-1], ref_t)
                 odo.last_delta = delta
-            step = _track_step(track, stamps[-1], ref_t) if track is not None and stamps \
+            ends = _track_step(track, stamps[-1], ref_t) if track is not None and stamps \
                 else None
-            at = track_at(track, np.array([ref_t]))[0] if step is not None else None
+            step, at = (ends[1] - ends[0], ends[1]) if ends is not None else (None, None)
             if step is not None and not imu_turn:
                 dyaw = _track_turn(track, stamps[-1], ref_t)
                 if dyaw is not None:  # the constant-turn guess replaced by the track's turn
@@ -265,11 +265,9 @@ def odometry(scans: Iterable[Scan], cfg: MappingConfig, *, track: Track | None =
 
 
 def _track_step(track: Track, t0: float, t1: float) -> np.ndarray | None:
-    """The track's displacement from ``t0`` to ``t1`` (map axes), None without fixes."""
-    a, b = track_at(track, np.array([t0, t1]))
-    if not (np.isfinite(a).all() and np.isfinite(b).all()):
-        return None
-    return b - a
+    """The track's positions at ``t0`` and ``t1`` (2 x 3, map axes), None without fixes."""
+    ends = track_at(track, np.array([t0, t1]))
+    return ends if np.isfinite(ends).all() else None
 
 
 def _yaw(pose: np.ndarray) -> float:
