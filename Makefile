@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN     = $(VENV)/bin
 
-.PHONY: demo test bench clean
+.PHONY: demo test bench clean maplibre
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -24,3 +24,11 @@ bench: $(BIN)/.installed
 
 clean:
 	rm -rf out bench/out bench/data .pytest_cache
+
+# MapLibre GL JS for the web map (`roadmetry serve`), from npm into the package
+maplibre:
+	cd web && npm install --no-audit --no-fund
+	cp web/node_modules/maplibre-gl/dist/maplibre-gl.mjs \
+	   web/node_modules/maplibre-gl/dist/maplibre-gl-worker.mjs \
+	   web/node_modules/maplibre-gl/dist/maplibre-gl.css \
+	   web/node_modules/maplibre-gl/LICENSE.txt src/roadmetry/serve/static/maplibre/

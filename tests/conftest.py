@@ -25,6 +25,20 @@ def postgres_url() -> str:
     pytest.skip("no PostgreSQL server given (ROADMETRY_TEST_POSTGRES; .ci/run starts one)")
 
 
+def chromium() -> str:
+    """The system's Chromium, else skip (fail where ROADMETRY_REQUIRE_BROWSER is set, as
+    in CI)."""
+    import os
+    import shutil
+
+    for name in ("chromium", "chromium-browser", "google-chrome"):
+        if shutil.which(name):
+            return shutil.which(name)
+    if os.environ.get("ROADMETRY_REQUIRE_BROWSER"):
+        pytest.fail("headless Chromium is required here (Debian: apt-get install chromium)")
+    pytest.skip("no Chromium on this machine (.ci/run installs it)")
+
+
 @pytest.fixture
 def rng():
     import numpy as np

@@ -438,6 +438,34 @@ class PhotoConfig(_Section):
                                        "size it was trained at (640 if it does not say)")
 
 
+class MapConfig(_Section):
+    """``roadmetry serve``: the web map's class breaks and tiles. A measure's classes
+    follow the report's four condition classes where the MCI defines them (the MCI's own
+    thresholds; the rut depth at which MCI2, the rut form, reaches them); the others are
+    stated assumptions, kept here as settings."""
+
+    mci_breaks: list[float] = Field([3.0, 4.0, 5.0], description="MCI: repair urgently "
+                                    "/ repair / watch / good (roadmetry.measures.mci)")
+    rut_breaks_mm: list[float] | None = Field(None, description="rut depth classes, mm; "
+                                              "default: where MCI2 = 10 - 0.54 D^0.7 "
+                                              "reaches 5, 4 and 3 (24.0, 31.2, 38.9 mm)")
+    iri_breaks_m_per_km: list[float] = Field(
+        [1.50, 2.68], description="IRI and MRI classes, m/km: good / fair / poor at 95 and "
+        "170 in/mi (the US federal pavement performance measure, 23 CFR 490.313; an "
+        "assumption for other networks)")
+    distress_breaks_pct: list[float] = Field([5.0, 15.0, 30.0], description="distress level "
+                                             "and deformation area classes, % (assumption)")
+    rut_rate_breaks_mm_per_year: list[float] = Field([1.0, 2.0, 4.0], description="rut "
+                                                     "depth growth classes (assumption)")
+    iri_rate_breaks_m_per_km_per_year: list[float] = Field(
+        [0.05, 0.1, 0.2], description="MRI growth classes (assumption)")
+    outline_zoom: int = Field(16, ge=0, le=24, description="from this zoom on, sections are "
+                              "drawn as their outlines; below it, as lines of lanes")
+    overview_px: float = Field(6.0, gt=0, description="below outline_zoom, consecutive "
+                               "sections are merged into lines at least this many pixels "
+                               "long, each with its sections' worst values")
+
+
 class RoadmetryConfig(_Section):
     """The root of the configuration."""
 
@@ -457,6 +485,7 @@ class RoadmetryConfig(_Section):
     ground: GroundConfig = GroundConfig()
     photo: PhotoConfig = PhotoConfig()
     run: RunConfig = RunConfig()
+    map: MapConfig = MapConfig()
 
     @model_validator(mode="after")
     def _window_fits_cells(self):

@@ -4,8 +4,6 @@ the rasters in the survey's CRS, the HTML report rendered by headless Chromium, 
 
 import csv
 import json
-import os
-import shutil
 import subprocess
 
 import numpy as np
@@ -14,7 +12,7 @@ import pyogrio.raw
 import pytest
 import rasterio
 import shapely
-from conftest import simulated_run
+from conftest import chromium, simulated_run
 from typer.testing import CliRunner
 
 from roadmetry.cli import app
@@ -124,15 +122,6 @@ def test_rasters_in_the_survey_crs_carry_the_road_frame_values(demo):
     assert np.nanmin(h) > 0.5 and np.nanmax(h) < 5  # the demo road's elevations
 
 
-def _chromium():
-    for name in ("chromium", "chromium-browser", "google-chrome"):
-        if shutil.which(name):
-            return shutil.which(name)
-    if os.environ.get("ROADMETRY_REQUIRE_BROWSER"):
-        pytest.fail("headless Chromium is required here (Debian: apt-get install chromium)")
-    pytest.skip("no Chromium on this machine (.ci/run installs it)")
-
-
 def test_report_renders_every_figure_without_console_errors(demo, tmp_path):
     sc, sim, out = demo
     html = (out / "report.html").read_text(encoding="utf-8")
@@ -147,7 +136,7 @@ def test_report_renders_every_figure_without_console_errors(demo, tmp_path):
     assert f"<td>{iri:.2f}</td><td>{noise:.2f}</td><td>{100 * noise / raw:.0f} %" in html
     assert all((out / "figures" / n).stat().st_size > 10_000 for n in
                ("map.png", "along.png", "transverse.png", "deviation.png"))
-    exe = _chromium()
+    exe = chromium()
     cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
            "--disable-component-update", "--disable-sync", "--no-first-run",
            f"--user-data-dir={tmp_path / 'profile'}", "--enable-logging=stderr", "--v=0",

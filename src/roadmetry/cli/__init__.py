@@ -23,6 +23,7 @@ from roadmetry.cli import (
     report_cmd,
     run_cmd,
     rut_cmd,
+    serve_cmd,
     simulate_cmd,
 )
 
@@ -55,6 +56,7 @@ compare_cmd.register(app)
 cloudcompare_cmd.register(app)
 db_cmd.register(app)
 network_cmd.register(app)
+serve_cmd.register(app)
 iri_cmd.register(app)
 rut_cmd.register(app)
 simulate_cmd.register(app)

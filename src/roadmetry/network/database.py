@@ -147,7 +147,7 @@ def add_survey(db, run_folder, *, road: str, date: str, max_shift_m: float = 5.0
         store.insert_survey(dict(row, crs_wkt=crs), sections, geoms, profiles)
         road_surveys = store.surveys(road)
         road_sections, road_geoms = store.sections(road=road)
-        trend_rows, trend_geoms = _trends(road_surveys, road_sections, road_geoms)
+        trend_rows, trend_geoms = section_trends(road_surveys, road_sections, road_geoms)
         store.replace_trends(road, trend_rows, trend_geoms)
     return dict(row, replaced=bool(old))
 
@@ -176,7 +176,7 @@ def open_store(db, *, write: bool = False, crs_wkt: str | None = None,
                      crs_wkt=crs_wkt, polygon_of=_rebuilt_polygon)
 
 
-def _trends(surveys, sections, geoms):
+def section_trends(surveys, sections, geoms):
     """Per road, lane, section length and common start: the history of the trended
     measures and their rates per year."""
     when = {s["survey_id"]: Date.fromisoformat(s["date"]) for s in surveys}

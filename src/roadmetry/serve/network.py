@@ -1,0 +1,486 @@
+# SPDX-License-Identifier: BSD-3-Clause
+"""The network database, read only, as the web map needs it.
+
+:class:`NetworkView` opens a network GeoPackage (SQLite, ``mode=ro``) or a PostGIS
+database (every statement in a read-only transaction, ``default_transaction_read_only``)
+and keeps an index of every section in memory: its key (survey, lane, section length,
+start station), road, date, measures, the trend rates of its place, and its centre in Web
+Mercator. The index is built once and again whenever the database changes (checked at
+most every ``refresh_s`` seconds), and gives:
+
+- the overview lines of the low zooms: consecutive sections of a lane merged into pieces
+  some pixels long that carry each measure's worst value (:meth:`overview_features`);
+- the surveys shown "as of" a date: each road's latest survey on or before it.
+
+Section outlines at the high zooms come from the database for each tile: the GeoPackage's
+R-tree (encoded here, :mod:`roadmetry.serve.tiles`), PostGIS's ``ST_AsMVT``. Every query
+takes its values as parameters.
+"""
+
+from __future__ import annotations
+
+import math
+import sqlite3
+import threading
+import time
+from dataclasses import dataclass
+from datetime import date as Date
+from pathlib import Path
+
+import numpy as np
+import shapely
+from pyproj import CRS, Transformer
+
+from roadmetry.errors import CRSError, InputError
+from roadmetry.network.gpkg_store import from_blob
+
+#: Section measures a tile carries (and the map can colour by), with their units.
+MEASURES = {"rut_max_mm": "mm", "mri_m_per_km": "m/km", "iri_right_m_per_km": "m/km",
+            "iri_left_m_per_km": "m/km", "mci": "", "distress_level_pct": "%",
+            "deformation_area_pct": "%", "cross_slope_pct": "%"}
+#: Trend rates per year of a section's place (the ``trends`` layer), by the tile's names.
+RATES = {"rut_max_mm_per_year": "mm/year", "mri_m_per_km_per_year": "m/km/year"}
+#: Measures whose worst value is the smallest.
+LOW_IS_WORSE = ("mci",)
+KEY = ("survey_id", "lane", "section_m", "s_start_m")
+
+
+def unit_of(name: str) -> str:
+    """The unit of a column by its name's ending.
+
+    >>> unit_of("rut_max_mm"), unit_of("iri_valid_m"), unit_of("points_per_m2"), unit_of("mci")
+    ('mm', 'm', '1/m2', '')
+    """
+    if name.startswith("rank_"):
+        return ""
+    for end, unit in (("_mm_per_year", "mm/year"), ("_m_per_km_per_year", "m/km/year"),
+                      ("_m_per_km", "m/km"), ("_mm", "mm"), ("_pct", "%"), ("_m3", "m3"),
+                      ("_per_m2", "1/m2"), ("_m2", "m2"), ("_m", "m")):
+        if name.endswith(end):
+            return unit
+    return ""
+
+
+def trend_start(s_common_start_m: float, section_m: float) -> float:
+    """The start of a section's place in the common stations, as the trends key it."""
+    return round(s_common_start_m / section_m) * section_m
+
+
+@dataclass
+class SectionIndex:
+    """Every section of the database (arrays in one order)."""
+
+    survey_id: np.ndarray
+    lane: np.ndarray
+    section_m: np.ndarray
+    s_start_m: np.ndarray
+    s_end_m: np.ndarray
+    s_common_start_m: np.ndarray
+    road: np.ndarray
+    date: np.ndarray
+    x: np.ndarray  # centre, EPSG:3857
+    y: np.ndarray
+    values: dict  # measure or rate -> array
+    condition: np.ndarray
+    flags: np.ndarray
+
+    def __len__(self):
+        return len(self.survey_id)
+
+
+class NetworkView:
+    """Read-only access to the network database ``db`` (see the module's text)."""
+
+    def __init__(self, db: str, *, refresh_s: float = 2.0):
+        self.db = str(db)
+        self.kind = "postgis" if self.db.startswith(("postgresql://", "postgres://")) \
+            else "gpkg"
+        self.refresh_s = refresh_s
+        self._lock = threading.RLock()
+        self._checked = 0.0
+        self._stamp = None
+        self._overviews: dict = {}
+        self.conn = self._connect()
+        self.crs = self._crs()
+        try:
+            self._to_3857 = Transformer.from_crs(self.crs, 3857, always_xy=True)
+            self._from_3857 = Transformer.from_crs(3857, self.crs, always_xy=True)
+            self._to_4326 = Transformer.from_crs(self.crs, 4326, always_xy=True)
+        except Exception:
+            raise CRSError(f"{self.db}: the sections' CRS ({self.crs.name}) has no "
+                           "transformation to longitude and latitude; a web map needs the "
+                           "surveys in a georeferenced CRS (run with --crs)") from None
+        if self.kind == "postgis":
+            self.srid = self._one("SELECT ST_SRID(geom) FROM sections LIMIT 1")
+            if not self.srid:
+                raise CRSError(f"{self.db}: the sections have no SRID; a web map needs "
+                               "them in a CRS with an EPSG code")
+        self.index = self._load()
+
+    # -- connection ------------------------------------------------------------------
+
+    def _connect(self):
+        if self.kind == "postgis":
+            try:
+                import psycopg
+            except ImportError:
+                raise InputError(f"{self.db}: install the PostGIS extra (pip install "
+                                 "'roadmetry[postgis]')") from None
+            try:
+                conn = psycopg.connect(self.db, autocommit=True,
+                                       options="-c default_transaction_read_only=on")
+            except psycopg.Error as exc:
+                first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+                raise InputError(f"{self.db}: cannot connect ({first}); check the server "
+                                 "and the URL") from None
+            if not self._has_table(conn, "sections"):
+                conn.close()
+                raise InputError(f"{self.db}: no sections in this database; add surveys "
+                                 "with `roadmetry db add`")
+            return conn
+        p = Path(self.db)
+        if not p.is_file():
+            raise InputError(f"{p}: no such network database; give the GeoPackage "
+                             "`roadmetry db add` wrote (or a postgresql:// URL)")
+        try:
+            conn = sqlite3.connect(p.resolve().as_uri() + "?mode=ro", uri=True,
+                                   check_same_thread=False, isolation_level=None)
+            have = {r[0] for r in conn.execute("SELECT name FROM sqlite_master")}
+        except sqlite3.DatabaseError as exc:
+            raise InputError(f"{p}: not a GeoPackage ({exc}); give the network's .gpkg"
+                             ) from None
+        if not {"surveys", "sections", "trends", "rtree_sections_geom"} <= have:
+            conn.close()
+            raise InputError(f"{p}: not a network database (no surveys, sections and "
+                             "trends layers); give the GeoPackage `roadmetry db add` wrote")
+        return conn
+
+    @staticmethod
+    def _has_table(conn, name):
+        return conn.execute("SELECT to_regclass(%s)", (name,)).fetchone()[0] is not None
+
+    def _rows(self, sql: str, args=()):
+        """Rows of a query as dicts; ``?`` placeholders (turned into ``%s`` for PostGIS)."""
+        with self._lock:
+            if self.kind == "postgis":
+                cur = self.conn.execute(sql.replace("?", "%s"), args)
+            else:
+                cur = self.conn.execute(sql, args)
+            names = [d[0] for d in cur.description]
+            return [dict(zip(names, r)) for r in cur.fetchall()]
+
+    def _one(self, sql: str, args=()):
+        rows = self._rows(sql, args)
+        return next(iter(rows[0].values())) if rows else None
+
+    def _columns(self, table: str) -> list[str]:
+        if self.kind == "postgis":
+            rows = self._rows("SELECT column_name AS c FROM information_schema.columns "
+                              "WHERE table_name = ? ORDER BY ordinal_position", (table,))
+            return [r["c"] for r in rows]
+        with self._lock:
+            return [r[1] for r in self.conn.execute(f'PRAGMA table_info("{table}")')]
+
+    def _crs(self) -> CRS:
+        if self.kind == "postgis":
+            wkt = self._one("SELECT crs_wkt FROM surveys WHERE crs_wkt IS NOT NULL LIMIT 1")
+        else:
+            wkt = self._one("SELECT s.definition FROM gpkg_spatial_ref_sys s JOIN "
+                            "gpkg_geometry_columns g ON g.srs_id = s.srs_id WHERE "
+                            "g.table_name = 'sections'")
+        if not wkt:
+            raise CRSError(f"{self.db}: no surveys with a CRS; add surveys with `roadmetry "
+                           "db add`")
+        return CRS.from_user_input(wkt)
+
+    def stamp(self):
+        """What changes when a survey is added: the surveys and sections counted."""
+        return (self._one("SELECT COUNT(*) FROM surveys"),
+                self._one("SELECT COALESCE(MAX(survey_id), 0) FROM surveys"),
+                self._one("SELECT COUNT(*) FROM sections"),
+                self._one("SELECT COUNT(*) FROM trends"))
+
+    def refresh(self) -> None:
+        """Rebuild the index where the database changed (checked every ``refresh_s``)."""
+        now = time.monotonic()
+        if now - self._checked < self.refresh_s:
+            return
+        with self._lock:
+            self._checked = now
+            if self.stamp() != self._stamp:
+                self.index = self._load()
+
+    # -- the index -------------------------------------------------------------------
+
+    def _load(self) -> SectionIndex:
+        self._stamp = self.stamp()
+        self._overviews = {}
+        have = set(self._columns("sections"))
+        measures = [m for m in MEASURES if m in have]
+        cols = ["survey_id", "lane", "section_m", "s_start_m", "s_end_m",
+                "s_common_start_m", "road", "date", "condition", "flags"] + measures
+        sel = ", ".join(f'"{c}"' for c in cols)
+        if self.kind == "postgis":
+            rows = self._rows(f"SELECT {sel}, ST_X(ST_Centroid(geom)) AS cx, "
+                              "ST_Y(ST_Centroid(geom)) AS cy FROM sections")
+        else:
+            rows = self._rows(f"SELECT {sel}, (r.minx + r.maxx) / 2 AS cx, "
+                              "(r.miny + r.maxy) / 2 AS cy FROM sections s JOIN "
+                              "rtree_sections_geom r ON r.id = s.fid")
+        n = len(rows)
+
+        def arr(name, dtype=float):
+            if dtype is object:
+                return np.array([r[name] if r[name] is not None else "" for r in rows],
+                                dtype=object)
+            return np.array([r[name] if r[name] is not None else np.nan for r in rows],
+                            dtype=float).astype(dtype) if n else np.zeros(0, dtype)
+
+        x, y = self._to_3857.transform(arr("cx"), arr("cy")) if n else (np.zeros(0),) * 2
+        index = SectionIndex(
+            survey_id=arr("survey_id", np.int64), lane=arr("lane", np.int64),
+            section_m=arr("section_m"), s_start_m=arr("s_start_m"), s_end_m=arr("s_end_m"),
+            s_common_start_m=arr("s_common_start_m"), road=arr("road", object),
+            date=arr("date", object), x=np.asarray(x), y=np.asarray(y),
+            values={m: arr(m) for m in measures}, condition=arr("condition", object),
+            flags=arr("flags", object))
+        trends = {(r["road"], int(r["lane"]), float(r["section_m"]),
+                   float(r["s_common_start_m"])): r for r in self._rows("SELECT * FROM trends")}
+        for rate in RATES:
+            v = np.full(n, np.nan)
+            for i in range(n):
+                t = trends.get((index.road[i], int(index.lane[i]), float(index.section_m[i]),
+                                trend_start(index.s_common_start_m[i], index.section_m[i])))
+                if t is not None and t.get(rate) is not None:
+                    v[i] = float(t[rate])
+            index.values[rate] = v
+        return index
+
+    def surveys(self) -> list[dict]:
+        cols = [c for c in ("survey_id", "road", "date", "folder", "passes", "points",
+                            "station_offset_m", "crs") if c in self._columns("surveys")]
+        return self._rows("SELECT " + ", ".join(cols) + " FROM surveys ORDER BY road, date")
+
+    def shown_surveys(self, as_of: str | None = None) -> list[int]:
+        """Each road's latest survey on or before ``as_of`` (YYYY-MM-DD; None: the latest)."""
+        if as_of is not None:
+            try:
+                as_of = Date.fromisoformat(str(as_of)).isoformat()
+            except ValueError:
+                raise InputError(f"as_of {as_of!r}: give a date as YYYY-MM-DD") from None
+        latest: dict = {}
+        for sv in self.surveys():
+            if as_of is not None and sv["date"] > as_of:
+                continue
+            if sv["road"] not in latest or sv["date"] > latest[sv["road"]]["date"]:
+                latest[sv["road"]] = sv
+        return sorted(int(sv["survey_id"]) for sv in latest.values())
+
+    def info(self) -> dict:
+        """Roads, survey dates, lanes, section lengths, the network's extent (degrees) and
+        the measures with their units."""
+        ix = self.index
+        if len(ix):
+            lon, lat = Transformer.from_crs(3857, 4326, always_xy=True).transform(
+                [ix.x.min(), ix.x.max()], [ix.y.min(), ix.y.max()])
+            bounds = [lon[0], lat[0], lon[1], lat[1]]
+        else:
+            bounds = None
+        return {"database": Path(self.db).name if self.kind == "gpkg" else "PostGIS",
+                "backend": self.kind, "crs": self.crs.name, "sections": len(ix),
+                "roads": sorted(set(ix.road.tolist())),
+                "dates": sorted(set(ix.date.tolist())),
+                "lanes": sorted(int(v) for v in set(ix.lane.tolist())),
+                "section_lengths_m": sorted(float(v) for v in set(ix.section_m.tolist())),
+                "bounds": bounds,
+                "measures": {m: MEASURES.get(m) or RATES.get(m, "") for m in ix.values},
+                "surveys": [{k: v for k, v in sv.items() if k != "folder"}
+                            for sv in self.surveys()]}
+
+    # -- tiles -----------------------------------------------------------------------
+
+    def selection(self, survey_ids, section_m: float) -> np.ndarray:
+        """Positions in the index of the sections of ``survey_ids`` and length
+        ``section_m``."""
+        ix = self.index
+        return np.flatnonzero(np.isin(ix.survey_id, list(survey_ids)) &
+                              np.isclose(ix.section_m, section_m))
+
+    def overview_features(self, survey_ids, section_m: float, group: int):
+        """Lines of ``group`` consecutive sections each (per survey and lane), with each
+        measure's worst value: (xy (n, 2) in 3857, bbox, properties) per line."""
+        key = (tuple(survey_ids), float(section_m), int(group), self._stamp)
+        if key in self._overviews:
+            return self._overviews[key]
+        ix = self.index
+        sel = self.selection(survey_ids, section_m)
+        order = sel[np.lexsort((ix.s_start_m[sel], ix.lane[sel], ix.survey_id[sel]))]
+        piece = np.floor(ix.s_start_m[order] / (section_m * group)).astype(np.int64)
+        run = np.stack([ix.survey_id[order], ix.lane[order], piece], axis=1)
+        starts = np.flatnonzero(np.r_[True, np.any(run[1:] != run[:-1], axis=1)])
+        ends = np.r_[starts[1:], len(order)]
+        out = []
+        for a, b in zip(starts, ends):
+            idx = order[a:b]
+            # the line runs on to the next piece's first section where it follows on
+            nxt = order[b] if b < len(order) and np.all(run[b, :2] == run[a, :2]) and \
+                abs(ix.s_start_m[order[b]] - ix.s_end_m[idx[-1]]) < 1e-6 else None
+            pts = np.column_stack([ix.x[idx], ix.y[idx]])
+            if nxt is not None:
+                pts = np.vstack([pts, [ix.x[nxt], ix.y[nxt]]])
+            if len(pts) < 2:
+                half = 0.5 * (ix.s_end_m[idx[0]] - ix.s_start_m[idx[0]])
+                pts = np.vstack([pts - [half, 0], pts + [half, 0]])
+            props = {"survey_id": int(ix.survey_id[idx[0]]), "road": ix.road[idx[0]],
+                     "date": ix.date[idx[0]], "lane": int(ix.lane[idx[0]]),
+                     "section_m": float(section_m), "s_start_m": float(ix.s_start_m[idx[0]]),
+                     "s_end_m": float(ix.s_end_m[idx[-1]]), "sections": int(len(idx))}
+            for m, v in ix.values.items():
+                vals = v[idx][np.isfinite(v[idx])]
+                if vals.size:
+                    props[m] = float(vals.min() if m in LOW_IS_WORSE else vals.max())
+            out.append((pts, (pts[:, 0].min(), pts[:, 1].min(), pts[:, 0].max(),
+                              pts[:, 1].max()), props))
+        self._overviews[key] = out
+        return out
+
+    def section_polygons(self, bounds_3857, survey_ids, section_m: float):
+        """The GeoPackage's section outlines in a tile's bounds (3857): (geometry in 3857,
+        properties) each, found through the layer's R-tree."""
+        x0, y0, x1, y1 = self._from_3857.transform_bounds(*bounds_3857, densify_pts=5)
+        ids = list(survey_ids)
+        marks = ",".join("?" * len(ids)) or "NULL"
+        rows = self._rows(
+            "SELECT s.survey_id, s.lane, s.section_m, s.s_start_m, s.geom FROM sections s "
+            "JOIN rtree_sections_geom r ON r.id = s.fid WHERE r.minx <= ? AND r.maxx >= ? "
+            f"AND r.miny <= ? AND r.maxy >= ? AND s.survey_id IN ({marks}) AND "
+            "abs(s.section_m - ?) < 1e-9", (x1, x0, y1, y0, *ids, float(section_m)))
+        if not rows:
+            return []
+        geoms = np.array([from_blob(r["geom"]) for r in rows], dtype=object)
+        geoms = shapely.transform(geoms, lambda xy: np.column_stack(
+            self._to_3857.transform(xy[:, 0], xy[:, 1])))
+        where = self._positions([(r["survey_id"], r["lane"], r["section_m"], r["s_start_m"])
+                                 for r in rows])
+        return [(g, self.properties(i)) for g, i in zip(geoms, where) if i is not None]
+
+    def _positions(self, keys):
+        """Index positions of section keys (survey, lane, length, start)."""
+        lookup = getattr(self, "_lookup", None)
+        if lookup is None or lookup[0] != self._stamp:
+            ix = self.index
+            table = {(int(a), int(b), round(float(c), 6), round(float(d), 6)): i
+                     for i, (a, b, c, d) in enumerate(zip(ix.survey_id, ix.lane, ix.section_m,
+                                                          ix.s_start_m))}
+            lookup = self._lookup = (self._stamp, table)
+        return [lookup[1].get((int(a), int(b), round(float(c), 6), round(float(d), 6)))
+                for a, b, c, d in keys]
+
+    def properties(self, i: int) -> dict:
+        """A section's tile properties: its key, road, date, condition, flags, measures."""
+        ix = self.index
+        p = {"survey_id": int(ix.survey_id[i]), "road": ix.road[i], "date": ix.date[i],
+             "lane": int(ix.lane[i]), "section_m": float(ix.section_m[i]),
+             "s_start_m": float(ix.s_start_m[i]), "s_end_m": float(ix.s_end_m[i]),
+             "s_common_start_m": float(ix.s_common_start_m[i]),
+             "condition": ix.condition[i], "flags": ix.flags[i]}
+        for m, v in ix.values.items():
+            if math.isfinite(v[i]):
+                p[m] = float(v[i])
+        return p
+
+    def mvt_sections(self, z: int, x: int, y: int, survey_ids, section_m: float) -> bytes:
+        """PostGIS: the tile's section outlines as an MVT layer ``sections`` by
+        ``ST_AsMVT``, with the same properties as :meth:`properties`."""
+        have = set(self._columns("sections"))
+        cols = ["survey_id", "road", "date", "lane", "section_m", "s_start_m", "s_end_m",
+                "s_common_start_m", "condition", "flags"] + [m for m in MEASURES if m in have]
+        trend_cols = set(self._columns("trends"))
+        rates = [r for r in RATES if r in trend_cols]
+        sel = ", ".join(f's."{c}"' for c in cols)
+        rate_sel = "".join(f', t."{r}"' for r in rates)
+        sql = (
+            "SELECT ST_AsMVT(q, 'sections', 4096, 'geom') FROM (SELECT " + sel + rate_sel +
+            ", ST_AsMVTGeom(ST_Transform(s.geom, 3857), ST_TileEnvelope(%s, %s, %s), 4096, "
+            "64, true) AS geom FROM sections s LEFT JOIN trends t ON t.road = s.road AND "
+            "t.lane = s.lane AND t.section_m = s.section_m AND t.s_common_start_m = "
+            "round(s.s_common_start_m / s.section_m) * s.section_m WHERE s.geom && "
+            "ST_Transform(ST_TileEnvelope(%s, %s, %s), %s) AND s.survey_id = ANY(%s) AND "
+            "abs(s.section_m - %s) < 1e-9) q WHERE q.geom IS NOT NULL")
+        with self._lock:
+            row = self.conn.execute(sql, (z, x, y, z, x, y, self.srid, list(survey_ids),
+                                          float(section_m))).fetchone()
+        return bytes(row[0]) if row and row[0] is not None else b""
+
+    # -- one section -----------------------------------------------------------------
+
+    def section_row(self, survey_id: int, lane: int, section_m: float,
+                    s_start_m: float) -> dict:
+        """Every column of one section; InputError where there is none such."""
+        cols = [c for c in self._columns("sections") if c not in ("fid", "geom")]
+        rows = self._rows("SELECT " + ", ".join(f'"{c}"' for c in cols) + " FROM sections "
+                          "WHERE survey_id = ? AND lane = ? AND abs(section_m - ?) < 1e-6 "
+                          "AND abs(s_start_m - ?) < 1e-6",
+                          (int(survey_id), int(lane), float(section_m), float(s_start_m)))
+        if not rows:
+            raise LookupError(f"no section of survey {survey_id}, lane {lane}, "
+                              f"{section_m:g} m, starting at {s_start_m:g} m")
+        return rows[0]
+
+    def history(self, road: str, lane: int, section_m: float,
+                s_common_start_m: float) -> list[dict]:
+        """The section's place on every survey of its road, oldest first."""
+        cols = [c for c in self._columns("sections") if c not in ("fid", "geom")]
+        start = trend_start(s_common_start_m, section_m)
+        rows = self._rows("SELECT " + ", ".join(f'"{c}"' for c in cols) + " FROM sections "
+                          "WHERE road = ? AND lane = ? AND abs(section_m - ?) < 1e-6",
+                          (road, int(lane), float(section_m)))
+        rows = [r for r in rows if abs(trend_start(r["s_common_start_m"], section_m) -
+                                       start) < 1e-6]
+        return sorted(rows, key=lambda r: r["date"])
+
+    def trend(self, road: str, lane: int, section_m: float, s_common_start_m: float):
+        rows = self._rows("SELECT * FROM trends WHERE road = ? AND lane = ? AND "
+                          "abs(section_m - ?) < 1e-6 AND abs(s_common_start_m - ?) < 1e-6",
+                          (road, int(lane), float(section_m),
+                           trend_start(s_common_start_m, section_m)))
+        if rows:
+            rows[0].pop("geom", None)
+        return rows[0] if rows else None
+
+    def sections_of(self, survey_id: int, lane: int, section_m: float) -> list[dict]:
+        """A survey's sections of one lane and length, by station."""
+        rows = self._rows("SELECT * FROM sections WHERE survey_id = ? AND lane = ? AND "
+                          "abs(section_m - ?) < 1e-6 ORDER BY s_start_m",
+                          (int(survey_id), int(lane), float(section_m)))
+        for r in rows:
+            r.pop("geom", None)
+        return rows
+
+    def survey_bounds(self, survey_ids) -> dict:
+        """survey -> (xmin, ymin, xmax, ymax) of its sections' centres in 3857, widened
+        by 20 m (a lane's half width and more)."""
+        ix = self.index
+        out = {}
+        for sid in survey_ids:
+            m = ix.survey_id == sid
+            if m.any():
+                out[int(sid)] = (ix.x[m].min() - 20, ix.y[m].min() - 20, ix.x[m].max() + 20,
+                                 ix.y[m].max() + 20)
+        return out
+
+    def folder(self, survey_id: int) -> Path | None:
+        """The survey's run folder as the database records it (None: not recorded)."""
+        f = self._one("SELECT folder FROM surveys WHERE survey_id = ?", (int(survey_id),))
+        return Path(f) if f else None
+
+    def to_4326(self, xy: np.ndarray) -> np.ndarray:
+        lon, lat = self._to_4326.transform(xy[:, 0], xy[:, 1])
+        return np.column_stack([lon, lat])
+
+    def to_3857(self, xy: np.ndarray) -> np.ndarray:
+        return np.column_stack(self._to_3857.transform(xy[:, 0], xy[:, 1]))
+
+    def close(self):
+        with self._lock:
+            self.conn.close()
