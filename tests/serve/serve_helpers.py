@@ -1,7 +1,6 @@
 """A map server on a free local port, in a thread, for the serve tests."""
 
 import contextlib
-import socket
 import threading
 import time
 
@@ -12,13 +11,12 @@ def running_server(db, **kwargs):
     its base URL."""
     import uvicorn
 
-    from roadmetry.serve.app import create_app
+    from roadmetry.serve.app import create_app, listen
     from roadmetry.serve.network import NetworkView
 
     view = NetworkView(str(db))
     app = create_app(view, **kwargs)
-    sock = socket.socket()
-    sock.bind(("127.0.0.1", 0))
+    sock = listen("127.0.0.1", 0)
     server = uvicorn.Server(uvicorn.Config(app, log_level="warning"))
     thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
     thread.start()

@@ -213,3 +213,20 @@ def test_no_file_outside_the_served_folders_and_nothing_written(synthetic, postg
     with pytest.raises(psycopg.errors.ReadOnlySqlTransaction):
         view.conn.execute("DELETE FROM surveys")
     view.close()
+
+
+def test_a_survey_added_while_serving_is_shown(synthetic, tmp_path):
+    import shutil
+    import time
+
+    gpkg, _ = synthetic
+    db = tmp_path / "network.gpkg"
+    shutil.copy(gpkg, db)
+    with running_server(db) as url:
+        before = httpx.get(f"{url}/api/info").json()
+        write_network(str(db), roads=1, road_km=0.2, surveys=1, seed=9, area_km=2.0,
+                      first_date="2026-09-01")
+        time.sleep(2.2)  # the server looks for changes every 2 s
+        after = httpx.get(f"{url}/api/info").json()
+    assert after["sections"] == before["sections"] + 2 * 20
+    assert "2026-09-01" in after["dates"] and "2026-09-01" not in before["dates"]

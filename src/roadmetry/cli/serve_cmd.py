@@ -30,32 +30,26 @@ def serve(network: Annotated[str, typer.Argument(help="the network database: a G
 
     Example: roadmetry serve network.gpkg --port 8000
     """
-    import socket
-
-    import uvicorn
     from rich.console import Console
 
-    from roadmetry.errors import ConfigError
-    from roadmetry.serve.app import create_app
-    from roadmetry.serve.network import NetworkView
+    from roadmetry.errors import ConfigError, require
 
     console = Console(stderr=True)
     with reported_errors():
+        require("starlette", "serve")
+        uvicorn = require("uvicorn", "serve")
+        from roadmetry.serve.app import create_app, listen
+        from roadmetry.serve.network import NetworkView
+
         if basemap is not None and not (basemap.startswith(("http://", "https://")) and
                                         "{z}" in basemap and "{x}" in basemap and
                                         "{y}" in basemap):
             raise ConfigError(f"--basemap {basemap}: give an http(s) URL of XYZ tiles with "
                               "{z}, {x} and {y}")
         cfg = build_config(config, sets).map
+        sock = listen(host, port)
         view = NetworkView(network)
         app = create_app(view, cfg, basemap=basemap)
-        sock = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET)
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            sock.bind((host, port))
-        except OSError as exc:
-            raise ConfigError(f"--host {host} --port {port}: cannot listen there "
-                              f"({exc.strerror}); choose another port (--port 0: any)") from None
     if host not in LOCAL:
         console.print(f"[bold yellow]warning:[/] listening on {host}: anyone who can reach "
                       "this machine can read the network database through the map; use "

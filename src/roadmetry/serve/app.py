@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import logging
 import math
+import socket
 from pathlib import Path
 
 import numpy as np
@@ -111,7 +112,7 @@ class MapServer:
     # -- helpers ---------------------------------------------------------------------
 
     def _section_m(self, params) -> float:
-        lengths = sorted(set(self.network.index.section_m.tolist()))
+        lengths = self.network.index.lengths
         default = lengths[0] if lengths else 10.0
         v = _number(params, "section_m", float, default)
         if lengths and not any(abs(v - L) < 1e-6 for L in lengths):
@@ -142,7 +143,7 @@ class MapServer:
         return HTMLResponse(html)
 
     def info(self, request):
-        self.network.refresh()
+        self._refresh()
         data = self.network.info()
         data["classes"] = {m: c for m, c in classes(self.cfg).items()
                            if m in data["measures"]}
@@ -154,7 +155,7 @@ class MapServer:
         p = request.path_params
         try:
             z, x, y = check_tile(p["z"], p["x"], p["y"])
-            self.network.refresh()
+            self._refresh()
             section_m = self._section_m(request.query_params)
             shown = self.network.shown_surveys(request.query_params.get("as_of"))
         except InputError as exc:
@@ -175,19 +176,15 @@ class MapServer:
             else:
                 # outlines reaching into the tile and its buffer (as ST_AsMVTGeom keeps)
                 near = shapely.box(*box)
-                feats = [(None, props, polygon_parts(g, bounds))
-                         for g, props in net.section_polygons(box, shown, section_m)
+                feats = [(None, net.properties(i), polygon_parts(g, bounds))
+                         for g, i in net.section_polygons(box, shown, section_m)
                          if g.intersects(near)]
                 layer = encode_layer("sections", feats, kind="polygon")
         else:
             lat = math.degrees(math.atan(math.sinh(math.pi * (1 - 2 * (y + 0.5) / (1 << z)))))
-            piece_m = self.cfg.overview_px * metres_per_pixel(z, lat)
-            group = 1 << max(0, math.ceil(math.log2(max(piece_m / section_m, 1.0))))
-            feats = []
-            for pts, bb, props in net.overview_features(shown, section_m, group):
-                if bb[0] <= box[2] and bb[2] >= box[0] and bb[1] <= box[3] and bb[3] >= box[1]:
-                    feats.append((None, props, [to_tile(pts, bounds)]))
-            layer = encode_layer("sections", feats, kind="line")
+            group = self._group(z, lat, section_m)
+            layer = encode_layer("sections", self._lines(net.overview(shown, section_m, group),
+                                                         box, bounds), kind="line")
         regions = []
         if z >= self.cfg.outline_zoom - 4:
             for sid in shown:
@@ -197,12 +194,61 @@ class MapServer:
                         regions.append((None, props, polygon_parts(g, bounds)))
         return layer + encode_layer("regions", regions, kind="polygon")
 
+    def _refresh(self) -> None:
+        if self.network.refresh():
+            self._regions.clear()
+            self._raster_names_of.clear()
+            self.warm()
+
+    def _group(self, z: int, lat_deg: float, section_m: float) -> int:
+        """Sections a line of zoom ``z`` merges: a power of two, the line at least
+        ``map.overview_px`` pixels long."""
+        piece_m = self.cfg.overview_px * metres_per_pixel(z, lat_deg)
+        return 1 << max(0, math.ceil(math.log2(max(piece_m / section_m, 1.0))))
+
+    def warm(self) -> None:
+        """Build the lines of every zoom below the outlines for the first view (each
+        road's latest survey, the shortest sections), so that no first tile waits."""
+        net = self.network
+        if not len(net.index) or net.index.y.size == 0:
+            return
+        lat = float(np.degrees(2 * np.arctan(np.exp(np.median(net.index.y) / 6378137.0))
+                               - np.pi / 2))
+        shown, section_m = net.shown_surveys(), net.index.lengths[0]
+        for z in range(self.cfg.outline_zoom):
+            net.overview(shown, section_m, self._group(z, lat, section_m))
+
+    def _lines(self, ov, box, bounds):
+        """The overview's lines in ``box`` as MVT features (tile coordinates)."""
+        bb = ov.bbox
+        hit = np.flatnonzero((bb[:, 0] <= box[2]) & (bb[:, 2] >= box[0]) &
+                             (bb[:, 1] <= box[3]) & (bb[:, 3] >= box[1]))
+        if not len(hit):
+            return []
+        ix = self.network.index
+        pts = np.concatenate([np.arange(ov.first[k], ov.first[k + 1]) for k in hit])
+        xy = to_tile(np.column_stack([ix.x[ov.points[pts]], ix.y[ov.points[pts]]]), bounds)
+        at = np.r_[0, np.cumsum(ov.first[hit + 1] - ov.first[hit])]
+        feats = []
+        for j, k in enumerate(hit.tolist()):
+            i0 = ov.members[ov.start[k]]
+            i1 = ov.members[ov.start[k + 1] - 1]
+            props = {"survey_id": int(ix.survey_id[i0]), "road": ix.road[i0],
+                     "date": ix.date[i0], "lane": int(ix.lane[i0]),
+                     "section_m": float(ix.section_m[i0]), "s_start_m": float(ix.s_start_m[i0]),
+                     "s_end_m": float(ix.s_end_m[i1]),
+                     "sections": int(ov.start[k + 1] - ov.start[k])}
+            for m, v in ov.worst.items():
+                props[m] = float(v[k])
+            feats.append((None, props, [xy[at[j]:at[j + 1]]]))
+        return feats
+
     def sections(self, request):
         """Sections whose centre lies in a bbox (degrees)."""
         q = request.query_params
         try:
             w, s, e, n = check_bbox(q.get("bbox", ""))
-            self.network.refresh()
+            self._refresh()
             section_m = self._section_m(q)
             shown = self.network.shown_surveys(q.get("as_of"))
             limit = _number(q, "limit", int, 10000)
@@ -278,7 +324,7 @@ class MapServer:
         except InputError as exc:
             return _bad(str(exc))
         prof = runs.longitudinal(self._folder(sid), lane=lane)
-        lengths = sorted(set(self.network.index.section_m.tolist()))
+        lengths = self.network.index.lengths
         iri = {}
         for L in lengths:
             rows = self.network.sections_of(sid, lane, L)
@@ -296,7 +342,7 @@ class MapServer:
     def rasters(self, request):
         """The raster layers the shown surveys have."""
         try:
-            self.network.refresh()
+            self._refresh()
             shown = self.network.shown_surveys(request.query_params.get("as_of"))
         except InputError as exc:
             return _bad(str(exc))
@@ -357,10 +403,27 @@ def _trend_lines(rows, measures) -> dict:
     return out
 
 
+def listen(host: str = "127.0.0.1", port: int = 8000) -> socket.socket:
+    """A listening socket for the server on ``host``:``port`` (0: any free port), with
+    Nagle's algorithm off: a tile's body is sent with its headers, not 40 ms after them
+    (the peer's delayed acknowledgement). InputError where it cannot listen there."""
+    sock = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    try:
+        sock.bind((host, port))
+    except OSError as exc:
+        sock.close()
+        raise InputError(f"--host {host} --port {port}: cannot listen there "
+                         f"({exc.strerror}); choose another port (--port 0: any)") from None
+    return sock
+
+
 def create_app(network: NetworkView, cfg: MapConfig | None = None, *,
                basemap: str | None = None) -> Starlette:
     """The Starlette application serving ``network``."""
     srv = MapServer(network, cfg or MapConfig(), basemap=basemap)
+    srv.warm()
     routes = [
         Route("/", srv.page),
         Route("/api/info", srv.info),

@@ -19,6 +19,7 @@ takes its values as parameters.
 
 from __future__ import annotations
 
+import functools
 import math
 import sqlite3
 import threading
@@ -70,6 +71,7 @@ def trend_start(s_common_start_m: float, section_m: float) -> float:
 class SectionIndex:
     """Every section of the database (arrays in one order)."""
 
+    fid: np.ndarray  # the GeoPackage's feature ids, ascending (PostGIS: positions)
     survey_id: np.ndarray
     lane: np.ndarray
     section_m: np.ndarray
@@ -87,6 +89,73 @@ class SectionIndex:
     def __len__(self):
         return len(self.survey_id)
 
+    @functools.cached_property
+    def lengths(self) -> list[float]:
+        """The section lengths present, m."""
+        return [float(v) for v in np.unique(self.section_m)]
+
+
+@dataclass
+class Overview:
+    """Lines of consecutive sections of a lane: line k runs through the centres of
+    ``points[first[k]:first[k + 1]]`` (index positions), its sections are
+    ``members[start[k]:start[k + 1]]``; ``bbox`` (n, 4) in 3857, ``worst`` per measure."""
+
+    points: np.ndarray
+    first: np.ndarray
+    members: np.ndarray
+    start: np.ndarray
+    bbox: np.ndarray
+    worst: dict
+
+    def __len__(self):
+        return len(self.start) - 1
+
+
+def build_overview(ix: SectionIndex, sel: np.ndarray, section_m: float, group: int,
+                   *, max_points: int = 5) -> Overview:
+    """The :class:`Overview` of the sections ``sel`` of the index: per survey and lane,
+    ``group`` consecutive sections a line (at most ``max_points`` points, running on to
+    the next line's first section where it follows on), each measure's worst value."""
+    order = sel[np.lexsort((ix.s_start_m[sel], ix.lane[sel], ix.survey_id[sel]))]
+    n = len(order)
+    if not n:
+        empty = np.zeros(0, np.int64)
+        return Overview(empty, np.zeros(1, np.int64), empty, np.zeros(1, np.int64),
+                        np.zeros((0, 4)), {})
+    piece = np.floor(ix.s_start_m[order] / (section_m * group) + 1e-9).astype(np.int64)
+    same_lane = np.r_[False, (ix.survey_id[order][1:] == ix.survey_id[order][:-1]) &
+                      (ix.lane[order][1:] == ix.lane[order][:-1])]
+    new = ~same_lane | np.r_[True, piece[1:] != piece[:-1]]
+    start = np.flatnonzero(new)
+    stop = np.r_[start[1:], n]
+    follows = np.zeros(len(start), bool)
+    nxt = stop < n
+    follows[nxt] = same_lane[stop[nxt]] & (np.abs(ix.s_start_m[order[stop[nxt]]] -
+                                                  ix.s_end_m[order[stop[nxt] - 1]]) < 1e-6)
+    points, first = [], [0]
+    for a, b, f in zip(start.tolist(), stop.tolist(), follows.tolist()):
+        idx = order[a:b + 1] if f else order[a:b]
+        if len(idx) > max_points:
+            idx = idx[np.linspace(0, len(idx) - 1, max_points).round().astype(int)]
+        elif len(idx) == 1:
+            # a lane's last section alone in its piece: from the section before it
+            idx = np.r_[order[a - 1], idx] if same_lane[a] else np.r_[idx, idx]
+        points.append(idx)
+        first.append(first[-1] + len(idx))
+    points = np.concatenate(points)
+    first = np.asarray(first)
+    x, y = ix.x[points], ix.y[points]
+    seg = first[:-1]
+    bbox = np.column_stack([np.minimum.reduceat(x, seg), np.minimum.reduceat(y, seg),
+                            np.maximum.reduceat(x, seg), np.maximum.reduceat(y, seg)])
+    worst = {}
+    for m, v in ix.values.items():
+        vals = v[order]
+        with np.errstate(invalid="ignore"):
+            worst[m] = (np.fmin if m in LOW_IS_WORSE else np.fmax).reduceat(vals, start)
+    return Overview(points, first, order, np.r_[start, n], bbox, worst)
+
 
 class NetworkView:
     """Read-only access to the network database ``db`` (see the module's text)."""
@@ -100,6 +169,7 @@ class NetworkView:
         self._checked = 0.0
         self._stamp = None
         self._overviews: dict = {}
+        self._shown: dict = {}
         self.conn = self._connect()
         self.crs = self._crs()
         try:
@@ -194,39 +264,44 @@ class NetworkView:
         return CRS.from_user_input(wkt)
 
     def stamp(self):
-        """What changes when a survey is added: the surveys and sections counted."""
-        return (self._one("SELECT COUNT(*) FROM surveys"),
-                self._one("SELECT COALESCE(MAX(survey_id), 0) FROM surveys"),
-                self._one("SELECT COUNT(*) FROM sections"),
-                self._one("SELECT COUNT(*) FROM trends"))
+        """What changes when a survey is added or replaced: SQLite's data version (it
+        moves with every other connection's commit) or the surveys' rows' versions."""
+        if self.kind == "postgis":
+            return tuple(self._rows("SELECT count(*) AS n, COALESCE(max(survey_id), 0) AS "
+                                    "last, COALESCE(max(xmin::text::bigint), 0) AS x FROM "
+                                    "surveys")[0].values())
+        return (self._one("PRAGMA data_version"), self._one("SELECT count(*) FROM surveys"))
 
-    def refresh(self) -> None:
-        """Rebuild the index where the database changed (checked every ``refresh_s``)."""
+    def refresh(self) -> bool:
+        """Rebuild the index where the database changed (checked every ``refresh_s``);
+        whether it was rebuilt."""
         now = time.monotonic()
         if now - self._checked < self.refresh_s:
-            return
+            return False
         with self._lock:
             self._checked = now
-            if self.stamp() != self._stamp:
-                self.index = self._load()
+            if self.stamp() == self._stamp:
+                return False
+            self.index = self._load()
+            return True
 
     # -- the index -------------------------------------------------------------------
 
     def _load(self) -> SectionIndex:
         self._stamp = self.stamp()
-        self._overviews = {}
+        self._overviews, self._shown = {}, {}
         have = set(self._columns("sections"))
         measures = [m for m in MEASURES if m in have]
         cols = ["survey_id", "lane", "section_m", "s_start_m", "s_end_m",
                 "s_common_start_m", "road", "date", "condition", "flags"] + measures
         sel = ", ".join(f'"{c}"' for c in cols)
         if self.kind == "postgis":
-            rows = self._rows(f"SELECT {sel}, ST_X(ST_Centroid(geom)) AS cx, "
+            rows = self._rows(f"SELECT 0 AS fid, {sel}, ST_X(ST_Centroid(geom)) AS cx, "
                               "ST_Y(ST_Centroid(geom)) AS cy FROM sections")
         else:
-            rows = self._rows(f"SELECT {sel}, (r.minx + r.maxx) / 2 AS cx, "
+            rows = self._rows(f"SELECT s.fid, {sel}, (r.minx + r.maxx) / 2 AS cx, "
                               "(r.miny + r.maxy) / 2 AS cy FROM sections s JOIN "
-                              "rtree_sections_geom r ON r.id = s.fid")
+                              "rtree_sections_geom r ON r.id = s.fid ORDER BY s.fid")
         n = len(rows)
 
         def arr(name, dtype=float):
@@ -237,23 +312,26 @@ class NetworkView:
                             dtype=float).astype(dtype) if n else np.zeros(0, dtype)
 
         x, y = self._to_3857.transform(arr("cx"), arr("cy")) if n else (np.zeros(0),) * 2
+        fid = arr("fid", np.int64) if self.kind == "gpkg" else np.arange(n, dtype=np.int64)
         index = SectionIndex(
-            survey_id=arr("survey_id", np.int64), lane=arr("lane", np.int64),
+            fid=fid, survey_id=arr("survey_id", np.int64), lane=arr("lane", np.int64),
             section_m=arr("section_m"), s_start_m=arr("s_start_m"), s_end_m=arr("s_end_m"),
             s_common_start_m=arr("s_common_start_m"), road=arr("road", object),
             date=arr("date", object), x=np.asarray(x), y=np.asarray(y),
             values={m: arr(m) for m in measures}, condition=arr("condition", object),
             flags=arr("flags", object))
         trends = {(r["road"], int(r["lane"]), float(r["section_m"]),
-                   float(r["s_common_start_m"])): r for r in self._rows("SELECT * FROM trends")}
+                   float(r["s_common_start_m"])): r for r in self._rows(
+                       "SELECT road, lane, section_m, s_common_start_m, " +
+                       ", ".join(f'"{c}"' for c in RATES if c in self._columns("trends")) +
+                       " FROM trends")}
+        starts = np.round(index.s_common_start_m / index.section_m) * index.section_m \
+            if n else np.zeros(0)
+        found = [trends.get(k) for k in zip(index.road.tolist(), index.lane.tolist(),
+                                             index.section_m.tolist(), starts.tolist())]
         for rate in RATES:
-            v = np.full(n, np.nan)
-            for i in range(n):
-                t = trends.get((index.road[i], int(index.lane[i]), float(index.section_m[i]),
-                                trend_start(index.s_common_start_m[i], index.section_m[i])))
-                if t is not None and t.get(rate) is not None:
-                    v[i] = float(t[rate])
-            index.values[rate] = v
+            index.values[rate] = np.array([t[rate] if t is not None and t.get(rate) is not None
+                                           else np.nan for t in found], dtype=float)
         return index
 
     def surveys(self) -> list[dict]:
@@ -268,13 +346,17 @@ class NetworkView:
                 as_of = Date.fromisoformat(str(as_of)).isoformat()
             except ValueError:
                 raise InputError(f"as_of {as_of!r}: give a date as YYYY-MM-DD") from None
+        key = (as_of, self._stamp)
+        if key in self._shown:
+            return self._shown[key]
         latest: dict = {}
         for sv in self.surveys():
             if as_of is not None and sv["date"] > as_of:
                 continue
             if sv["road"] not in latest or sv["date"] > latest[sv["road"]]["date"]:
                 latest[sv["road"]] = sv
-        return sorted(int(sv["survey_id"]) for sv in latest.values())
+        self._shown[key] = sorted(int(sv["survey_id"]) for sv in latest.values())
+        return self._shown[key]
 
     def info(self) -> dict:
         """Roads, survey dates, lanes, section lengths, the network's extent (degrees) and
@@ -291,7 +373,7 @@ class NetworkView:
                 "roads": sorted(set(ix.road.tolist())),
                 "dates": sorted(set(ix.date.tolist())),
                 "lanes": sorted(int(v) for v in set(ix.lane.tolist())),
-                "section_lengths_m": sorted(float(v) for v in set(ix.section_m.tolist())),
+                "section_lengths_m": ix.lengths,
                 "bounds": bounds,
                 "measures": {m: MEASURES.get(m) or RATES.get(m, "") for m in ix.values},
                 "surveys": [{k: v for k, v in sv.items() if k != "folder"}
@@ -306,75 +388,39 @@ class NetworkView:
         return np.flatnonzero(np.isin(ix.survey_id, list(survey_ids)) &
                               np.isclose(ix.section_m, section_m))
 
-    def overview_features(self, survey_ids, section_m: float, group: int):
+    def overview(self, survey_ids, section_m: float, group: int) -> Overview:
         """Lines of ``group`` consecutive sections each (per survey and lane), with each
-        measure's worst value: (xy (n, 2) in 3857, bbox, properties) per line."""
+        measure's worst value (built once per surveys, length and group, vectorised)."""
         key = (tuple(survey_ids), float(section_m), int(group), self._stamp)
-        if key in self._overviews:
-            return self._overviews[key]
-        ix = self.index
-        sel = self.selection(survey_ids, section_m)
-        order = sel[np.lexsort((ix.s_start_m[sel], ix.lane[sel], ix.survey_id[sel]))]
-        piece = np.floor(ix.s_start_m[order] / (section_m * group)).astype(np.int64)
-        run = np.stack([ix.survey_id[order], ix.lane[order], piece], axis=1)
-        starts = np.flatnonzero(np.r_[True, np.any(run[1:] != run[:-1], axis=1)])
-        ends = np.r_[starts[1:], len(order)]
-        out = []
-        for a, b in zip(starts, ends):
-            idx = order[a:b]
-            # the line runs on to the next piece's first section where it follows on
-            nxt = order[b] if b < len(order) and np.all(run[b, :2] == run[a, :2]) and \
-                abs(ix.s_start_m[order[b]] - ix.s_end_m[idx[-1]]) < 1e-6 else None
-            pts = np.column_stack([ix.x[idx], ix.y[idx]])
-            if nxt is not None:
-                pts = np.vstack([pts, [ix.x[nxt], ix.y[nxt]]])
-            if len(pts) < 2:
-                half = 0.5 * (ix.s_end_m[idx[0]] - ix.s_start_m[idx[0]])
-                pts = np.vstack([pts - [half, 0], pts + [half, 0]])
-            props = {"survey_id": int(ix.survey_id[idx[0]]), "road": ix.road[idx[0]],
-                     "date": ix.date[idx[0]], "lane": int(ix.lane[idx[0]]),
-                     "section_m": float(section_m), "s_start_m": float(ix.s_start_m[idx[0]]),
-                     "s_end_m": float(ix.s_end_m[idx[-1]]), "sections": int(len(idx))}
-            for m, v in ix.values.items():
-                vals = v[idx][np.isfinite(v[idx])]
-                if vals.size:
-                    props[m] = float(vals.min() if m in LOW_IS_WORSE else vals.max())
-            out.append((pts, (pts[:, 0].min(), pts[:, 1].min(), pts[:, 0].max(),
-                              pts[:, 1].max()), props))
-        self._overviews[key] = out
-        return out
+        if key not in self._overviews:
+            self._overviews[key] = build_overview(self.index,
+                                                  self.selection(survey_ids, section_m),
+                                                  section_m, group)
+        return self._overviews[key]
 
     def section_polygons(self, bounds_3857, survey_ids, section_m: float):
         """The GeoPackage's section outlines in a tile's bounds (3857): (geometry in 3857,
-        properties) each, found through the layer's R-tree."""
+        index position) each, found through the layer's R-tree."""
         x0, y0, x1, y1 = self._from_3857.transform_bounds(*bounds_3857, densify_pts=5)
-        ids = list(survey_ids)
-        marks = ",".join("?" * len(ids)) or "NULL"
-        rows = self._rows(
-            "SELECT s.survey_id, s.lane, s.section_m, s.s_start_m, s.geom FROM sections s "
-            "JOIN rtree_sections_geom r ON r.id = s.fid WHERE r.minx <= ? AND r.maxx >= ? "
-            f"AND r.miny <= ? AND r.maxy >= ? AND s.survey_id IN ({marks}) AND "
-            "abs(s.section_m - ?) < 1e-9", (x1, x0, y1, y0, *ids, float(section_m)))
-        if not rows:
+        with self._lock:
+            fids = np.array([r[0] for r in self.conn.execute(
+                "SELECT id FROM rtree_sections_geom WHERE minx <= ? AND maxx >= ? AND "
+                "miny <= ? AND maxy >= ?", (x1, x0, y1, y0))], dtype=np.int64)
+        ix = self.index
+        pos = np.searchsorted(ix.fid, fids)
+        pos = pos[(pos < len(ix.fid)) & (ix.fid[np.minimum(pos, len(ix.fid) - 1)] == fids)]
+        pos = pos[np.isin(ix.survey_id[pos], list(survey_ids)) &
+                  np.isclose(ix.section_m[pos], section_m)]
+        if not len(pos):
             return []
-        geoms = np.array([from_blob(r["geom"]) for r in rows], dtype=object)
+        marks = ",".join("?" * len(pos))
+        with self._lock:
+            blobs = dict(self.conn.execute(f"SELECT fid, geom FROM sections WHERE fid IN "
+                                           f"({marks})", [int(f) for f in ix.fid[pos]]))
+        geoms = np.array([from_blob(blobs[int(f)]) for f in ix.fid[pos]], dtype=object)
         geoms = shapely.transform(geoms, lambda xy: np.column_stack(
             self._to_3857.transform(xy[:, 0], xy[:, 1])))
-        where = self._positions([(r["survey_id"], r["lane"], r["section_m"], r["s_start_m"])
-                                 for r in rows])
-        return [(g, self.properties(i)) for g, i in zip(geoms, where) if i is not None]
-
-    def _positions(self, keys):
-        """Index positions of section keys (survey, lane, length, start)."""
-        lookup = getattr(self, "_lookup", None)
-        if lookup is None or lookup[0] != self._stamp:
-            ix = self.index
-            table = {(int(a), int(b), round(float(c), 6), round(float(d), 6)): i
-                     for i, (a, b, c, d) in enumerate(zip(ix.survey_id, ix.lane, ix.section_m,
-                                                          ix.s_start_m))}
-            lookup = self._lookup = (self._stamp, table)
-        return [lookup[1].get((int(a), int(b), round(float(c), 6), round(float(d), 6)))
-                for a, b, c, d in keys]
+        return list(zip(geoms, pos))
 
     def properties(self, i: int) -> dict:
         """A section's tile properties: its key, road, date, condition, flags, measures."""

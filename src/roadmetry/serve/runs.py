@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: BSD-3-Clause
 """What the map reads from a survey's run folder (the folder the database records):
 the section's transverse profiles (the section's profile and each pass's), the
-longitudinal profiles, the deformation regions and the rasters.
+longitudinal profiles, the deformation regions and the map rasters (height, deviation,
+density in the survey's CRS).
 
 Only the files named here are read, from the folder the database gives for a survey; no
 name from a request ever becomes part of a path.
@@ -15,14 +16,20 @@ import io
 import json
 from pathlib import Path
 
+import matplotlib
+import matplotlib.image
 import numpy as np
+import rasterio
 import shapely
+from rasterio.enums import Resampling
+from rasterio.transform import Affine
+from rasterio.vrt import WarpedVRT
 
 #: Rasters a run writes that the map can show: name -> (file, what it is, colour map).
-RASTERS = {"height": ("height.tif", "height of the road surface, m", "viridis"),
-           "deviation": ("deviation.tif", "deviation from the reference surface, m",
+RASTERS = {"height": ("height_map.tif", "height of the road surface, m", "viridis"),
+           "deviation": ("deviation_map.tif", "deviation from the reference surface, m",
                          "RdBu"),
-           "orthophoto": ("orthophoto.tif", "true orthophoto", None)}
+           "density": ("density_map.tif", "points per m2", "magma")}
 
 
 def _csv(path: Path):
@@ -114,8 +121,6 @@ def rasters(folder: Path | None) -> list[str]:
 def raster_range(folder: Path, name: str) -> tuple[float, float]:
     """The colour scale of a run's raster: its 2nd to 98th percentile (deviations
     symmetric about zero, at most +-30 mm), from a reduced read."""
-    import rasterio
-
     with rasterio.open(folder / RASTERS[name][0]) as src:
         k = max(1, int(max(src.width, src.height) // 1024))
         band = src.read(1, out_shape=(max(1, src.height // k), max(1, src.width // k)),
@@ -130,42 +135,28 @@ def raster_range(folder: Path, name: str) -> tuple[float, float]:
     return float(lo), float(max(hi, lo + 1e-3))
 
 
-def raster_tile(folder: Path, name: str, bounds_3857, size: int = 256) -> bytes | None:
+def raster_tile(folder: Path, name: str, bounds_3857, size: int = 256):
     """Raster ``name`` of the run over a tile's bounds (EPSG:3857) as RGBA (size, size,
-    4) uint8: the band warped onto the tile and coloured (orthophotos as their RGB),
-    no-data transparent; None where the raster does not reach the tile."""
-    import matplotlib
-    import rasterio
-    from rasterio.enums import Resampling
-    from rasterio.transform import from_bounds
-    from rasterio.vrt import WarpedVRT
-
+    4) uint8: the band warped onto the tile (nearest cell) and coloured, no-data
+    transparent; None where the raster does not reach the tile."""
     file, _, cmap = RASTERS[name]
-    with rasterio.open(folder / file) as src:
-        bands = (1, 2, 3) if cmap is None and src.count >= 3 else (1,)
-        with WarpedVRT(src, crs="EPSG:3857", transform=from_bounds(*bounds_3857, size, size),
-                       width=size, height=size, resampling=Resampling.nearest) as vrt:
-            data = vrt.read(bands, masked=True)
-    mask = np.ma.getmaskarray(data).any(axis=0)
-    if cmap is None:
-        img = np.dstack([np.ma.filled(data, 0).transpose(1, 2, 0).astype(np.uint8),
-                         np.where(mask, 0, 255).astype(np.uint8)])
-    else:
-        band = np.ma.filled(data[0].astype(float), np.nan)
-        mask |= ~np.isfinite(band)
-        if mask.all():
-            return None
-        lo, hi = raster_range(folder, name)
-        rgba = matplotlib.colormaps[cmap]((np.clip(band, lo, hi) - lo) / (hi - lo))
-        rgba[mask, 3] = 0
-        img = (255 * rgba).astype(np.uint8)
-    return None if mask.all() else img
+    x0, _, x1, y1 = bounds_3857
+    tile = Affine((x1 - x0) / size, 0.0, x0, 0.0, -(x1 - x0) / size, y1)
+    with rasterio.open(folder / file) as src, \
+            WarpedVRT(src, crs="EPSG:3857", transform=tile, width=size, height=size,
+                      resampling=Resampling.nearest) as vrt:
+        band = vrt.read(1, masked=True).astype(float).filled(np.nan)
+    mask = ~np.isfinite(band)
+    if mask.all():
+        return None
+    lo, hi = raster_range(folder, name)
+    rgba = matplotlib.colormaps[cmap]((np.clip(band, lo, hi) - lo) / (hi - lo))
+    rgba[mask, 3] = 0
+    return (255 * rgba).astype(np.uint8)
 
 
 def over(images) -> bytes:
     """RGBA tiles drawn one over the other (the later on top), as PNG."""
-    import matplotlib.image
-
     out = images[0].copy()
     for img in images[1:]:
         top = img[..., 3] > 0

@@ -87,6 +87,7 @@ async function listRasters(map) {
   for (const r of data.rasters) option(sel, r.name, r.about);
   sel.value = data.rasters.some((r) => r.name === keep) ? keep : "";
   setRaster(map);
+  fillOpacity(map);
 }
 
 function setRaster(map) {
@@ -99,6 +100,11 @@ function setRaster(map) {
     tiles: [`${location.origin}/rasters/${name}/{z}/{x}/{y}.png?${query()}`],
   });
   map.addLayer({ id: "raster", type: "raster", source: "raster" }, "sections-fill");
+}
+
+function fillOpacity(map) {
+  // the sections see-through over a raster
+  map.setPaintProperty("sections-fill", "fill-opacity", $("raster").value ? 0.25 : 0.85);
 }
 
 // -- charts ---------------------------------------------------------------------------
@@ -183,7 +189,8 @@ async function openPanel(props) {
   if (sec.trend) {
     for (const m of ["rut_max_mm_per_year", "mri_m_per_km_per_year"]) {
       const v = sec.trend[m];
-      rows.push(`<tr><td>${m}</td><td class="v" data-measure="${m}">${v === null ? "-" : v.toFixed(3)}</td>` +
+      const text = v === null ? "-" : Math.abs(v) < 5e-4 ? "0.000" : v.toFixed(3);
+      rows.push(`<tr><td>${m}</td><td class="v" data-measure="${m}">${text}</td>` +
         `<td>${m.startsWith("rut") ? "mm/year" : "m/km/year"}</td></tr>`);
     }
   }
@@ -285,7 +292,7 @@ async function main() {
   $("lane").onchange = () => { state.lane = $("lane").value; restyle(map); };
   $("section").onchange = () => { state.section = Number($("section").value); reload(map); };
   $("asof").onchange = () => { state.asof = $("asof").value; reload(map); listRasters(map); };
-  $("raster").onchange = () => setRaster(map);
+  $("raster").onchange = () => { setRaster(map); fillOpacity(map); };
   $("regions").onchange = () => {
     const v = $("regions").checked ? "visible" : "none";
     map.setLayoutProperty("regions-fill", "visibility", v);
