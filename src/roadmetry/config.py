@@ -347,9 +347,11 @@ class RunConfig(_Section):
     scheduler: str | None = Field(None, description="an existing Dask scheduler, "
                                   "tcp://HOST:PORT (default: DASK_SCHEDULER_ADDRESS / Dask's "
                                   "scheduler-address setting)")
-    scratch: str | None = Field(None, description="on a cluster: the folder the windows are "
-                                "spilled to, which every worker must read (a shared "
-                                "filesystem); default: the output's temporary folder")
+    scratch: str | None = Field(None, description="on a cluster: where the windows go for "
+                                "the workers: a folder every worker reads (a shared "
+                                "filesystem) or an fsspec URL (s3://bucket/scratch, each "
+                                "window copied there); default: the output's temporary "
+                                "folder")
     point_deviation: bool = Field(False, description="run: also write points.laz, every "
                                   "point in the frame with station_m, offset_m and its "
                                   "deviation_m from the reference (one more pass over the "

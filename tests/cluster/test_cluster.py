@@ -88,6 +88,7 @@ def test_local_cluster_from_the_command_line(demo_sparse, tmp_path):
                                  "--workers", "2", "--set", "report.html=false",
                                  "--set", "run.window_m=5"])
     assert result.exit_code == 0, result.output
+    assert "dashboard" in result.output and "http://127.0.0.1:" in result.output
     for name in SAME:
         assert filecmp.cmp(one / name, tmp_path / "w2" / name, shallow=False), name
 
@@ -118,13 +119,19 @@ def test_scheduler_setting_and_a_scheduler_that_does_not_answer(monkeypatch, dem
             pass
 
 
-def test_network_run_from_a_manifest(tmp_path):
+def _short_survey(tmp_path, *, seed: int, length_m: float):
+    """A short demo road simulated into tmp_path/surveys/sim: (that folder, sim)."""
     folder = tmp_path / "surveys"
     folder.mkdir()
-    sc = preset("demo", 3)
-    sc.length_m = 30.0
+    sc = preset("demo", seed)
+    sc.length_m = length_m
     sc.spacing_m = 0.05
-    sim, _ = simulated_run(folder, sc, seed=3, run_args=["--set", "report.html=false"])
+    sim, _ = simulated_run(folder, sc, seed=seed, run_args=["--set", "report.html=false"])
+    return folder, sim
+
+
+def test_network_run_from_a_manifest(tmp_path):
+    folder, sim = _short_survey(tmp_path, seed=3, length_m=30.0)
     (folder / "broken.laz").write_bytes(b"LASF" + bytes(300))
     manifest = folder / "surveys.csv"
     manifest.write_text("input,path,road,date,sensor\n"
@@ -188,3 +195,53 @@ def test_yaml_manifest_paths_are_relative_to_it(tmp_path):
     assert sv.gnss == (f.parent / "g1.txt", f.parent / "g2.txt")
     assert sv.imu == (f.parent / "i1.txt",) and sv.name == "N1_2025-06-01"
     assert Path(sv.input).name == "p1"
+
+
+def test_windows_through_an_fsspec_scratch_url_with_their_progress(demo_sparse, tmp_path):
+    """run.scratch as a URL: each window is copied there for the workers (here a file://
+    URL; s3:// and the like go through the same fsspec calls); same outputs, nothing left
+    there; the window progress reaches every window in order, with and without a
+    cluster."""
+    sim, one = demo_sparse
+    scratch = tmp_path / "shared"
+    scratch.mkdir()
+    cfg = load_config(None, {"report.html": False, "run.window_m": 5,
+                             "run.scratch": scratch.as_uri()})
+    seen = []
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=":0") as cluster, \
+            distributed.Client(cluster, set_as_default=False) as client:
+        run(RunInputs(sim / "cloud.laz", sim / "centreline.csv"), cfg,
+            out_dir=tmp_path / "url", client=client,
+            window_progress=lambda d, t: seen.append((d, t)))
+    for name in SAME:
+        assert filecmp.cmp(one / name, tmp_path / "url" / name, shallow=False), name
+    assert list(scratch.iterdir()) == []
+    n = seen[-1][1]
+    assert seen == [(k, n) for k in range(1, n + 1)]
+    # 24 windows of 5 m along the demo road's 120 m
+    assert n == 24
+    alone = []
+    run(RunInputs(sim / "cloud.laz", sim / "centreline.csv"),
+        load_config(None, {"report.html": False, "run.window_m": 5}), out_dir=tmp_path / "o",
+        window_progress=lambda d, t: alone.append((d, t)))
+    assert alone == seen
+
+
+def test_network_run_reports_each_surveys_windows(tmp_path):
+    from roadmetry.pipeline.network_run import run_network
+
+    folder, sim = _short_survey(tmp_path, seed=4, length_m=20.0)
+    manifest = folder / "surveys.csv"
+    manifest.write_text("input,path,road,date\n"
+                        "sim/cloud.laz,sim/centreline.csv,Road A,2025-05-01\n"
+                        "sim/cloud.laz,sim/centreline.csv,Road B,2025-05-02\n")
+    cfg = load_config(None, {"report.html": False, "run.window_m": 5, "run.workers": 2})
+    events = []
+    done = run_network(manifest, tmp_path / "runs", tmp_path / "net.gpkg", cfg,
+                       window_progress=lambda name, d, t: events.append((name, d, t)))
+    assert [r["status"] for r in done.rows] == ["added", "added"]
+    for name in ("Road_A_2025-05-01", "Road_B_2025-05-02"):
+        mine = [(d, t) for n, d, t in events if n == name]
+        assert mine and mine[-1][0] == mine[-1][1] == 4  # 20 m in 5 m windows
+        assert [d for d, _ in mine] == list(range(1, 5))

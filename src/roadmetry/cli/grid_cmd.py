@@ -32,6 +32,7 @@ from roadmetry.cli.options import (
     PathOpt,
     PerPass,
     Poses,
+    RunProgress,
     Scheduler,
     Set,
     Timestamps,
@@ -42,7 +43,6 @@ from roadmetry.cli.options import (
     build_config,
     parse_columns,
     parse_lanes,
-    point_progress,
     reported_errors,
 )
 
@@ -63,7 +63,7 @@ def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str
                 poses: Poses = None, gcp: Gcp = None, masks: Masks = None,
                 detector: Detector = None, workers: Workers = None,
                 scheduler: Scheduler = None):
-        from functools import partial
+        import logging
 
         from roadmetry.pipeline import RunInputs, run
 
@@ -78,9 +78,16 @@ def survey_command(doc: str, *, with_summary: bool, render: Callable, label: str
                                columns=parse_columns(columns), gnss=gnss or (), imu=imu or (),
                                topic=topic, meta=meta, model=model, poses=poses, gcps=gcp,
                                crs=crs, masks=masks, detector=detector)
-            result = run(inputs, cfg, out_dir=output, overwrite=overwrite,
-                         progress=partial(point_progress, label=label),
-                         with_summary=with_summary, analysis=analysis)
+            if workers is not None or scheduler is not None:
+                # the cluster's dashboard address, as roadmetry.cluster logs it
+                cluster_log = logging.getLogger("roadmetry.cluster")
+                if cluster_log.getEffectiveLevel() > logging.INFO and \
+                        logging.getLogger("roadmetry").getEffectiveLevel() <= logging.WARNING:
+                    cluster_log.setLevel(logging.INFO)
+            with RunProgress(label) as bars:
+                result = run(inputs, cfg, out_dir=output, overwrite=overwrite,
+                             progress=bars.points, window_progress=bars.windows,
+                             with_summary=with_summary, analysis=analysis)
         render(cloud, output, result)
 
     command.__doc__ = doc

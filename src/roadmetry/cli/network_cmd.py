@@ -39,16 +39,26 @@ def network_run(manifest: Annotated[Path, typer.Argument(
     with reported_errors():
         cfg = build_config(config, set_, **{"run.workers": workers,
                                             "run.scheduler": scheduler})
-        with Progress(TextColumn("surveys"), BarColumn(), MofNCompleteColumn(),
+        with Progress(TextColumn("{task.fields[what]}"), BarColumn(), MofNCompleteColumn(),
                       TextColumn("{task.description}"), console=console,
                       transient=True) as bar:
-            task = bar.add_task("", total=None)
+            task = bar.add_task("", total=None, what="surveys")
+            win = bar.add_task("", total=None, what="windows")
+            windows: dict = {}
 
             def progress(n, total, row):
                 bar.update(task, completed=n, total=total,
                            description=f"{row['road']} {row['date']}: {row['status']}")
 
+            def window_progress(name, n, total):
+                # the windows of the surveys started so far
+                windows[name] = (n, total)
+                bar.update(win, completed=sum(d for d, _ in windows.values()),
+                           total=sum(t for _, t in windows.values()),
+                           description=f"{len(windows)} surveys started")
+
             done = run_network(manifest, output, _check(db), cfg, progress=progress,
+                               window_progress=window_progress,
                                announce=lambda link: console.print(
                                    f"Dask dashboard: {link or '(none)'}"))
     counts = {}

@@ -141,21 +141,50 @@ def reported_errors():
 @contextlib.contextmanager
 def point_progress(total: int, label: str):
     """A rich progress bar over points (hidden when stderr is not a terminal or with -q)."""
-    import logging
+    with RunProgress(label) as bars, bars.points(total) as advance:
+        yield advance
 
-    from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeRemainingColumn,
-    )
 
-    console = Console(stderr=True)
-    quiet = logging.getLogger("roadmetry").getEffectiveLevel() > logging.WARNING
-    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                  TimeRemainingColumn(), console=console, transient=True,
-                  disable=quiet or not console.is_terminal) as bar:
-        task = bar.add_task(label, total=total)
-        yield lambda n: bar.advance(task, n)
+class RunProgress:
+    """One rich display for a run: a bar over the points read, and one over the station
+    windows gridded (``run`` on a cluster: the windows are its tasks). Hidden when stderr
+    is not a terminal or with -q."""
+
+    def __init__(self, label: str):
+        import logging
+
+        from rich.console import Console
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeRemainingColumn,
+        )
+
+        console = Console(stderr=True)
+        quiet = logging.getLogger("roadmetry").getEffectiveLevel() > logging.WARNING
+        self.label = label
+        self.bar = Progress(TextColumn("{task.description}"), BarColumn(),
+                            MofNCompleteColumn(), TimeRemainingColumn(), console=console,
+                            transient=True, disable=quiet or not console.is_terminal)
+        self._windows = None
+
+    def __enter__(self):
+        self.bar.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        return self.bar.__exit__(*exc)
+
+    @contextlib.contextmanager
+    def points(self, total: int):
+        """``run``'s ``progress``: a bar over ``total`` points."""
+        task = self.bar.add_task(self.label, total=total)
+        yield lambda n: self.bar.advance(task, n)
+
+    def windows(self, done: int, total: int) -> None:
+        """``run``'s ``window_progress``."""
+        if self._windows is None:
+            self._windows = self.bar.add_task("station windows", total=total)
+        self.bar.update(self._windows, completed=done, total=total)

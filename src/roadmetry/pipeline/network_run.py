@@ -54,9 +54,28 @@ class NetworkRun:
         return [r for r in self.rows if r["status"] == "failed"]
 
 
-def run_one(survey: ManifestSurvey, out_dir: str, config: RoadmetryConfig) -> dict:
+#: The Dask event topic a survey task reports its station windows on.
+WINDOWS_TOPIC = "roadmetry-windows"
+
+
+def _report_windows(name: str):
+    """On a Dask worker: a function that sends (survey, windows done, in all) to the
+    client as an event of :data:`WINDOWS_TOPIC`."""
+    from distributed import get_worker
+
+    worker = get_worker()
+    return lambda done, total: worker.log_event(WINDOWS_TOPIC, {"survey": name, "done": done,
+                                                                "total": total})
+
+
+def run_one(survey: ManifestSurvey, out_dir: str, config: RoadmetryConfig, *,
+            window_progress=None, on_worker: bool = False) -> dict:
     """A Dask task: one survey through the pipeline into ``out_dir`` (replaced if there).
-    Returns its counts, or ``{"error": ...}`` where its input is bad (no retry helps)."""
+    Returns its counts, or ``{"error": ...}`` where its input is bad (no retry helps).
+    ``window_progress(done, total)`` after each station window; ``on_worker``: report
+    them to the client as events instead."""
+    if on_worker:
+        window_progress = _report_windows(survey.name)
     t0 = time.perf_counter()
     inputs = RunInputs(survey.input, survey.path, gnss=survey.gnss, imu=survey.imu,
                        crs=survey.crs)
@@ -64,7 +83,8 @@ def run_one(survey: ManifestSurvey, out_dir: str, config: RoadmetryConfig) -> di
         if survey.sensor is not None and survey.sensor != inputs.kind:
             raise InputError(f"{survey.input}: the manifest says sensor {survey.sensor} but "
                              f"the input is {inputs.kind}; correct line {survey.line}")
-        result = run(inputs, config, out_dir=out_dir, overwrite=True, client=IN_PROCESS)
+        result = run(inputs, config, out_dir=out_dir, overwrite=True, client=IN_PROCESS,
+                     window_progress=window_progress)
     except RoadmetryError as exc:
         return {"error": str(exc)}
     s = result.summary
@@ -109,12 +129,14 @@ def _write_status(rows, path: Path) -> None:
 
 
 def run_network(manifest, out_root, db, config: RoadmetryConfig, *, client=None,
-                progress=None, announce=None, busy_timeout_s: float = 600.0) -> NetworkRun:
+                progress=None, announce=None, window_progress=None,
+                busy_timeout_s: float = 600.0) -> NetworkRun:
     """The manifest's surveys into run folders under ``out_root`` and into database ``db``
     (see the module docstring). ``client``: a :class:`distributed.Client` (else
     ``run.workers`` / ``run.scheduler``, else this process). ``progress``: called with
-    (surveys done, surveys in all, the last survey's row); ``announce`` with the cluster's
-    dashboard address once the cluster is up."""
+    (surveys done, surveys in all, the last survey's row); ``window_progress`` with (a
+    survey's name, its station windows done, in all) as the surveys' tasks grid them;
+    ``announce`` with the cluster's dashboard address once the cluster is up."""
     surveys = read_manifest(manifest)
     out_root = Path(out_root)
     if out_root.exists() and not out_root.is_dir():
@@ -164,17 +186,23 @@ def run_network(manifest, out_root, db, config: RoadmetryConfig, *, client=None,
                         client=client) as dask_client:
         if dask_client is None:  # one after the other, each with this machine's threads
             for sv, row in todo:
-                finish(row, run_one(sv, row["run_folder"], config))
+                report = None if window_progress is None else \
+                    (lambda d, t, name=sv.name: window_progress(name, d, t))
+                finish(row, run_one(sv, row["run_folder"], config, window_progress=report))
             return done
         from distributed import as_completed
 
         done.dashboard = dashboard(dask_client)
         if announce is not None:
             announce(done.dashboard)
+        if window_progress is not None:
+            dask_client.subscribe_topic(WINDOWS_TOPIC, lambda event: window_progress(
+                event[1]["survey"], event[1]["done"], event[1]["total"]))
         token = os.urandom(4).hex()
         futures = {}
         for sv, row in todo:
             fut = dask_client.submit(run_one, sv, row["run_folder"], cfg, pure=False,
+                                     on_worker=window_progress is not None,
                                      key=f"roadmetry-survey-{sv.name}-{token}")
             futures[fut] = row
         for fut in as_completed(list(futures), loop=dask_client.loop):
@@ -186,4 +214,6 @@ def run_network(manifest, out_root, db, config: RoadmetryConfig, *, client=None,
                 result = {"error": f"{type(exc).__name__}: {text}"}
             fut.release()
             finish(row, result)
+        if window_progress is not None:
+            dask_client.unsubscribe_topic(WINDOWS_TOPIC)
     return done

@@ -107,12 +107,14 @@ class RunResult:
 
 
 def run(inputs, config: RoadmetryConfig, *, out_dir, overwrite: bool = False, progress=None,
-        with_summary: bool = True, analysis: bool = True, client=None) -> RunResult:
+        with_summary: bool = True, analysis: bool = True, client=None,
+        window_progress=None) -> RunResult:
     """Run the method on a survey into ``out_dir`` (see the module docstring).
 
     ``inputs``: :class:`RunInputs`, or what its ``source`` takes. ``progress``: a function
     of the number of points returning a context manager that yields the function to call
-    with each chunk's count (e.g. a progress bar). ``analysis`` false: frame and grid only;
+    with each chunk's count (e.g. a progress bar); ``window_progress``: called with (station
+    windows gridded, windows in all) after each window. ``analysis`` false: frame and grid only;
     ``with_summary`` false: without path.csv and summary.json (``roadmetry grid``).
     ``client``: a :class:`distributed.Client` whose workers grid the station windows;
     without one, ``run.workers`` starts a local cluster for the run and ``run.scheduler``
@@ -130,11 +132,12 @@ def run(inputs, config: RoadmetryConfig, *, out_dir, overwrite: bool = False, pr
     with cluster_client(workers=config.run.workers, scheduler=config.run.scheduler,
                         client=client) as dask_client:
         return _run(inputs, config, out_dir, overwrite=overwrite, progress=progress,
-                    with_summary=with_summary, analysis=analysis, client=dask_client)
+                    with_summary=with_summary, analysis=analysis, client=dask_client,
+                    window_progress=window_progress)
 
 
 def _run(inputs: RunInputs, config: RoadmetryConfig, out_dir: Path, *, overwrite, progress,
-         with_summary, analysis, client) -> RunResult:
+         with_summary, analysis, client, window_progress=None) -> RunResult:
     cloud, path, front, kept_as = acquire(inputs, config, out_dir, overwrite=overwrite,
                                           client=client)
     result = None
@@ -145,7 +148,8 @@ def _run(inputs: RunInputs, config: RoadmetryConfig, out_dir: Path, *, overwrite
             result = run_survey(reader, path, out_dir, config, overwrite=overwrite,
                                 path_format=inputs.path_format, timestamps=inputs.timestamps,
                                 progress=advance, with_summary=with_summary,
-                                analysis=analysis, client=client)
+                                analysis=analysis, client=client,
+                                window_progress=window_progress)
     finally:
         if front is not None:  # into the finished output; a failed run keeps none
             if result is not None and not (out_dir / kept_as).exists():
@@ -179,7 +183,8 @@ def acquire(inputs: RunInputs, config: RoadmetryConfig, out_dir: Path, *, overwr
 
 def run_survey(cloud, path, out_dir, config: RoadmetryConfig, *, overwrite: bool = False,
                path_format=None, timestamps=None, columns=None, progress=None,
-               with_summary: bool = True, analysis: bool = True, client=None) -> RunResult:
+               with_summary: bool = True, analysis: bool = True, client=None,
+               window_progress=None) -> RunResult:
     """Steps 2-6 on a point cloud (a file or a reader) and its path (see :func:`run`)."""
     check_output(out_dir, overwrite=overwrite, inputs=input_files(cloud, path))
     t0 = time.perf_counter()
@@ -190,7 +195,7 @@ def run_survey(cloud, path, out_dir, config: RoadmetryConfig, *, overwrite: bool
     extra: list[str] = []
     with atomic_dir(out_dir, overwrite=overwrite) as tmp:
         grids, stats = grid_survey(survey, tmp, config, progress, profile_grid=analysis,
-                                   client=client)
+                                   client=client, window_progress=window_progress)
         result = RunResult({}, survey_summary(survey) | stats, survey, grids)
         (tmp / "config.yaml").write_text(dump_config(config), encoding="utf-8")
         if analysis:

@@ -32,7 +32,15 @@ from roadmetry.io.crs import crs_label, crs_units_m, same_crs
 from roadmetry.road.centreline import derive_centreline, occupancy
 from roadmetry.road.frame import RoadFrame, frame_for
 from roadmetry.road.path import CleanPath, RoadPath, assign_passes, clean_path, read_path
-from roadmetry.road.windows import WindowStore, map_windows, read_window
+from roadmetry.road.windows import (
+    WindowStore,
+    is_url,
+    map_windows,
+    publish_window,
+    read_window,
+    remove_shared,
+    remove_window,
+)
 from roadmetry.surface.deviation import reference_at
 from roadmetry.surface.grid import ATTR_STATS, Z_STATS, GridSpec, SurfaceGrid, grid_points
 from roadmetry.surface.rings import RingCalibration, RingSums, ring_biases
@@ -382,9 +390,12 @@ def grid_window_files(files, z_ref_m: float, specs, *, has_rgb, has_intensity, p
                        passes=passes, fine=specs[1], rings=rings)
 
 
-def _windows_on_cluster(client, store: WindowStore, layout, kept, threads: int):
+def _windows_on_cluster(client, store: WindowStore, layout, kept, threads: int,
+                        shared: str | None = None):
     """The windows' grids as tasks on ``client``, in station order (see
-    :func:`grid_window_files`); each window's files are removed once its grids are in."""
+    :func:`grid_window_files`); each window's files are removed once its grids are in.
+    ``shared``: an fsspec URL the windows are copied to for the workers (else they read
+    the store's scratch folder)."""
     store.spill_all()
     token = os.urandom(6).hex()
     jobs = []
@@ -392,30 +403,33 @@ def _windows_on_cluster(client, store: WindowStore, layout, kept, threads: int):
         files = store.window_files(k)
         specs = layout.window(k)
         if specs is None:
-            for path, _ in files.values():
-                os.unlink(path)
+            remove_window(files)
             continue
+        if shared is not None:
+            files = publish_window(files, shared)
         fut = client.submit(grid_window_files, files, store.z_ref_m, specs,
                             has_rgb=kept["has_rgb"], has_intensity=kept["has_intensity"],
                             passes=kept["passes"], rings=kept["rings"], threads=threads,
                             key=f"roadmetry-grid-window-{k}-{token}", pure=False)
         jobs.append((files, fut))
-    for (files, _), grids in zip(jobs, ordered_results(fut for _, fut in jobs)):
-        for path, _ in files.values():
-            os.unlink(path)
+    for (files, _), grids in zip(jobs, ordered_results(f for _, f in jobs)):
+        remove_window(files)
         yield grids, 0.0
 
 
 def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress=None, *,
-                profile_grid: bool = False, client=None) -> tuple[SurveyGrids | None, dict]:
+                profile_grid: bool = False, client=None,
+                window_progress=None) -> tuple[SurveyGrids | None, dict]:
     """Map, bucket and grid the cloud; write grid.tif, grid.csv (and per-pass grids; with
     ``profile_grid`` the fine grid of the longitudinal profiles, profile_grid.tif).
 
     With ``client`` (a :class:`distributed.Client`) the station windows are gridded as
     Dask tasks: the windows are spilled to ``run.scratch`` (default: the output's own
-    temporary folder), which every worker must read, and each task returns its window's
-    grids; the grids are assembled here in station order, so the outputs are those of one
-    process.
+    temporary folder), which every worker must read (a folder on a shared filesystem, or
+    an fsspec URL such as ``s3://bucket/scratch``, to which each window is copied), and
+    each task returns its window's grids; the grids are assembled here in station order,
+    so the outputs are those of one process. ``window_progress(done, total)`` after each
+    window's grids are in.
 
     Returns the grids in memory (with ``profile_grid``; else None) and the counts and
     timings of the steps (``summary.json``).
@@ -429,9 +443,13 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
     grid_fits((n_s + fine) * n_t, cell_s_m=g.cell_s_m, cell_t_m=g.cell_t_m,
               shape=(max(n_s, fine), n_t))
     t0 = time.perf_counter()
-    scratch = out_dir / ".windows"
+    scratch, shared = out_dir / ".windows", None
     if client is not None and config.run.scratch is not None:
-        scratch = Path(config.run.scratch) / f"roadmetry-{os.getpid()}-{os.urandom(4).hex()}"
+        place = f"roadmetry-{os.getpid()}-{os.urandom(4).hex()}"
+        if is_url(config.run.scratch):  # spilled here, copied there for the workers
+            shared = f"{config.run.scratch.rstrip('/')}/{place}"
+        else:
+            scratch = Path(config.run.scratch) / place
     store = WindowStore(window_m=config.run.window_m, scratch=scratch,
                         memory_points=config.run.memory_points)
     timers: dict[str, float] = {}
@@ -455,13 +473,18 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
     files = GridFiles(out_dir, layout, kept["passes"])
     memory = GridAssembler(layout.spec, layout.names, kept["passes"], layout.fine) \
         if profile_grid else None
-    results = _windows_on_cluster(client, store, layout, kept, config.run.threads or 1) \
-        if client is not None else \
+    n_windows = sum(layout.window(k) is not None for k in store.window_keys)
+    results = _windows_on_cluster(client, store, layout, kept, config.run.threads or 1,
+                                  shared) if client is not None else \
         map_windows(one_window, store.windows(), workers=config.run.threads or os.cpu_count()
                     or 1)
     try:
+        done = 0
         for result in results:
             if result is not None:
+                done += 1
+                if window_progress is not None:
+                    window_progress(done, n_windows)
                 grids, seconds = result
                 cpu_grid += seconds
                 tw = time.perf_counter()
@@ -475,6 +498,8 @@ def grid_survey(survey: Survey, out_dir: Path, config: RoadmetryConfig, progress
         t_write += time.perf_counter() - tw
         if client is not None:  # the spilled windows, all read by now
             shutil.rmtree(scratch, ignore_errors=True)
+            if shared is not None:
+                remove_shared(shared)
     if kept["rings"] is not None:
         write_ring_calibration(kept["rings"], out_dir / "ring_calibration.csv")
     spec = layout.spec

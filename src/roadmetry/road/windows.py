@@ -151,11 +151,64 @@ class WindowStore:
             yield k, cols
 
 
+def is_url(place) -> bool:
+    """Whether a scratch place is an fsspec URL (``s3://...``, ``file:///...``) rather than
+    a folder."""
+    return "://" in str(place)
+
+
+def publish_window(files: dict[str, tuple[str, str]], root_url: str) -> dict:
+    """Copy a spilled window's files to ``root_url`` (an fsspec URL every worker can
+    read, such as an object store's bucket) and remove the local ones; the files as
+    :func:`read_window` takes them."""
+    import fsspec
+
+    fs, root = fsspec.core.url_to_fs(root_url)
+    fs.makedirs(root, exist_ok=True)  # (object stores have no folders: nothing to do)
+    out = {}
+    for name, (path, dtype) in files.items():
+        target = f"{root.rstrip('/')}/{Path(path).name}"
+        fs.put_file(path, target)
+        os.unlink(path)
+        out[name] = (fs.unstrip_protocol(target), dtype)
+    return out
+
+
+def remove_window(files: dict[str, tuple[str, str]]) -> None:
+    """Remove a window's files (local or behind fsspec URLs) once it is gridded."""
+    for path, _ in files.values():
+        if is_url(path):
+            import fsspec
+
+            fs, p = fsspec.core.url_to_fs(path)
+            fs.rm_file(p)
+        else:
+            os.unlink(path)
+
+
+def remove_shared(root_url: str) -> None:
+    """Remove what is left under a shared scratch URL (a run stopped before its windows
+    were all gridded)."""
+    import fsspec
+
+    fs, root = fsspec.core.url_to_fs(root_url)
+    if fs.exists(root):
+        fs.rm(root, recursive=True)
+
+
 def read_window(files: dict[str, tuple[str, str]], z_ref_m: float) -> dict[str, np.ndarray]:
-    """A spilled window's columns from :meth:`WindowStore.window_files` (``z`` in metres
-    again), as :meth:`WindowStore.windows` gives them; the files are left in place."""
-    cols = {name: np.fromfile(path, dtype=np.dtype(dtype)) for name, (path, dtype)
-            in files.items()}
+    """A spilled window's columns from :meth:`WindowStore.window_files` or
+    :func:`publish_window` (``z`` in metres again), as :meth:`WindowStore.windows` gives
+    them; the files are left in place."""
+    cols = {}
+    for name, (path, dtype) in files.items():
+        if is_url(path):
+            import fsspec
+
+            with fsspec.open(path, "rb") as fh:
+                cols[name] = np.frombuffer(fh.read(), dtype=np.dtype(dtype)).copy()
+        else:
+            cols[name] = np.fromfile(path, dtype=np.dtype(dtype))
     cols["z"] = cols["z"] + np.float64(z_ref_m)
     return cols
 

@@ -176,8 +176,8 @@ class MapServer:
             else:
                 # outlines reaching into the tile and its buffer (as ST_AsMVTGeom keeps)
                 near = shapely.box(*box)
-                feats = [(None, net.properties(i), polygon_parts(g, bounds))
-                         for g, i in net.section_polygons(box, shown, section_m)
+                feats = [(None, props, polygon_parts(g, bounds))
+                         for g, props in net.section_polygons(box, shown, section_m)
                          if g.intersects(near)]
                 layer = encode_layer("sections", feats, kind="polygon")
         else:
@@ -225,7 +225,7 @@ class MapServer:
                              (bb[:, 1] <= box[3]) & (bb[:, 3] >= box[1]))
         if not len(hit):
             return []
-        ix = self.network.index
+        ix = ov.index
         pts = np.concatenate([np.arange(ov.first[k], ov.first[k + 1]) for k in hit])
         xy = to_tile(np.column_stack([ix.x[ov.points[pts]], ix.y[ov.points[pts]]]), bounds)
         at = np.r_[0, np.cumsum(ov.first[hit + 1] - ov.first[hit])]
@@ -256,11 +256,11 @@ class MapServer:
             return _bad(str(exc))
         net = self.network
         ix = net.index
-        sel = net.selection(shown, section_m)
+        sel = net.selection(shown, section_m, ix)
         lon, lat = _lonlat(ix.x[sel], ix.y[sel])
         inside = sel[(lon >= w) & (lon <= e) & (lat >= s) & (lat <= n)]
         return _json({"count": int(len(inside)),
-                      "sections": [net.properties(i) for i in inside[:max(0, limit)]]})
+                      "sections": [net.properties(i, ix) for i in inside[:max(0, limit)]]})
 
     def _found(self, request):
         """(the row of the section the query's key names, None), or (None, the error

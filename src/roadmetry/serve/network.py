@@ -107,6 +107,7 @@ class Overview:
     start: np.ndarray
     bbox: np.ndarray
     worst: dict
+    index: SectionIndex  # the index the positions refer to
 
     def __len__(self):
         return len(self.start) - 1
@@ -122,7 +123,7 @@ def build_overview(ix: SectionIndex, sel: np.ndarray, section_m: float, group: i
     if not n:
         empty = np.zeros(0, np.int64)
         return Overview(empty, np.zeros(1, np.int64), empty, np.zeros(1, np.int64),
-                        np.zeros((0, 4)), {})
+                        np.zeros((0, 4)), {}, ix)
     piece = np.floor(ix.s_start_m[order] / (section_m * group) + 1e-9).astype(np.int64)
     same_lane = np.r_[False, (ix.survey_id[order][1:] == ix.survey_id[order][:-1]) &
                       (ix.lane[order][1:] == ix.lane[order][:-1])]
@@ -154,7 +155,7 @@ def build_overview(ix: SectionIndex, sel: np.ndarray, section_m: float, group: i
         vals = v[order]
         with np.errstate(invalid="ignore"):
             worst[m] = (np.fmin if m in LOW_IS_WORSE else np.fmax).reduceat(vals, start)
-    return Overview(points, first, order, np.r_[start, n], bbox, worst)
+    return Overview(points, first, order, np.r_[start, n], bbox, worst, ix)
 
 
 class NetworkView:
@@ -381,26 +382,27 @@ class NetworkView:
 
     # -- tiles -----------------------------------------------------------------------
 
-    def selection(self, survey_ids, section_m: float) -> np.ndarray:
-        """Positions in the index of the sections of ``survey_ids`` and length
-        ``section_m``."""
-        ix = self.index
+    def selection(self, survey_ids, section_m: float,
+                  ix: SectionIndex | None = None) -> np.ndarray:
+        """Positions in ``ix`` (default: the current index) of the sections of
+        ``survey_ids`` and length ``section_m``."""
+        ix = self.index if ix is None else ix
         return np.flatnonzero(np.isin(ix.survey_id, list(survey_ids)) &
                               np.isclose(ix.section_m, section_m))
 
     def overview(self, survey_ids, section_m: float, group: int) -> Overview:
         """Lines of ``group`` consecutive sections each (per survey and lane), with each
         measure's worst value (built once per surveys, length and group, vectorised)."""
-        key = (tuple(survey_ids), float(section_m), int(group), self._stamp)
+        ix = self.index
+        key = (tuple(survey_ids), float(section_m), int(group), id(ix))
         if key not in self._overviews:
-            self._overviews[key] = build_overview(self.index,
-                                                  self.selection(survey_ids, section_m),
+            self._overviews[key] = build_overview(ix, self.selection(survey_ids, section_m, ix),
                                                   section_m, group)
         return self._overviews[key]
 
     def section_polygons(self, bounds_3857, survey_ids, section_m: float):
         """The GeoPackage's section outlines in a tile's bounds (3857): (geometry in 3857,
-        index position) each, found through the layer's R-tree."""
+        tile properties) each, found through the layer's R-tree."""
         x0, y0, x1, y1 = self._from_3857.transform_bounds(*bounds_3857, densify_pts=5)
         with self._lock:
             fids = np.array([r[0] for r in self.conn.execute(
@@ -420,11 +422,12 @@ class NetworkView:
         geoms = np.array([from_blob(blobs[int(f)]) for f in ix.fid[pos]], dtype=object)
         geoms = shapely.transform(geoms, lambda xy: np.column_stack(
             self._to_3857.transform(xy[:, 0], xy[:, 1])))
-        return list(zip(geoms, pos))
+        return [(g, self.properties(i, ix)) for g, i in zip(geoms, pos)]
 
-    def properties(self, i: int) -> dict:
-        """A section's tile properties: its key, road, date, condition, flags, measures."""
-        ix = self.index
+    def properties(self, i: int, ix: SectionIndex | None = None) -> dict:
+        """A section's tile properties: its key, road, date, condition, flags, measures
+        (``i`` a position in ``ix``, by default the current index)."""
+        ix = self.index if ix is None else ix
         p = {"survey_id": int(ix.survey_id[i]), "road": ix.road[i], "date": ix.date[i],
              "lane": int(ix.lane[i]), "section_m": float(ix.section_m[i]),
              "s_start_m": float(ix.s_start_m[i]), "s_end_m": float(ix.s_end_m[i]),
