@@ -468,6 +468,30 @@ class MapConfig(_Section):
                                "long, each with its sections' worst values")
 
 
+class CracksConfig(_Section):
+    """``roadmetry cracks``: crack maps of pavement images and the cracking ratio."""
+
+    method: Literal["unet", "ridge"] = Field("unet", description="the shipped U-Net, or "
+                                             "the classical line detector (no torch)")
+    weights: str | None = Field(None, description="the U-Net's weights (crack_unet.pt of "
+                                "`roadmetry train-cracks`); default: the shipped ones")
+    threshold: float = Field(0.5, gt=0, lt=1, description="crack probability from which a "
+                             "pixel is a crack (U-Net)")
+    max_gsd_m: float = Field(0.005, gt=0, description="the coarsest pixel the cracks are "
+                             "measured at; coarser imagery is refused (a crack narrower "
+                             "than about a pixel does not show)")
+    cell_m: float = Field(0.5, gt=0, description="mesh cell of the cracking ratio "
+                          "(practice, an assumption: ../standards)")
+    one_crack_share: float = Field(0.6, ge=0, le=1, description="the share of a cell with "
+                                   "one crack counted cracked (assumption)")
+    more_cracks_share: float = Field(1.0, ge=0, le=1, description="the share of a cell "
+                                     "with two or more cracks (assumption)")
+    min_branch_m: float = Field(0.05, gt=0, description="a crack counts in a cell where "
+                                "this much of it lies inside")
+    min_length_m: float = Field(0.03, gt=0, description="detected pieces shorter than this "
+                                "are dropped")
+
+
 class RoadmetryConfig(_Section):
     """The root of the configuration."""
 
@@ -488,6 +512,7 @@ class RoadmetryConfig(_Section):
     photo: PhotoConfig = PhotoConfig()
     run: RunConfig = RunConfig()
     map: MapConfig = MapConfig()
+    cracks: CracksConfig = CracksConfig()
 
     @model_validator(mode="after")
     def _window_fits_cells(self):

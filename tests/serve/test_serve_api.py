@@ -148,6 +148,9 @@ def test_postgis_tiles_equal_the_geopackage_tiles(synthetic, postgis):
                                  f["geometry"]["type"]) for f in layer["features"]
                                 if _in_tile(f["geometry"]))
             got[name] = out
+            # as of a date before every survey: nothing
+            r = httpx.get(f"{url}/tiles/17/{x}/{y}.pbf?as_of=1990-01-01")
+            assert r.status_code == 200 and r.content == b""
     assert got["gpkg"][17] and got["gpkg"][12]
     assert got["gpkg"] == got["postgis"]
 

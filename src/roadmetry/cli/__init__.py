@@ -12,6 +12,7 @@ from roadmetry.cli import (
     cloudcompare_cmd,
     compare_cmd,
     config_cmd,
+    cracks_cmd,
     db_cmd,
     frame_cmd,
     grid_cmd,
@@ -57,6 +58,7 @@ cloudcompare_cmd.register(app)
 db_cmd.register(app)
 network_cmd.register(app)
 serve_cmd.register(app)
+cracks_cmd.register(app)
 iri_cmd.register(app)
 rut_cmd.register(app)
 simulate_cmd.register(app)

@@ -166,6 +166,8 @@ class MapServer:
 
     def tile_bytes(self, z: int, x: int, y: int, shown, section_m: float) -> bytes:
         """The MVT of tile (z, x, y): sections (outlines or lines) and regions."""
+        if not shown:  # as of a date before every survey
+            return b""
         bounds = tile_bounds(z, x, y)
         pad = (bounds[2] - bounds[0]) * BUFFER / 4096
         box = (bounds[0] - pad, bounds[1] - pad, bounds[2] + pad, bounds[3] + pad)
