@@ -4,6 +4,7 @@ cluster, a bad survey failing alone, a re-run skipping what the database holds."
 
 import filecmp
 import os
+import shutil
 import sys
 from pathlib import Path
 
@@ -119,19 +120,22 @@ def test_scheduler_setting_and_a_scheduler_that_does_not_answer(monkeypatch, dem
             pass
 
 
-def _short_survey(tmp_path, *, seed: int, length_m: float):
-    """A short demo road simulated into tmp_path/surveys/sim: (that folder, sim)."""
+@pytest.fixture(scope="module")
+def short_survey(tmp_path_factory):
+    """A 30 m demo road simulated (and run once) into a folder of its own: its sim/."""
+    folder = tmp_path_factory.mktemp("short")
+    sc = preset("demo", 3)
+    sc.length_m = 30.0
+    sc.spacing_m = 0.05
+    sim, _ = simulated_run(folder, sc, seed=3, run_args=["--set", "report.html=false"])
+    return sim
+
+
+def test_network_run_from_a_manifest(tmp_path, short_survey):
     folder = tmp_path / "surveys"
     folder.mkdir()
-    sc = preset("demo", seed)
-    sc.length_m = length_m
-    sc.spacing_m = 0.05
-    sim, _ = simulated_run(folder, sc, seed=seed, run_args=["--set", "report.html=false"])
-    return folder, sim
-
-
-def test_network_run_from_a_manifest(tmp_path):
-    folder, sim = _short_survey(tmp_path, seed=3, length_m=30.0)
+    shutil.copytree(short_survey, folder / "sim")
+    sim = folder / "sim"
     (folder / "broken.laz").write_bytes(b"LASF" + bytes(300))
     manifest = folder / "surveys.csv"
     manifest.write_text("input,path,road,date,sensor\n"
@@ -228,14 +232,14 @@ def test_windows_through_an_fsspec_scratch_url_with_their_progress(demo_sparse, 
     assert alone == seen
 
 
-def test_network_run_reports_each_surveys_windows(tmp_path):
+def test_network_run_reports_each_surveys_windows(tmp_path, short_survey):
     from roadmetry.pipeline.network_run import run_network
 
-    folder, sim = _short_survey(tmp_path, seed=4, length_m=20.0)
-    manifest = folder / "surveys.csv"
+    sim = short_survey
+    manifest = tmp_path / "surveys.csv"
     manifest.write_text("input,path,road,date\n"
-                        "sim/cloud.laz,sim/centreline.csv,Road A,2025-05-01\n"
-                        "sim/cloud.laz,sim/centreline.csv,Road B,2025-05-02\n")
+                        f"{sim}/cloud.laz,{sim}/centreline.csv,Road A,2025-05-01\n"
+                        f"{sim}/cloud.laz,{sim}/centreline.csv,Road B,2025-05-02\n")
     cfg = load_config(None, {"report.html": False, "run.window_m": 5, "run.workers": 2})
     events = []
     done = run_network(manifest, tmp_path / "runs", tmp_path / "net.gpkg", cfg,
@@ -243,5 +247,5 @@ def test_network_run_reports_each_surveys_windows(tmp_path):
     assert [r["status"] for r in done.rows] == ["added", "added"]
     for name in ("Road_A_2025-05-01", "Road_B_2025-05-02"):
         mine = [(d, t) for n, d, t in events if n == name]
-        assert mine and mine[-1][0] == mine[-1][1] == 4  # 20 m in 5 m windows
-        assert [d for d, _ in mine] == list(range(1, 5))
+        assert mine and mine[-1][0] == mine[-1][1] == 6  # 30 m in 5 m windows
+        assert [d for d, _ in mine] == list(range(1, 7))

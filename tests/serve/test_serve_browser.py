@@ -30,7 +30,8 @@ ROAD = "Demo St"
 def network(tmp_path_factory):
     folder = tmp_path_factory.mktemp("map")
     sc = preset("demo", 6)
-    sc.spacing_m = 0.05
+    sc.length_m = 60.0  # (the settlement and pothole lie beyond: deformation regions
+    sc.spacing_m = 0.05  # come from the ruts)
     _, run = simulated_run(folder, sc, seed=6, run_args=["--set", "report.html=false"])
     db = folder / "network.gpkg"
     for day in ("2025-05-01", "2026-05-01"):
@@ -99,10 +100,11 @@ def test_map_draws_filters_and_opens_a_section_as_the_database_has_it(network, t
         want = sorted(f"{ROAD}|{int(lane)}|{s0:g}" for lane, s0, g in
                       zip(cols["lane"], cols["s_start_m"], geoms) if g.intersects(view))
         drawn = page.evaluate(DRAWN)
-        assert len(want) >= 20
+        assert len(want) >= 10
         assert [d.replace(".0|", "|") for d in drawn] == want
         # a click on a section opens its values: the section under the click, as stored
-        i = int(np.argmax(cols["rut_max_mm"]))
+        full = (cols["s_end_m"] - cols["s_start_m"] == 10) & np.isfinite(cols["rut_max_mm"])
+        i = int(np.flatnonzero(full)[np.argmax(cols["rut_max_mm"][full])])  # the deepest
         pt = geoms[i].representative_point()
         xy = page.evaluate(f"window.roadmetry.map.project([{pt.x}, {pt.y}])")
         box = page.locator("#map").bounding_box()
