@@ -189,7 +189,10 @@ class MapServer:
                                                          box, bounds), kind="line")
         regions = []
         if z >= self.cfg.outline_zoom - 4:
-            for sid in shown:
+            for sid, sb in net.survey_bounds(shown).items():
+                if not (sb[0] <= box[2] and sb[2] >= box[0] and sb[1] <= box[3] and
+                        sb[3] >= box[1]):
+                    continue  # (a region lies on its survey's road)
                 for g, bb, props in self.regions_of(sid):
                     if bb[0] <= box[2] and bb[2] >= box[0] and bb[1] <= box[3] and \
                             bb[3] >= box[1]:
@@ -414,6 +417,7 @@ def listen(host: str = "127.0.0.1", port: int = 8000) -> socket.socket:
     sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
     try:
         sock.bind((host, port))
+        sock.listen(128)  # connections wait from now on, before the server's loop runs
     except OSError as exc:
         sock.close()
         raise InputError(f"--host {host} --port {port}: cannot listen there "

@@ -90,6 +90,20 @@ class SectionIndex:
         return len(self.survey_id)
 
     @functools.cached_property
+    def survey_boxes(self) -> dict:
+        """survey -> the box of its sections' centres (3857), widened by 20 m."""
+        if not len(self.survey_id):
+            return {}
+        order = np.argsort(self.survey_id, kind="stable")
+        sid = self.survey_id[order]
+        start = np.flatnonzero(np.r_[True, sid[1:] != sid[:-1]])
+        x, y = self.x[order], self.y[order]
+        lo_x, lo_y = np.minimum.reduceat(x, start), np.minimum.reduceat(y, start)
+        hi_x, hi_y = np.maximum.reduceat(x, start), np.maximum.reduceat(y, start)
+        return {int(sid[a]): (lo_x[k] - 20, lo_y[k] - 20, hi_x[k] + 20, hi_y[k] + 20)
+                for k, a in enumerate(start)}
+
+    @functools.cached_property
     def lengths(self) -> list[float]:
         """The section lengths present, m."""
         return [float(v) for v in np.unique(self.section_m)]
@@ -509,14 +523,8 @@ class NetworkView:
     def survey_bounds(self, survey_ids) -> dict:
         """survey -> (xmin, ymin, xmax, ymax) of its sections' centres in 3857, widened
         by 20 m (a lane's half width and more)."""
-        ix = self.index
-        out = {}
-        for sid in survey_ids:
-            m = ix.survey_id == sid
-            if m.any():
-                out[int(sid)] = (ix.x[m].min() - 20, ix.y[m].min() - 20, ix.x[m].max() + 20,
-                                 ix.y[m].max() + 20)
-        return out
+        boxes = self.index.survey_boxes
+        return {int(sid): boxes[int(sid)] for sid in survey_ids if int(sid) in boxes}
 
     def folder(self, survey_id: int) -> Path | None:
         """The survey's run folder as the database records it (None: not recorded)."""
