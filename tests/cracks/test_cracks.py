@@ -120,3 +120,28 @@ def test_cracks_command_on_an_orthophoto_and_on_an_image(tmp_path):
                             "--method", "ridge"])
     assert r.exit_code == 0, r.output
     assert (tmp_path / "o3" / "photo_crack_mask.png").is_file()
+
+
+def test_train_cracks_writes_weights_the_cracks_command_takes(tmp_path):
+    import json
+
+    out = tmp_path / "model"
+    r = runner.invoke(app, ["train-cracks", "-o", str(out), "--steps", "3", "--patches", "2",
+                            "--width", "4", "--seed", "5"])
+    assert r.exit_code == 0, r.output
+    info = json.loads((out / "training.json").read_text())
+    assert info["steps"] == 3 and info["patches"] == 2 and info["seed"] == 5
+    assert info["model"].startswith("U-Net, 3 levels, 4-8-16")
+    r = runner.invoke(app, ["train-cracks", "-o", str(out), "--steps", "3"])
+    assert r.exit_code == 2 and "--overwrite" in r.stderr
+    p = _held_out(3)
+    import matplotlib.image
+
+    png = tmp_path / "p.png"
+    matplotlib.image.imsave(png, p.image, cmap="gray")
+    r = runner.invoke(app, ["cracks", str(png), "--gsd", "0.002", "-o", str(tmp_path / "c"),
+                            "--set", f"cracks.weights={out / 'crack_unet.pt'}"])
+    assert r.exit_code == 0, r.output
+    r = runner.invoke(app, ["cracks", str(png), "--gsd", "0.002", "-o", str(tmp_path / "d"),
+                            "--set", f"cracks.weights={tmp_path / 'none.pt'}"])
+    assert r.exit_code == 2 and "no crack model weights" in r.stderr

@@ -51,6 +51,8 @@ def train_cracks(output: Annotated[Path, typer.Option("--output", "-o",
                  patches: Annotated[int, typer.Option("--patches", min=1,
                                                       help="rendered patches")] = 120,
                  seed: Annotated[int, typer.Option("--seed")] = 0,
+                 width: Annotated[int, typer.Option("--width", min=2, help="channels of the "
+                                                    "first level")] = 12,
                  device: Annotated[str, typer.Option("--device")] = "cpu",
                  overwrite: Overwrite = False):
     """Train the crack U-Net from scratch on rendered pavement (seeded): crack_unet.pt
@@ -65,8 +67,8 @@ def train_cracks(output: Annotated[Path, typer.Option("--output", "-o",
         if (output / "crack_unet.pt").exists() and not overwrite:
             raise OutputError(f"{output / 'crack_unet.pt'}: exists; use --overwrite to "
                               "replace it")
-        info = train(output, seed=seed, patches=patches, steps=steps, device=device,
-                     log=typer.echo)
+        info = train(output, seed=seed, patches=patches, steps=steps, width=width,
+                     device=device, log=typer.echo)
     typer.echo(f"{output}/crack_unet.pt: {info['parameters']:,} parameters, "
                f"loss {info['final_loss']}, {info['train_s']:.0f} s")
 

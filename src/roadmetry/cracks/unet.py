@@ -30,10 +30,24 @@ WEIGHTS = Path(__file__).parent / "weights" / "crack_unet.pt"
 TRAIN_TEXTURES = ("dense", "coarse", "worn")
 
 
+def _local_mean(img: np.ndarray, sigma_px: float, step: int = 4) -> np.ndarray:
+    """A Gaussian mean of ``sigma_px`` computed on the image shrunk ``step`` times (it is
+    smooth at that scale) and brought back to full size."""
+    h, w = img.shape
+    if min(h, w) < 8 * step:
+        return ndimage.gaussian_filter(img, sigma_px)
+    hh, ww = -(-h // step) * step, -(-w // step) * step
+    padded = np.pad(img, ((0, hh - h), (0, ww - w)), mode="edge")
+    small = padded.reshape(hh // step, step, ww // step, step).mean(axis=(1, 3))
+    small = ndimage.gaussian_filter(small, sigma_px / step)
+    big = ndimage.zoom(small, step, order=1, grid_mode=True, mode="nearest")
+    return big[:h, :w]
+
+
 def features(image: np.ndarray) -> np.ndarray:
     """The network's two input channels (2, h, w) of a grey image at :data:`GSD_M`."""
     img = np.asarray(image, dtype=np.float32)
-    local = ndimage.gaussian_filter(img, 0.05 / GSD_M) + 1e-3
+    local = _local_mean(img, 0.05 / GSD_M) + 1e-3
     rel = img / local - 1.0
     k = int(np.ceil(1.5 * 10.0 / (GSD_M * 1000))) | 1
     r = k // 2
@@ -91,7 +105,7 @@ def load(path: Path | None = None):
 
 
 def probability(image: np.ndarray, *, gsd_m: float, net=None, device: str = "cpu",
-                tile: int = 1024) -> np.ndarray:
+                tile: int = 512) -> np.ndarray:
     """Per pixel of a grey image of ``gsd_m`` per pixel, the network's crack probability
     (the image resampled to :data:`GSD_M` and back)."""
     torch = require("torch", "gpu")
@@ -103,11 +117,12 @@ def probability(image: np.ndarray, *, gsd_m: float, net=None, device: str = "cpu
     work = ndimage.zoom(img, zoom, order=1) if abs(zoom - 1) > 1e-3 else img
     feats = features(work)
     net = net if net is not None else load()
-    net = net.to(device)
+    # channels-last: about 1.6 times faster convolutions on the CPU here
+    net = net.to(device, memory_format=torch.channels_last)
     h, w = work.shape
     out = np.zeros((h, w), np.float32)
     pad = 32
-    with torch.no_grad():
+    with torch.inference_mode():
         for r0 in range(0, h, tile):
             for c0 in range(0, w, tile):
                 a0, b0 = max(0, r0 - pad), max(0, c0 - pad)
@@ -115,7 +130,8 @@ def probability(image: np.ndarray, *, gsd_m: float, net=None, device: str = "cpu
                 x = feats[:, a0:a1, b0:b1]
                 ph, pw = (-x.shape[1]) % 4, (-x.shape[2]) % 4
                 x = np.pad(x, ((0, 0), (0, ph), (0, pw)), mode="reflect")
-                y = torch.sigmoid(net(torch.from_numpy(x[None]).to(device)))[0, 0]
+                x = torch.from_numpy(x[None]).to(device, memory_format=torch.channels_last)
+                y = torch.sigmoid(net(x))[0, 0]
                 y = y.cpu().numpy()[:a1 - a0, :b1 - b0]
                 out[r0:min(h, r0 + tile), c0:min(w, c0 + tile)] = \
                     y[r0 - a0:r0 - a0 + min(tile, h - r0), c0 - b0:c0 - b0 + min(tile, w - c0)]
