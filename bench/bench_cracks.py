@@ -2,6 +2,7 @@
 on, and its speed.
 
     python bench/bench_cracks.py [--sections 4] [--methods unet ridge] [--seed 1000]
+        [--weights crack_unet.pt]
 
 Renders SECTIONS lane sections of 10 m x 3.5 m at 2 mm per pixel (roadmetry.simulate.
 pavement; seeds from SEED, the held-out "new" texture and the training ones, lighting
@@ -46,6 +47,7 @@ def main():
     ap.add_argument("--sections", type=int, default=4)
     ap.add_argument("--methods", nargs="+", default=["unet", "ridge"])
     ap.add_argument("--seed", type=int, default=1000)
+    ap.add_argument("--weights", default=None, help="the U-Net's weights (default: shipped)")
     args = ap.parse_args()
     import torch
 
@@ -67,7 +69,8 @@ def main():
               f" truth: {truth.length_m:.1f} m of cracks, ratio {truth.ratio_pct:.1f} %")
         for m in args.methods:
             t0 = time.perf_counter()
-            cm = find_cracks(p.image, gsd_m=GSD, cfg=CracksConfig(method=m))
+            cm = find_cracks(p.image, gsd_m=GSD, cfg=CracksConfig(method=m,
+                                                                 weights=args.weights))
             dt = time.perf_counter() - t0
             sc = pixel_scores(cm.mask, p.cracks, tol_px=2)
             row = {"f1": sc["f1"], "precision": sc["precision"], "recall": sc["recall"],
