@@ -128,6 +128,28 @@ def _write_status(rows, path: Path) -> None:
         tmp.write_text(buf.getvalue(), encoding="utf-8")
 
 
+def _survey_tasks(client, todo, cfg, finish, *, events: bool) -> None:
+    """Every survey of ``todo`` as a task on ``client``; ``finish(row, result)`` as each
+    ends (a task that failed on the cluster is recorded, not fatal)."""
+    from distributed import as_completed
+
+    token = os.urandom(4).hex()
+    futures = {}
+    for sv, row in todo:
+        fut = client.submit(run_one, sv, row["run_folder"], cfg, pure=False, on_worker=events,
+                            key=f"roadmetry-survey-{sv.name}-{token}")
+        futures[fut] = row
+    for fut in as_completed(list(futures), loop=client.loop):
+        row = futures.pop(fut)
+        try:
+            result = fut.result()
+        except Exception as exc:
+            text = str(exc).splitlines()[0] if str(exc) else ""
+            result = {"error": f"{type(exc).__name__}: {text}"}
+        fut.release()
+        finish(row, result)
+
+
 def run_network(manifest, out_root, db, config: RoadmetryConfig, *, client=None,
                 progress=None, announce=None, window_progress=None,
                 busy_timeout_s: float = 600.0) -> NetworkRun:
@@ -190,30 +212,15 @@ def run_network(manifest, out_root, db, config: RoadmetryConfig, *, client=None,
                     (lambda d, t, name=sv.name: window_progress(name, d, t))
                 finish(row, run_one(sv, row["run_folder"], config, window_progress=report))
             return done
-        from distributed import as_completed
-
         done.dashboard = dashboard(dask_client)
         if announce is not None:
             announce(done.dashboard)
         if window_progress is not None:
             dask_client.subscribe_topic(WINDOWS_TOPIC, lambda event: window_progress(
                 event[1]["survey"], event[1]["done"], event[1]["total"]))
-        token = os.urandom(4).hex()
-        futures = {}
-        for sv, row in todo:
-            fut = dask_client.submit(run_one, sv, row["run_folder"], cfg, pure=False,
-                                     on_worker=window_progress is not None,
-                                     key=f"roadmetry-survey-{sv.name}-{token}")
-            futures[fut] = row
-        for fut in as_completed(list(futures), loop=dask_client.loop):
-            row = futures.pop(fut)
-            try:
-                result = fut.result()
-            except Exception as exc:  # a task that failed on the cluster: recorded, not fatal
-                text = str(exc).splitlines()[0] if str(exc) else ""
-                result = {"error": f"{type(exc).__name__}: {text}"}
-            fut.release()
-            finish(row, result)
-        if window_progress is not None:
-            dask_client.unsubscribe_topic(WINDOWS_TOPIC)
+        try:
+            _survey_tasks(dask_client, todo, cfg, finish, events=window_progress is not None)
+        finally:
+            if window_progress is not None:
+                dask_client.unsubscribe_topic(WINDOWS_TOPIC)
     return done
