@@ -184,3 +184,34 @@ def test_raster_tiles_show_the_runs_deviation_where_it_has_data(network):
     px = img[rows.ravel(), cols.ravel()]
     ok = np.isfinite(v)
     assert spearmanr(v[ok], px[ok, 2] - px[ok, 0]).statistic > 0.9
+
+
+def test_the_databases_words_are_shown_as_text_not_run(network, tmp_path):
+    import shutil
+
+    from playwright.sync_api import sync_playwright
+
+    from roadmetry.network.gpkg_store import GpkgStore
+
+    db, _ = network
+    copy = tmp_path / "network.gpkg"
+    shutil.copy(db, copy)
+    evil = '<img src=x onerror="window.pwned=1">'
+    with GpkgStore(copy, write=True) as store:  # (GDAL's triggers need its functions)
+        store.conn.execute("UPDATE sections SET flags = ? WHERE road = ?", (evil, ROAD))
+    cols, geoms = _latest(copy, ROAD)
+    pt = geoms[len(geoms) // 2].representative_point()
+    with running_server(copy) as url, sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=chromium(), args=CHROMIUM_ARGS)
+        page = browser.new_page(viewport={"width": 1400, "height": 850})
+        page.goto(url)
+        page.wait_for_function("window.roadmetry && window.roadmetry.ready", timeout=60000)
+        page.evaluate(f"window.roadmetry.map.jumpTo({{center: [{pt.x}, {pt.y}], zoom: 19}})")
+        _idle(page)
+        xy = page.evaluate(f"window.roadmetry.map.project([{pt.x}, {pt.y}])")
+        box = page.locator("#map").bounding_box()
+        page.mouse.click(box["x"] + xy["x"], box["y"] + xy["y"])
+        page.wait_for_function("window.roadmetry.panel !== undefined", timeout=30000)
+        assert evil in page.locator("#subtitle").inner_text()
+        assert page.evaluate("window.pwned") is None
+        browser.close()

@@ -5,6 +5,8 @@
 import * as maplibregl from "/static/maplibre/maplibre-gl.mjs";
 
 const $ = (id) => document.getElementById(id);
+// the database's words go into the page as text, never as markup
+const esc = (v) => String(v).replace(/[&<>"']/g, (c) => `&#${c.charCodeAt(0)};`);
 const state = { info: null, measure: "rut_max_mm", section: null, asof: "", road: "", lane: "" };
 window.roadmetry = { ready: false, state };
 
@@ -46,7 +48,7 @@ function filter(kind) {
 function legend() {
   const c = state.info.classes[state.measure];
   const rows = c.labels.map((label, i) =>
-    `<div><span class="swatch" style="background:${c.colors[i]}"></span>${label}</div>`);
+    `<div><span class="swatch" style="background:${esc(c.colors[i])}"></span>${esc(label)}</div>`);
   rows.push(`<div><span class="swatch" style="background:${c.no_value}"></span>not measured</div>`);
   $("legend").innerHTML = `<strong>${NAMES[state.measure] || state.measure}</strong>` +
     rows.join("");
@@ -146,14 +148,14 @@ function chart(el, series, { xlabel = "", ylabel = "", points = false, empty = "
       pen = true;
     });
     svg += `<path d="${d}" fill="none" stroke="${s.color}" stroke-width="${s.width || 1.2}"` +
-      `${s.dash ? ` stroke-dasharray="${s.dash}"` : ""} data-series="${s.label}"/>`;
+      `${s.dash ? ` stroke-dasharray="${s.dash}"` : ""} data-series="${esc(s.label)}"/>`;
     if (points || s.points) {
       s.x.forEach((x, i) => {
         if (s.y[i] !== null) svg += `<circle cx="${sx(x)}" cy="${sy(s.y[i])}" r="3" fill="${s.color}"/>`;
       });
     }
     if (s.label) {
-      svg += `<text x="${W - R - 4}" y="${ly}" font-size="9" text-anchor="end" fill="${s.color}">${s.label}</text>`;
+      svg += `<text x="${W - R - 4}" y="${ly}" font-size="9" text-anchor="end" fill="${s.color}">${esc(s.label)}</text>`;
       ly += 11;
     }
   }
@@ -176,15 +178,16 @@ async function openPanel(props) {
   $("panel").dataset.key = key;
   $("title").textContent = `${sec.road}, lane ${sec.lane}, ` +
     `${sec.measures.s_start_m.value.toFixed(0)}-${sec.measures.s_end_m.value.toFixed(0)} m`;
-  $("subtitle").innerHTML = `survey ${sec.survey_id} of ${sec.date}: <strong>${sec.condition}</strong>` +
-    (sec.flags.length ? ` <span class="flag">flags: ${sec.flags.join(", ")}</span>` : "");
+  $("subtitle").innerHTML = `survey ${esc(sec.survey_id)} of ${esc(sec.date)}: ` +
+    `<strong>${esc(sec.condition)}</strong>` +
+    (sec.flags.length ? ` <span class="flag">flags: ${esc(sec.flags.join(", "))}</span>` : "");
   const shown = ["rut_max_mm", "rut_right_mm", "rut_left_mm", "iri_right_m_per_km",
     "iri_left_m_per_km", "mri_m_per_km", "mci", "cross_slope_pct", "deformation_area_pct",
     "distress_level_pct", "dh_mm", "dv_m3", "flatness_sigma_mm", "points_per_m2", "passes"];
   let rows = shown.filter((m) => m in sec.measures).map((m) => {
     const v = sec.measures[m].value;
-    return `<tr><td>${m}</td><td class="v" data-measure="${m}">${v === null ? "-" : v}</td>` +
-      `<td>${sec.measures[m].unit}</td></tr>`;
+    return `<tr><td>${m}</td><td class="v" data-measure="${m}">${v === null ? "-" : esc(v)}</td>` +
+      `<td>${esc(sec.measures[m].unit)}</td></tr>`;
   });
   if (sec.trend) {
     for (const m of ["rut_max_mm_per_year", "mri_m_per_km_per_year"]) {
