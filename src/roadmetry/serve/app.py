@@ -190,12 +190,10 @@ class MapServer:
         regions = []
         if z >= self.cfg.outline_zoom - 4:
             for sid, sb in net.survey_bounds(shown).items():
-                if not (sb[0] <= box[2] and sb[2] >= box[0] and sb[1] <= box[3] and
-                        sb[3] >= box[1]):
+                if not _overlaps(sb, box):
                     continue  # (a region lies on its survey's road)
                 for g, bb, props in self.regions_of(sid):
-                    if bb[0] <= box[2] and bb[2] >= box[0] and bb[1] <= box[3] and \
-                            bb[3] >= box[1]:
+                    if _overlaps(bb, box):
                         regions.append((None, props, polygon_parts(g, bounds)))
         return layer + encode_layer("regions", regions, kind="polygon")
 
@@ -371,14 +369,18 @@ class MapServer:
         bounds = tile_bounds(z, x, y)
         tiles = []
         for sid, bb in self.network.survey_bounds(shown).items():
-            if bb[0] <= bounds[2] and bb[2] >= bounds[0] and bb[1] <= bounds[3] and \
-                    bb[3] >= bounds[1] and name in self._raster_names(sid):
+            if _overlaps(bb, bounds) and name in self._raster_names(sid):
                 img = runs.raster_tile(self._folder(sid), name, bounds)
                 if img is not None:
                     tiles.append(img)
         if not tiles:
             return Response(status_code=204)
         return Response(runs.over(tiles), media_type="image/png")
+
+
+def _overlaps(a, b) -> bool:
+    """Whether boxes (xmin, ymin, xmax, ymax) ``a`` and ``b`` meet."""
+    return a[0] <= b[2] and a[2] >= b[0] and a[1] <= b[3] and a[3] >= b[1]
 
 
 def _lonlat(x, y):

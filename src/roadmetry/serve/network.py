@@ -9,7 +9,7 @@ Mercator. The index is built once and again whenever the database changes (check
 most every ``refresh_s`` seconds), and gives:
 
 - the overview lines of the low zooms: consecutive sections of a lane merged into pieces
-  some pixels long that carry each measure's worst value (:meth:`overview_features`);
+  some pixels long that carry each measure's worst value (:meth:`NetworkView.overview`);
 - the surveys shown "as of" a date: each road's latest survey on or before it.
 
 Section outlines at the high zooms come from the database for each tile: the GeoPackage's
@@ -43,7 +43,6 @@ MEASURES = {"rut_max_mm": "mm", "mri_m_per_km": "m/km", "iri_right_m_per_km": "m
 RATES = {"rut_max_mm_per_year": "mm/year", "mri_m_per_km_per_year": "m/km/year"}
 #: Measures whose worst value is the smallest.
 LOW_IS_WORSE = ("mci",)
-KEY = ("survey_id", "lane", "section_m", "s_start_m")
 
 
 def unit_of(name: str) -> str:
@@ -123,9 +122,6 @@ class Overview:
     worst: dict
     index: SectionIndex  # the index the positions refer to
 
-    def __len__(self):
-        return len(self.start) - 1
-
 
 def build_overview(ix: SectionIndex, sel: np.ndarray, section_m: float, group: int,
                    *, max_points: int = 5) -> Overview:
@@ -185,12 +181,12 @@ class NetworkView:
         self._stamp = None
         self._overviews: dict = {}
         self._shown: dict = {}
+        self._table_columns: dict = {}
         self.conn = self._connect()
         self.crs = self._crs()
         try:
             self._to_3857 = Transformer.from_crs(self.crs, 3857, always_xy=True)
             self._from_3857 = Transformer.from_crs(3857, self.crs, always_xy=True)
-            self._to_4326 = Transformer.from_crs(self.crs, 4326, always_xy=True)
         except Exception:
             raise CRSError(f"{self.db}: the sections' CRS ({self.crs.name}) has no "
                            "transformation to longitude and latitude; a web map needs the "
@@ -259,12 +255,18 @@ class NetworkView:
         return next(iter(rows[0].values())) if rows else None
 
     def _columns(self, table: str) -> list[str]:
-        if self.kind == "postgis":
-            rows = self._rows("SELECT column_name AS c FROM information_schema.columns "
-                              "WHERE table_name = ? ORDER BY ordinal_position", (table,))
-            return [r["c"] for r in rows]
-        with self._lock:
-            return [r[1] for r in self.conn.execute(f'PRAGMA table_info("{table}")')]
+        """A table's columns, asked once per index (a tile and a click need them)."""
+        if table not in self._table_columns:
+            if self.kind == "postgis":
+                rows = self._rows("SELECT column_name AS c FROM information_schema.columns "
+                                  "WHERE table_name = ? ORDER BY ordinal_position", (table,))
+                names = [r["c"] for r in rows]
+            else:
+                with self._lock:
+                    names = [r[1] for r in
+                             self.conn.execute(f'PRAGMA table_info("{table}")')]
+            self._table_columns[table] = names
+        return self._table_columns[table]
 
     def _crs(self) -> CRS:
         if self.kind == "postgis":
@@ -304,7 +306,7 @@ class NetworkView:
 
     def _load(self) -> SectionIndex:
         self._stamp = self.stamp()
-        self._overviews, self._shown = {}, {}
+        self._overviews, self._shown, self._table_columns = {}, {}, {}
         have = set(self._columns("sections"))
         measures = [m for m in MEASURES if m in have]
         cols = ["survey_id", "lane", "section_m", "s_start_m", "s_end_m",
@@ -530,10 +532,6 @@ class NetworkView:
         """The survey's run folder as the database records it (None: not recorded)."""
         f = self._one("SELECT folder FROM surveys WHERE survey_id = ?", (int(survey_id),))
         return Path(f) if f else None
-
-    def to_4326(self, xy: np.ndarray) -> np.ndarray:
-        lon, lat = self._to_4326.transform(xy[:, 0], xy[:, 1])
-        return np.column_stack([lon, lat])
 
     def to_3857(self, xy: np.ndarray) -> np.ndarray:
         return np.column_stack(self._to_3857.transform(xy[:, 0], xy[:, 1]))
