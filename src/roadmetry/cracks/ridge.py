@@ -24,8 +24,9 @@ from scipy import ndimage
 from roadmetry.errors import InputError
 
 
-def _hessian_lines(img: np.ndarray, sigma: float, beta: float = 0.5, c: float | None = None):
-    """Frangi's line measure for bright lines at scale ``sigma`` (px), scale-normalised."""
+def _hessian_lines(img: np.ndarray, sigma: float, c: float, beta: float = 0.5):
+    """Frangi's line measure for bright lines at scale ``sigma`` (px), scale-normalised,
+    ``c`` the structure's strength at which it is half on."""
     hxx = ndimage.gaussian_filter(img, sigma, order=(0, 2)) * sigma ** 2
     hyy = ndimage.gaussian_filter(img, sigma, order=(2, 0)) * sigma ** 2
     hxy = ndimage.gaussian_filter(img, sigma, order=(1, 1)) * sigma ** 2
@@ -37,7 +38,6 @@ def _hessian_lines(img: np.ndarray, sigma: float, beta: float = 0.5, c: float | 
     small = np.where(np.abs(l1) > np.abs(l2), l2, l1)
     rb = np.abs(small) / (np.abs(big) + 1e-12)
     s = np.hypot(big, small)
-    c = c if c is not None else 0.5 * s.max() + 1e-12
     v = np.exp(-rb ** 2 / (2 * beta ** 2)) * (1 - np.exp(-s ** 2 / (2 * c ** 2)))
     v[big > 0] = 0.0  # a bright line has a negative second derivative across it
     return v
@@ -54,9 +54,7 @@ def crack_probability(image: np.ndarray, *, gsd_m: float, max_width_mm: float = 
         raise InputError("crack detection: the image has no valid pixels")
     img = np.where(np.isfinite(img), img, np.nanmedian(img))
     px_mm = gsd_m * 1000
-    k = max(3, int(np.ceil(1.5 * max_width_mm / px_mm)) | 1)
-    closed = ndimage.grey_closing(img, footprint=_disk(k))
-    rel = (closed - img) / (closed + 1e-6)
+    rel = relative_tophat(img, gsd_m=gsd_m, max_width_mm=max_width_mm)
     sigmas = np.unique(np.clip(np.geomspace(max(min_width_mm, px_mm) / px_mm / 2,
                                             max_width_mm / px_mm / 2, 4), 0.7, None))
     resp = np.zeros_like(img)
@@ -69,10 +67,16 @@ def crack_probability(image: np.ndarray, *, gsd_m: float, max_width_mm: float = 
     return (1 / (1 + np.exp(-(z - 2 * spread) / spread))).astype(np.float32)
 
 
-def _disk(k: int) -> np.ndarray:
+def relative_tophat(img: np.ndarray, *, gsd_m: float, max_width_mm: float = 10.0,
+                    eps: float = 1e-6) -> np.ndarray:
+    """The black top-hat relative to the closing (a disk half again as wide as the widest
+    crack): what is darker than its surroundings and narrow, as a share of the local
+    brightness (in the image's dtype)."""
+    k = max(3, int(np.ceil(1.5 * max_width_mm / (gsd_m * 1000))) | 1)
     r = k // 2
     y, x = np.mgrid[-r:r + 1, -r:r + 1]
-    return x ** 2 + y ** 2 <= r ** 2 + 0.5
+    closed = ndimage.grey_closing(img, footprint=x ** 2 + y ** 2 <= r ** 2 + 0.5)
+    return (closed - img) / (closed + eps)
 
 
 def crack_mask(prob: np.ndarray, *, gsd_m: float, high: float = 0.8, low: float = 0.5,

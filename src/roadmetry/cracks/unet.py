@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
+from roadmetry.cracks.ridge import relative_tophat
 from roadmetry.errors import InputError, require
 
 #: The pixel size the network works at, m.
@@ -49,11 +50,7 @@ def features(image: np.ndarray) -> np.ndarray:
     img = np.asarray(image, dtype=np.float32)
     local = _local_mean(img, 0.05 / GSD_M) + 1e-3
     rel = img / local - 1.0
-    k = int(np.ceil(1.5 * 10.0 / (GSD_M * 1000))) | 1
-    r = k // 2
-    y, x = np.mgrid[-r:r + 1, -r:r + 1]
-    closed = ndimage.grey_closing(img, footprint=x ** 2 + y ** 2 <= r ** 2 + 0.5)
-    hat = (closed - img) / (closed + 1e-3)
+    hat = relative_tophat(img, gsd_m=GSD_M, max_width_mm=10.0, eps=1e-3)
     return np.stack([rel / 0.15, hat / 0.15]).astype(np.float32)
 
 
