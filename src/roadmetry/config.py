@@ -133,6 +133,12 @@ class ProfilesConfig(_Section):
     smooth_m: float = Field(0.15, ge=0, description="half-width of the robust local quadratic "
                             "that smooths a section's transverse profile before the rut "
                             "method (0: none)")
+    smooth_noise_mm: float = Field(0.4, ge=0, description="a transverse profile whose "
+                                   "noise (the robust scale of what that smoothing takes "
+                                   "out, over the share of white noise it leaves there) is "
+                                   "below this is not smoothed: such noise lifts the wire "
+                                   "less than the smoothing lowers a narrow crest (a heave "
+                                   "beside a rut reads up to 2 mm shallow); 0: always smoothed")
     station_noise_mm: float = Field(0.2, ge=0, description="a section's rut is the mean of its "
                                     "stations' where their profiles are this quiet (the "
                                     "median robust scale of what their smoothing takes out, "

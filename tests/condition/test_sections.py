@@ -28,3 +28,46 @@ def test_dh_sums_deformations_over_all_cells():
 def test_rank_worst_first_nan_last():
     assert rank([3.0, np.nan, 9.0, 1.0]).tolist() == [2, 4, 1, 3]
     assert rank([6.0, 2.5, np.nan, 4.0], worst="min").tolist() == [3, 1, 4, 2]
+
+
+def _rutted_cells(t, depth_mm, heave_mm, centre=-2.625, width=0.9):
+    """A cosine-bell rut with a heave beside it (the simulator's shapes), each 5 cm cell
+    the mean of the surface across it (21 samples)."""
+    def z(u):
+        half = width / 2
+        r = np.abs(u - centre) / half
+        h = -np.where(r < 1, depth_mm * 0.5 * (1 + np.cos(np.pi * r)), 0.0)
+        v = (np.abs(u - centre) - 1.25 * half) / (0.25 * half)
+        return (h + np.where(np.abs(v) < 1, heave_mm * 0.5 * (1 + np.cos(np.pi * v)), 0.0)) / 1e3
+    return np.mean([z(t + d) for d in np.linspace(-0.025, 0.025, 21)], axis=0), z
+
+
+def test_rut_profile_keeps_a_heave_where_the_profile_is_quiet():
+    from roadmetry.condition.sections import rut_profile
+    from roadmetry.config import ProfilesConfig
+    from roadmetry.measures.rutting import wire_rut
+
+    t = np.round(np.arange(-3.5, 1e-9, 0.05), 6)
+    cells, z = _rutted_cells(t, 40.0, 6.0)
+    fine = np.linspace(-3.5, 0.0, 3501)
+    truth = wire_rut(fine, z(fine), (-3.5, 0.0)).low.depth_mm  # 46 mm: rut + heave
+    assert truth == pytest.approx(46.0, abs=0.01)
+    rng = np.random.default_rng(7)
+    pc = ProfilesConfig()
+    quiet_err, old_err, noisy, raw = [], [], [], []
+    for _ in range(20):
+        zq = cells + rng.normal(0, 0.1e-3, t.size)   # a 4-pass car-roof profile's noise
+        tt, zz, _ = rut_profile(t, zq, -3.5, 0.0, pc)
+        quiet_err.append(wire_rut(tt, zz, (-3.5, 0.0)).low.depth_mm - truth)
+        tt, zz, _ = rut_profile(t, zq, -3.5, 0.0, pc.model_copy(update={"smooth_noise_mm": 0}))
+        old_err.append(wire_rut(tt, zz, (-3.5, 0.0)).low.depth_mm - truth)
+        zn = cells + rng.normal(0, 1.5e-3, t.size)   # a drone station's
+        tt, zz, _ = rut_profile(t, zn, -3.5, 0.0, pc)
+        noisy.append(wire_rut(tt, zz, (-3.5, 0.0)).low.depth_mm - truth)
+        raw.append(wire_rut(t, zn, (-3.5, 0.0)).low.depth_mm - truth)
+    # quiet: unsmoothed, within the 5 cm cells' own rounding of the 22 cm heave (-0.8 mm);
+    # smoothed regardless, the robust quadratic took the heave for an outlier (-2 mm)
+    assert -1.0 < np.mean(quiet_err) < -0.5
+    assert np.mean(old_err) < -1.5
+    # noisy: smoothed, so the noise lifts the wire less than on the raw cells
+    assert np.mean(noisy) < np.mean(raw) - 1.0

@@ -37,7 +37,7 @@ import numpy as np
 from roadmetry.config import ProfilesConfig, SectionsConfig
 from roadmetry.measures.iri import iri, less_noise
 from roadmetry.measures.mci import mci
-from roadmetry.measures.profiles import quiet, section_profile, smooth
+from roadmetry.measures.profiles import quiet, section_profile, smooth, smoothing_gain
 from roadmetry.measures.ride import flatness_sigma_mm
 from roadmetry.measures.rutting import (
     LaneRut,
@@ -197,7 +197,7 @@ def _section(m: SectionInputs, k: int, a, b, length, tracks, pc: ProfilesConfig,
     in_lane = (t >= lo) & (t <= hi)
     prof, by_pass = _lane_profile(m, k, rows)
     kept: list = []
-    _smoothed_into(t, prof, lo, hi, pc, kept)
+    _rut_profile_into(t, prof, lo, hi, pc, kept)
     station_ruts, per_station = ruts
     if per_station:
         rut = _mean_rut([_station_rut(m, k, i, None, pc, station_ruts)[0]
@@ -359,9 +359,12 @@ def _rut(method, t, z, lane, straightedge_m):
     return wire_rut(t, z, lane)  # wire and mlit (the deeper wheel path of the wire)
 
 
-def _smoothed(t, prof, lo, hi, pc):
-    """The section profile's offsets and heights inside the lane, smoothed, and the robust
-    scale of what the smoothing took out (its noise; NaN unsmoothed); None if too few."""
+def rut_profile(t, prof, lo, hi, pc: ProfilesConfig):
+    """The transverse profile ``prof`` (heights at offsets ``t``) as the rut method takes it
+    in lane [lo, hi]: the offsets and heights inside the lane, smoothed where noisy (its
+    noise, what the smoothing takes out over :func:`smoothing_gain`, at least
+    ``pc.smooth_noise_mm``), the edge cells at their mean, and the robust scale of what the
+    smoothing takes out (NaN where ``pc.smooth_m`` is 0); None with fewer than 5 heights."""
     inside = (t >= lo - 1e-9) & (t <= hi + 1e-9) & np.isfinite(prof)
     if inside.sum() < 5:
         return None
@@ -371,6 +374,9 @@ def _smoothed(t, prof, lo, hi, pc):
         raw = zz
         zz = smooth(tt, zz, pc.smooth_m)
         sigma = 1.4826 * float(quiet(np.nanmedian, np.abs(raw - zz)))
+        gain = smoothing_gain(pc.smooth_m, float(np.median(np.diff(tt))))
+        if gain > 1e-6 and 1000 * sigma / gain < pc.smooth_noise_mm:
+            zz = raw  # quiet: the wire keeps the crests the smoothing would round
         # the lane's edges lie on its markings, which may stand proud of the pavement (a
         # few mm of paint, where the wire rests): the smoother would round that narrow
         # step off, so the cells on the marking's inner half take the mean of their own
@@ -385,8 +391,8 @@ def _smoothed(t, prof, lo, hi, pc):
     return tt, zz, sigma
 
 
-def _smoothed_into(t, prof, lo, hi, pc, keep: list) -> None:
-    got = _smoothed(t, prof, lo, hi, pc)
+def _rut_profile_into(t, prof, lo, hi, pc, keep: list) -> None:
+    got = rut_profile(t, prof, lo, hi, pc)
     if got is not None:
         keep.append(got[:2])
 
@@ -394,7 +400,7 @@ def _smoothed_into(t, prof, lo, hi, pc, keep: list) -> None:
 def _section_rut(t, prof, lo, hi, pc, noise: list | None = None):
     """The rut of profile ``prof`` in lane [lo, hi] after smoothing (None if too few
     heights); ``noise`` gets the scale of what the smoothing took out."""
-    got = _smoothed(t, prof, lo, hi, pc)
+    got = rut_profile(t, prof, lo, hi, pc)
     if got is None:
         return None
     tt, zz, sigma = got

@@ -129,6 +129,10 @@ def _nearest_inside(t_centres, ok, edge, inward, band_m):
     return cand & (u <= first + 2 * band_m)
 
 
+#: The smoother's outlier scale is never taken below this (m).
+ROBUST_FLOOR_M = 1e-4
+
+
 def smooth(t, z, half_width_m: float, *, iterations: int = 2):
     """Robust local quadratic smoothing (tricube weights over ``half_width_m``, then Tukey
     reweighting of outliers); NaN in, NaN out; fewer than 4 valid neighbours: NaN."""
@@ -159,10 +163,31 @@ def smooth(t, z, half_width_m: float, *, iterations: int = 2):
         out = fitted
         if it + 1 < iterations:
             r = z - fitted
-            scale = 1.4826 * np.nanmedian(np.abs(r)) + 1e-6
+            # floored: on a profile quieter than that (a noise-free one) every real
+            # feature the quadratic does not fit, a heave beside a rut, would be an outlier
+            scale = max(1.4826 * float(quiet(np.nanmedian, np.abs(r))), ROBUST_FLOOR_M)
             v = np.nan_to_num(r / (6 * scale), nan=1.0)
             robust = np.where(np.abs(v) < 1, (1 - v * v) ** 2, 0.0)
     return out
+
+
+def smoothing_gain(half_width_m: float, spacing_m: float) -> float:
+    """What of white noise of unit standard deviation is left in the residual of
+    :func:`smooth`'s local quadratic (its first pass), at an interior sample of a regular
+    profile ``spacing_m`` apart: sqrt((1 - l0)^2 + sum of the other l_j^2) of the
+    smoother's weights l. A residual's robust scale over this is the noise's.
+
+    >>> round(smoothing_gain(0.15, 0.05), 3)
+    0.647
+    """
+    k = int(np.floor(half_width_m / spacing_m + 1e-9))
+    u = np.arange(-k, k + 1) * spacing_m / half_width_m
+    w = (1 - np.abs(u) ** 3) ** 3
+    a = np.column_stack([np.ones_like(u), u, u * u])
+    aw = a * w[:, None]
+    weights = np.linalg.solve(aw.T @ a + 1e-12 * np.eye(3), aw.T)[0]
+    weights[k] -= 1.0
+    return float(np.sqrt(np.sum(weights ** 2)))
 
 
 def quiet(reduce, values, **kw):
