@@ -8,7 +8,8 @@ its IRI truth, which needs no points, is written again each time),
 run with the default configuration, and scored by roadmetry.simulate.score. For the
 car-roof LiDAR presets the first pass alone is run and scored as well. One line of JSON
 per run. ``--set KEY=VALUE`` (repeatable) runs again with that setting, in the same
-invocation, after the default run (e.g. ``--set reference.across=plane``); a preset may be a
+invocation, after the default run (e.g. ``--set reference.across=plane``; several settings
+of one run separated by spaces: ``--set "A=1 B=2"``); a preset may be a
 scenario YAML (bench/scenarios/). Where the run estimated the lasers' biases
 (ring_calibration.csv), how far they lie from the simulator's calibration errors too.
 """
@@ -27,7 +28,7 @@ HERE = Path(__file__).resolve().parent
 
 def run(cloud, path, out, half_width, setting=None):
     t0 = time.perf_counter()
-    extra = ["--set", setting] if setting else []
+    extra = [a for kv in (setting or "").split() for a in ("--set", kv)]
     subprocess.run([sys.executable, "-m", "roadmetry.cli", "run", str(cloud), "--path", str(path),
                     "-o", str(out), "--overwrite", "--half-width", f"{half_width:g}", *extra],
                    check=True, stdout=subprocess.DEVNULL)
@@ -105,7 +106,7 @@ def main(argv=None):
         for (label, cloud), setting in [(r, st) for st in [None, *a.settings] for r in runs]:
             out = base / ("run" if label == "all passes" else "run_pass1")
             if setting:
-                out = out.with_name(out.name + "_" + setting.replace("=", "_"))
+                out = out.with_name(out.name + "_" + setting.replace("=", "_").replace(" ", "_"))
             # the frame reaches 2 m past the outer markings (10 m, the default, is too
             # narrow for six lanes)
             half = max(10.0, max(abs(m) for m in summary["markings_m"]) + 2.0)

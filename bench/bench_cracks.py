@@ -2,9 +2,9 @@
 on, and its speed.
 
     python bench/bench_cracks.py [--sections 4] [--methods unet ridge] [--seed 1000]
-        [--weights crack_unet.pt]
+        [--weights crack_unet.pt] [--gsd 0.002]
 
-Renders SECTIONS lane sections of 10 m x 3.5 m at 2 mm per pixel (roadmetry.simulate.
+Renders SECTIONS lane sections of 10 m x 3.5 m at GSD per pixel (2 mm; roadmetry.simulate.
 pavement; seeds from SEED, the held-out "new" texture and the training ones, lighting
 outside the training range (gains 0.6 and 1.3), markings, stains, patches, joints,
 shadows, a manhole), runs each method, and prints per section: pixel precision, recall
@@ -32,12 +32,12 @@ LOOKS = [("new", (0.6, 0.25)), ("dense", (1.3, -0.2)), ("coarse", (0.6, 0.0)),
          ("worn", (1.3, 0.3)), ("new", (1.0, -0.3)), ("dense", (0.65, 0.3))]
 
 
-def section(seed: int, texture: str, light):
+def section(seed: int, texture: str, light, gsd: float = GSD):
     rng = np.random.default_rng(seed)
     s_m, t_m = (0.0, 10.0), (0.0, 3.5)
     cracks = patch_cracks(rng, s_m=s_m, t_m=t_m, longitudinal=int(rng.integers(1, 4)),
                           transverse=int(rng.integers(2, 6)), alligator=int(rng.integers(0, 3)))
-    return render_pavement(cracks, s_m=s_m, t_m=t_m, gsd_m=GSD, seed=seed, texture=texture,
+    return render_pavement(cracks, s_m=s_m, t_m=t_m, gsd_m=gsd, seed=seed, texture=texture,
                            light=light, markings=[(3.35, 3.5)], stains=3, patches=1,
                            joints=1, manholes=1, shadows=3)
 
@@ -48,7 +48,9 @@ def main():
     ap.add_argument("--methods", nargs="+", default=["unet", "ridge"])
     ap.add_argument("--seed", type=int, default=1000)
     ap.add_argument("--weights", default=None, help="the U-Net's weights (default: shipped)")
+    ap.add_argument("--gsd", type=float, default=GSD, help="pixel size, m")
     args = ap.parse_args()
+    gsd = args.gsd
     import torch
 
     torch.set_num_threads(1)
@@ -56,20 +58,20 @@ def main():
 
     numba.set_num_threads(1)
     print(f"{platform.node()}: one core (torch and numba threads 1); 10 m x 3.5 m sections "
-          "at 2 mm")
+          f"at {1000 * gsd:g} mm")
     rows = {m: [] for m in args.methods}
     for k in range(args.sections):
         texture, light = LOOKS[k % len(LOOKS)]
         t0 = time.perf_counter()
-        p = section(args.seed + k, texture, light)
+        p = section(args.seed + k, texture, light, gsd)
         t_render = time.perf_counter() - t0
-        truth = mesh_ratio(p.cracks, gsd_m=GSD)
+        truth = mesh_ratio(p.cracks, gsd_m=gsd)
         sound = ~p.cracks
         print(f"\nsection {k}: texture {texture}, light {light}, rendered in {t_render:.0f} s;"
               f" truth: {truth.length_m:.1f} m of cracks, ratio {truth.ratio_pct:.1f} %")
         for m in args.methods:
             t0 = time.perf_counter()
-            cm = find_cracks(p.image, gsd_m=GSD, cfg=CracksConfig(method=m,
+            cm = find_cracks(p.image, gsd_m=gsd, cfg=CracksConfig(method=m,
                                                                  weights=args.weights))
             dt = time.perf_counter() - t0
             sc = pixel_scores(cm.mask, p.cracks, tol_px=2)

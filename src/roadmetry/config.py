@@ -496,6 +496,20 @@ class CracksConfig(_Section):
                                 "this much of it lies inside")
     min_length_m: float = Field(0.03, gt=0, description="detected pieces shorter than this "
                                 "are dropped")
+    joint_length_m: float = Field(1.0, gt=0, description="a detected line at least this "
+                                  "long (between junctions and ends) ...")
+    joint_straightness_m: float = Field(0.003, ge=0, description="... that strays no more "
+                                        "than this from a straight line (95 % of it) is a "
+                                        "sawn joint, not a crack, and is dropped (an "
+                                        "assumption: cracks wander; 0: none dropped)")
+    measure: bool = Field(True, description="`roadmetry run` measures the cracks where the "
+                          "points are dense enough (their spacing at most max_gsd_m) and "
+                          "carry intensity or colour")
+    tile_m: float = Field(10.0, gt=0, description="`run` images the lanes in tiles this long "
+                          "(a multiple of cell_m)")
+    max_height_m: float = Field(0.05, gt=0, description="`run` images the points within this "
+                                "of their 1 m cell's median height (the pavement: not a "
+                                "vehicle, a kerb's top, a wall)")
 
 
 class RoadmetryConfig(_Section):
@@ -526,6 +540,10 @@ class RoadmetryConfig(_Section):
         if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
             raise ValueError(f"run.window_m ({self.run.window_m}) must be a whole multiple of "
                              f"grid.cell_s_m ({self.grid.cell_s_m})")
+        tiles = self.cracks.tile_m / self.cracks.cell_m
+        if abs(tiles - round(tiles)) > 1e-6 or round(tiles) < 1:
+            raise ValueError(f"cracks.tile_m ({self.cracks.tile_m}) must be a whole multiple "
+                             f"of cracks.cell_m ({self.cracks.cell_m})")
         return self
 
 

@@ -60,6 +60,12 @@ def test_outputs_and_columns(demo):
     assert summary["lanes"] == 2 and summary["lanes_source"] == "markings"
     kinds = [m["kind"] for m in summary["markings"]]
     assert kinds == ["solid", "dashed", "solid"]
+    # a 3 cm mobile-mapping cloud cannot show cracks: not measured, and it says why
+    cracks = summary["cracks"]
+    assert cracks["measured"] is False and 25 < cracks["min_width_mm"] < 40
+    assert "mm apart" in cracks["reason"]
+    assert all(r["crack_ratio_pct"] == "" for r in _rows(out / "sections.csv"))
+    assert not (out / "cracks.csv").exists()
 
 
 def test_rut_depth_per_10_m_section_within_1_mm_of_truth(demo):

@@ -46,7 +46,8 @@ def test_geopackage_layers_and_sections_on_the_map(demo):
     sc, sim, out = demo
     gpkg = out / "survey.gpkg"
     layers = dict(pyogrio.list_layers(gpkg))
-    assert set(layers) == {name for name, _, _ in LAYERS}
+    # all but the cracks: a 3 cm mobile-mapping cloud cannot show them
+    assert set(layers) == {name for name, _, _ in LAYERS} - {"cracks"}
     assert layers["sections"] == "MultiPolygon" and layers["path"] == "LineString"
     assert layers["survey"] is None and layers["layer_styles"] is None
     info = pyogrio.read_info(gpkg, layer="sections")
@@ -156,7 +157,8 @@ def test_report_command_refuses_to_overwrite_and_renders_again(demo):
     assert (out / "survey.gpkg").stat().st_mtime_ns == before
     r = runner.invoke(app, ["report", str(out), "--overwrite"])
     assert r.exit_code == 0, r.output
-    assert set(dict(pyogrio.list_layers(out / "survey.gpkg"))) == {n for n, _, _ in LAYERS}
+    assert set(dict(pyogrio.list_layers(out / "survey.gpkg"))) == \
+        {n for n, _, _ in LAYERS} - {"cracks"}
     r = runner.invoke(app, ["report", str(sim)])
     assert r.exit_code == 2 and "not a finished `roadmetry run` folder" in r.stderr
 

@@ -54,6 +54,10 @@ def train_cracks(output: Annotated[Path, typer.Option("--output", "-o",
                  width: Annotated[int, typer.Option("--width", min=2, help="channels of the "
                                                     "first level")] = 12,
                  device: Annotated[str, typer.Option("--device")] = "cpu",
+                 gsd_max: Annotated[float, typer.Option(
+                     "--gsd-max", min=0.002, help="draw each patch at a pixel between the "
+                     "model's 2 mm and this (m), as coarser imagery is brought to 2 mm")
+                 ] = 0.002,
                  overwrite: Overwrite = False):
     """Train the crack U-Net from scratch on rendered pavement (seeded): crack_unet.pt
     and training.json (use them with `roadmetry cracks --set cracks.weights=PATH`).
@@ -68,7 +72,7 @@ def train_cracks(output: Annotated[Path, typer.Option("--output", "-o",
             raise OutputError(f"{output / 'crack_unet.pt'}: exists; use --overwrite to "
                               "replace it")
         info = train(output, seed=seed, patches=patches, steps=steps, width=width,
-                     device=device, log=typer.echo)
+                     device=device, gsd_range=(0.002, gsd_max), log=typer.echo)
     typer.echo(f"{output}/crack_unet.pt: {info['parameters']:,} parameters, "
                f"loss {info['final_loss']}, {info['train_s']:.0f} s")
 

@@ -56,7 +56,8 @@ COLUMNS = ("section_m", "lane", "t_right_m", "t_left_m", "s_start_m", "s_end_m",
            "iri_right_m_per_km", "iri_left_m_per_km", "mri_m_per_km", "iri_valid_m",
            "iri_noise_right_m_per_km", "iri_noise_left_m_per_km",
            "iri_profile_right_m_per_km", "iri_profile_left_m_per_km", "cross_slope_pct", "deformation_area_pct", "dh_mm", "dv_m3", "distress_level_pct",
-           "flatness_sigma_mm", "mci", "points_per_m2", "passes", "flags")
+           "flatness_sigma_mm", "crack_ratio_pct", "crack_length_m", "mci", "points_per_m2",
+           "passes", "flags")
 #: Measures ranked (1: the worst: the largest, or for the MCI the smallest).
 RANKED = ("rut_max_mm", "mri_m_per_km", "deformation_area_pct", "distress_level_pct", "mci")
 
@@ -97,7 +98,9 @@ class SectionInputs:
     their noise's statistics, (rows, stations) (the noise's IRI: the RMS of the rows'),
     measured from the passes' differences or beside the line (``noise_source``,
     :class:`roadmetry.measures.profiles.LongitudinalProfiles`); the deviation map ``deviation_m`` at ``deviation_stations_m`` x ``t_m`` with its object
-    cells ``objects_fine``.
+    cells ``objects_fine``; ``cracks``: the survey's cracks on their mesh
+    (:class:`roadmetry.pipeline.cracking.CrackSurvey`: its ``section(s0, s1, t0, t1)``
+    gives an area's cracking ratio and crack length), None where not measured.
     """
 
     stations_m: np.ndarray
@@ -118,6 +121,7 @@ class SectionInputs:
     fine_stations_m: np.ndarray | None = None
     survey_passes: int = 1
     lanes_assumed: bool = False
+    cracks: object = None
 
 
 @dataclass
@@ -229,6 +233,8 @@ def _section(m: SectionInputs, k: int, a, b, length, tracks, pc: ProfilesConfig,
     rut_r = rut.low.depth_mm if rut is not None else np.nan
     rut_l = rut.high.depth_mm if rut is not None else np.nan
     rut_max = rut.depth_mm if rut is not None else np.nan
+    crack_pct, crack_m = m.cracks.section(a, b, lo, hi) if m.cracks is not None \
+        else (np.nan, np.nan)
     row = {"section_m": length, "lane": k + 1, "t_right_m": lo, "t_left_m": hi,
            "s_start_m": float(a), "s_end_m": float(b),
            "rut_right_mm": rut_r, "rut_left_mm": rut_l, "rut_max_mm": rut_max,
@@ -241,7 +247,8 @@ def _section(m: SectionInputs, k: int, a, b, length, tracks, pc: ProfilesConfig,
            "cross_slope_pct": _cross_slope(m.z_m[rows][:, in_lane], t[in_lane]),
            "deformation_area_pct": defo, "dh_mm": 1000 * dh, "dv_m3": dv,
            "distress_level_pct": distress_level_pct(dv, area) if np.isfinite(dv) else np.nan,
-           "flatness_sigma_mm": sigma, "mci": _section_mci(rut_max, sigma),
+           "flatness_sigma_mm": sigma, "crack_ratio_pct": crack_pct,
+           "crack_length_m": crack_m, "mci": _section_mci(rut_max, sigma, crack_pct),
            "points_per_m2": density, "passes": seen if m.pass_counts else 1,
            "flags": ";".join(flags)}
     return row, kept[0] if kept else None, [(p, q[in_lane]) for p, q in by_pass]
@@ -343,12 +350,14 @@ def _flags(m: SectionInputs, cells, frows, in_lane, *, density: float, seen: int
     return flags
 
 
-def _section_mci(rut_max_mm: float, sigma_mm: float) -> float:
-    """The MCI from the rut depth and flatness sigma, with no cracking measured (C = 0);
-    NaN without a rut depth."""
+def _section_mci(rut_max_mm: float, sigma_mm: float, crack_pct: float = np.nan) -> float:
+    """The MCI from the cracking ratio, rut depth and flatness sigma; where the cracks were
+    not measured, with C = 0 (the summary and the report say so); NaN without a rut
+    depth."""
     if not np.isfinite(rut_max_mm):
         return np.nan
-    return mci(0.0, max(rut_max_mm, 0.0), sigma_mm if np.isfinite(sigma_mm) else None).mci
+    c = float(np.clip(crack_pct, 0.0, 100.0)) if np.isfinite(crack_pct) else 0.0
+    return mci(c, max(rut_max_mm, 0.0), sigma_mm if np.isfinite(sigma_mm) else None).mci
 
 
 def _rut(method, t, z, lane, straightedge_m):

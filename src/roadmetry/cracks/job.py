@@ -73,6 +73,60 @@ def centre_lines(mask: np.ndarray, *, gsd_m: float, min_length_m: float = 0.03):
     return lines, np.array(lengths), np.array(widths)
 
 
+def joint_lines(lines, lengths, *, gsd_m: float, length_m: float = 0.5,
+                straightness_m: float = 0.004, min_piece_m: float = 0.05) -> list[int]:
+    """Which centre lines are sawn joints: straight pieces (at least ``min_piece_m`` long,
+    straying at most ``straightness_m`` from their line) lying on one straight line (their
+    directions within 2 degrees, their distances from the origin within
+    ``straightness_m``) that together are at least ``length_m`` long. Crossing cracks
+    break a joint's centre line into pieces; a crack wanders and its pieces do not line
+    up."""
+    if straightness_m <= 0:
+        return []
+    cand, theta, rho = [], [], []
+    for k, (p, n) in enumerate(zip(lines, lengths)):
+        if n < min_piece_m or len(p) < 3:
+            continue
+        xy = p * gsd_m
+        c = xy - xy.mean(axis=0)
+        _, _, vt = np.linalg.svd(c, full_matrices=False)
+        if np.percentile(np.abs(c @ vt[1]), 95) > straightness_m:
+            continue
+        a = float(np.arctan2(vt[0, 1], vt[0, 0]) % np.pi)
+        cand.append(k)
+        theta.append(a)
+        rho.append(float(-np.sin(a) * xy[:, 0].mean() + np.cos(a) * xy[:, 1].mean()))
+    out = set()
+    for i in range(len(cand)):
+        same = []
+        for j in range(len(cand)):
+            d = abs(theta[i] - theta[j])
+            wraps = d > np.pi / 2  # near 0 and near 180 degrees: one direction, rho flipped
+            if min(d, np.pi - d) <= np.deg2rad(2.0) and \
+                    abs(rho[i] - (-rho[j] if wraps else rho[j])) <= straightness_m:
+                same.append(j)
+        if sum(lengths[cand[j]] for j in same) >= length_m:
+            out.update(cand[j] for j in same)
+    return sorted(out)
+
+
+def _line_pixels(shape, lines, widths_mm, gsd_m: float, extend_m: float = 0.015) -> np.ndarray:
+    """The pixels within a straight line's half width (and one pixel more) of its centre
+    line, carried on ``extend_m`` past either end (over the junctions that cut it)."""
+    out = np.zeros(shape, bool)
+    for p, w in zip(lines, widths_mm):
+        one = np.zeros(shape, bool)
+        d = (p[-1] - p[0]) / max(float(np.hypot(*(p[-1] - p[0]))), 1e-9)
+        k = np.arange(1, int(np.ceil(extend_m / gsd_m)) + 1)[:, None]
+        p = np.vstack([p[0] - k[::-1] * d, p, p[-1] + k * d])
+        c = np.clip(np.floor(p[:, 0]).astype(int), 0, shape[1] - 1)
+        r = np.clip(np.floor(p[:, 1]).astype(int), 0, shape[0] - 1)
+        one[r, c] = True
+        reach = int(np.ceil(w / 2000.0 / gsd_m)) + 1
+        out |= ndimage.binary_dilation(one, iterations=reach)
+    return out
+
+
 def _walk(rr, cc) -> np.ndarray:
     """The pixels of one branch in order along it (from an end, or any pixel of a loop)."""
     pos = {(r, c): k for k, (r, c) in enumerate(zip(rr.tolist(), cc.tolist()))}
@@ -133,6 +187,13 @@ def find_cracks(image: np.ndarray, *, gsd_m: float, cfg: CracksConfig | None = N
         mask = ridge.crack_mask(prob, gsd_m=gsd_m, min_length_m=cfg.min_length_m)
     mask &= valid
     lines, lengths, widths = centre_lines(mask, gsd_m=gsd_m, min_length_m=cfg.min_length_m)
+    joints = joint_lines(lines, lengths, gsd_m=gsd_m, length_m=cfg.joint_length_m,
+                         straightness_m=cfg.joint_straightness_m)
+    if joints:  # sawn joints, not cracks: their pixels out, the lines again
+        mask &= ~_line_pixels(mask.shape, [lines[k] for k in joints],
+                              [widths[k] for k in joints], gsd_m)
+        lines, lengths, widths = centre_lines(mask, gsd_m=gsd_m,
+                                              min_length_m=cfg.min_length_m)
     ratio = mesh_ratio(mask, gsd_m=gsd_m, valid=valid, cell_m=cfg.cell_m,
                        one_share=cfg.one_crack_share, more_share=cfg.more_cracks_share,
                        min_branch_m=cfg.min_branch_m)

@@ -164,13 +164,26 @@ class MeshRatio:
     more_crack_cells: int
 
 
-def mesh_ratio(mask: np.ndarray, *, gsd_m: float, valid: np.ndarray | None = None,
-               cell_m: float = 0.5, one_share: float = 0.6, more_share: float = 1.0,
-               min_branch_m: float = 0.05) -> MeshRatio:
-    """The cracking of a crack ``mask`` (bool, ``gsd_m`` per pixel; its row 0 and column 0
-    start a mesh cell) over the ``valid`` pixels (default all): each ``cell_m`` cell
-    counts ``one_share`` of its area with one crack, ``more_share`` with two or more (see
-    the module's text)."""
+@dataclass(frozen=True)
+class MeshCells:
+    """Per mesh cell of a crack mask: the cracks in it (branches of the centre lines at
+    least ``min_branch_m`` long inside it), its valid area (m2) and the centre lines'
+    length inside it (m)."""
+
+    branches: np.ndarray
+    area_m2: np.ndarray
+    length_m: np.ndarray
+
+    def counted_share(self, one_share: float = 0.6, more_share: float = 1.0) -> np.ndarray:
+        """The share of each cell the mesh rule counts cracked."""
+        return np.where(self.branches >= 2, more_share,
+                        np.where(self.branches == 1, one_share, 0.0))
+
+
+def mesh_cells(mask: np.ndarray, *, gsd_m: float, valid: np.ndarray | None = None,
+               cell_m: float = 0.5, min_branch_m: float = 0.05) -> MeshCells:
+    """The mesh cells of a crack ``mask`` (bool, ``gsd_m`` per pixel; its row 0 and column 0
+    start a cell) over the ``valid`` pixels (default all): see :class:`MeshCells`."""
     mask = np.asarray(mask, bool)
     valid = np.ones_like(mask) if valid is None else np.asarray(valid, bool)
     sk = skeleton(mask & valid)
@@ -180,10 +193,28 @@ def mesh_ratio(mask: np.ndarray, *, gsd_m: float, valid: np.ndarray | None = Non
     nr, nc = branches.shape
     pad = np.zeros((nr * cell_px, nc * cell_px), bool)
     pad[:h, :w] = valid
-    cell_area = pad.reshape(nr, cell_px, nc, cell_px).sum(axis=(1, 3)) * gsd_m ** 2
-    share = np.where(branches >= 2, more_share, np.where(branches == 1, one_share, 0.0))
+    area = pad.reshape(nr, cell_px, nc, cell_px).sum(axis=(1, 3)) * gsd_m ** 2
+    length = np.zeros((nr, nc))
+    for i, j in zip(*np.nonzero(branches)):
+        length[i, j] = _length_px(np.ascontiguousarray(
+            sk[i * cell_px:(i + 1) * cell_px, j * cell_px:(j + 1) * cell_px])) * gsd_m
+    return MeshCells(branches, area, length)
+
+
+def mesh_ratio(mask: np.ndarray, *, gsd_m: float, valid: np.ndarray | None = None,
+               cell_m: float = 0.5, one_share: float = 0.6, more_share: float = 1.0,
+               min_branch_m: float = 0.05) -> MeshRatio:
+    """The cracking of a crack ``mask`` (bool, ``gsd_m`` per pixel; its row 0 and column 0
+    start a mesh cell) over the ``valid`` pixels (default all): each ``cell_m`` cell
+    counts ``one_share`` of its area with one crack, ``more_share`` with two or more (see
+    the module's text)."""
+    mask = np.asarray(mask, bool)
+    valid = np.ones_like(mask) if valid is None else np.asarray(valid, bool)
+    cells = mesh_cells(mask, gsd_m=gsd_m, valid=valid, cell_m=cell_m,
+                       min_branch_m=min_branch_m)
+    share = cells.counted_share(one_share, more_share)
     area = float(valid.sum() * gsd_m ** 2)
-    cracked = float((share * cell_area).sum())
+    cracked = float((share * cells.area_m2).sum())
     return MeshRatio(100.0 * cracked / area if area else float("nan"), cracked,
-                     float(_length_px(sk) * gsd_m), area, int((branches == 1).sum()),
-                     int((branches >= 2).sum()))
+                     float(_length_px(skeleton(mask & valid)) * gsd_m), area,
+                     int((cells.branches == 1).sum()), int((cells.branches >= 2).sum()))

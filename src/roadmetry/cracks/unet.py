@@ -137,9 +137,10 @@ def probability(image: np.ndarray, *, gsd_m: float, net=None, device: str = "cpu
     return np.clip(out, 0, 1)
 
 
-def training_patch(rng, *, textures=TRAIN_TEXTURES, size_m=(0.6, 0.6)):
+def training_patch(rng, *, textures=TRAIN_TEXTURES, size_m=(0.6, 0.6), gsd_m: float = GSD_M):
     """One rendered training patch (image, crack mask) with random cracks, texture,
-    lighting and distractors."""
+    lighting and distractors, drawn at ``gsd_m`` and brought to :data:`GSD_M` as
+    :func:`probability` brings an image (bilinear; the mask by its nearest pixel)."""
     from roadmetry.simulate.pavement import patch_cracks, render_pavement
 
     s_m, t_m = (0.0, size_m[0]), (0.0, size_m[1])
@@ -148,27 +149,36 @@ def training_patch(rng, *, textures=TRAIN_TEXTURES, size_m=(0.6, 0.6)):
                           alligator=int(rng.random() < 0.3))
     marks = [(v, v + rng.uniform(0.1, 0.15)) for v in rng.uniform(0, 0.5, 1)
              if rng.random() < 0.3]
-    p = render_pavement(cracks, s_m=s_m, t_m=t_m, gsd_m=GSD_M,
+    p = render_pavement(cracks, s_m=s_m, t_m=t_m, gsd_m=gsd_m,
                         seed=int(rng.integers(1 << 31)), texture=str(rng.choice(textures)),
                         light=(float(rng.uniform(0.7, 1.2)), float(rng.uniform(-0.3, 0.3))),
                         markings=marks, stains=int(rng.integers(0, 2)),
                         patches=int(rng.random() < 0.3), joints=int(rng.random() < 0.3),
                         manholes=int(rng.random() < 0.1), shadows=int(rng.integers(0, 2)),
                         darkness=float(rng.uniform(0.3, 0.65)))
-    return p.image, p.cracks
+    if abs(gsd_m / GSD_M - 1) <= 1e-3:
+        return p.image, p.cracks
+    zoom = gsd_m / GSD_M
+    image = ndimage.zoom(p.image, zoom, order=1)
+    mask = ndimage.zoom(p.cracks.astype(np.uint8), zoom, order=0).astype(bool)
+    return image, mask
 
 
 def train(out_dir, *, seed: int = 0, patches: int = 160, steps: int = 1500,
           batch: int = 12, crop: int = 128, width: int = 12, lr: float = 2e-3,
-          device: str = "cpu", log=None) -> dict:
+          device: str = "cpu", gsd_range=(GSD_M, GSD_M), log=None) -> dict:
     """Train the U-Net from scratch on ``patches`` rendered patches (seeded) for ``steps``
-    steps of ``batch`` random ``crop`` crops; writes ``crack_unet.pt`` and
-    ``training.json`` into ``out_dir``; returns what training.json holds."""
+    steps of ``batch`` random ``crop`` crops; each patch drawn at a pixel from
+    ``gsd_range`` (m; uniform) and brought to the model's :data:`GSD_M`, as inference
+    brings an image; writes ``crack_unet.pt`` and ``training.json`` into ``out_dir``;
+    returns what training.json holds."""
     torch = require("torch", "gpu")
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
-    data = [training_patch(rng) for _ in range(patches)]
+    lo, hi = (float(v) for v in gsd_range)
+    data = [training_patch(rng, gsd_m=float(rng.uniform(lo, hi)) if hi > lo else lo)
+            for _ in range(patches)]
     feats = [features(img) for img, _ in data]
     masks = [m.astype(np.float32) for _, m in data]
     t_render = time.perf_counter() - t0
@@ -214,7 +224,7 @@ def train(out_dir, *, seed: int = 0, patches: int = 160, steps: int = 1500,
     torch.save(state, out / "crack_unet.pt")
     info = {"model": f"U-Net, 3 levels, {width}-{2 * width}-{4 * width} channels",
             "input": "grey relative to its 5 cm mean; relative black top-hat (10 mm)",
-            "gsd_m": GSD_M, "seed": seed, "patches": patches,
+            "gsd_m": GSD_M, "drawn_at_gsd_m": [lo, hi], "seed": seed, "patches": patches,
             "patch_m": [0.6, 0.6], "textures": list(TRAIN_TEXTURES),
             "lighting": "gain 0.7-1.2, gradient -0.3..0.3", "steps": steps, "batch": batch,
             "crop_px": crop, "optimiser": f"Adam lr {lr}, cosine", "loss": "BCE + Dice",

@@ -33,6 +33,7 @@ LAYERS = (
      " and its condition class"),
     ("deformation_regions", "MultiPolygon", "outlines with area, depths, volume, class"),
     ("markings", "LineString", "lane markings found, solid or dashed, with coverage"),
+    ("cracks", "LineString", "crack centre lines with length and width (where measured)"),
     ("transverse_profiles", None, "transverse_profiles.csv: station, lane, offset, heights"),
     ("longitudinal_profiles", None, "longitudinal_profiles.csv: wheel-path heights"),
     ("layer_styles", None, "the QGIS style of `sections`: coloured by condition"),
@@ -148,7 +149,8 @@ def _fill_geopackage(run: RunView, tmp: Path) -> list[str]:
 
     for layer, fname, gtype in (("deformation_regions", "deformation_regions.geojson",
                                  "MultiPolygon"), ("markings", "markings.geojson",
-                                                   "LineString")):
+                                                   "LineString"),
+                                ("cracks", "cracks.geojson", "LineString")):
         feats = run.feature_list(fname)
         if not feats:
             continue
@@ -173,8 +175,9 @@ def _fill_geopackage(run: RunView, tmp: Path) -> list[str]:
 
 
 def write_map_rasters(run: RunView, folder, *, cell_m: float = 0.25) -> list[str]:
-    """height_map.tif, deviation_map.tif and density_map.tif in ``folder``: the road-frame
-    rasters (``height.tif``, ``deviation.tif``, ``density.tif``) resampled into the survey's CRS
+    """height_map.tif, deviation_map.tif, density_map.tif (and where the cracks were
+    measured cracking_map.tif) in ``folder``: the road-frame rasters (``height.tif``,
+    ``deviation.tif``, ``density.tif``, ``cracking.tif``) resampled into the survey's CRS
     on a ``cell_m`` grid (in the CRS's units x ``xy_unit_m``); each map cell takes the
     road-frame cell its centre falls in (nearest: the values stay measured ones)."""
 
@@ -206,7 +209,7 @@ def write_map_rasters(run: RunView, folder, *, cell_m: float = 0.25) -> list[str
         s_map[rows] = np.where(ok, s_, np.nan).reshape(gx.shape)
         t_map[rows] = np.where(ok, t_, np.nan).reshape(gx.shape)
     crs = run.crs_wkt()
-    for name in ("height", "deviation", "density"):
+    for name in ("height", "deviation", "density", "cracking"):
         g = run.raster(f"{name}.tif")
         if g is None:
             continue

@@ -21,7 +21,7 @@ from roadmetry.export.grid import GridTiffWriter
 from roadmetry.io.profile import Profile, write_erd
 from roadmetry.measures.profiles import LongitudinalProfiles, TransverseProfiles
 from roadmetry.road.frame import RoadFrame
-from roadmetry.surface.grid import SurfaceGrid
+from roadmetry.surface.grid import GridSpec, SurfaceGrid
 from roadmetry.surface.lanes import LaneLayout
 from roadmetry.surface.survey_grid import SurveyGrids, spec_of
 
@@ -184,6 +184,36 @@ def regions_table(regions):
                 f"{r.length_m:.2f}", f"{r.width_m:.2f}", f"{b[0]:.2f}", f"{b[2]:.2f}",
                 f"{b[1]:.3f}", f"{b[3]:.3f}"]
     return header, (row(r) for r in regions)
+
+
+def crack_table(cracks):
+    """cracks.csv: each crack's centre line found (between junctions and ends) in the road
+    frame, its length and mean width."""
+    header = ["id", "s_start_m", "t_start_m", "s_end_m", "t_end_m", "length_m", "width_mm"]
+    rows = ([str(i), f"{p[0, 0]:.3f}", f"{p[0, 1]:.3f}", f"{p[-1, 0]:.3f}", f"{p[-1, 1]:.3f}",
+             f"{length:.3f}", f"{width:.1f}"]
+            for i, (p, length, width) in enumerate(zip(cracks.lines, cracks.line_length_m,
+                                                       cracks.line_width_mm), start=1))
+    return header, rows
+
+
+def crack_features(cracks, world) -> list[dict]:
+    """cracks.geojson: each crack's centre line on the map with its length and width."""
+    return [{"type": "Feature", "properties": {"id": i, "length_m": round(length, 3),
+                                               "width_mm": round(width, 1)},
+             "geometry": {"type": "LineString", "coordinates": world(p[:, 0], p[:, 1])}}
+            for i, (p, length, width) in enumerate(zip(cracks.lines, cracks.line_length_m,
+                                                       cracks.line_width_mm), start=1)]
+
+
+def cracking_raster(cracks) -> SurfaceGrid:
+    """cracking.tif: the mesh's cells in the road frame, each with the share of it the mesh
+    rule counts cracked and the crack length in it (NaN where not imaged)."""
+    n_s, n_t = cracks.branches.shape
+    spec = GridSpec(0.0, cracks.cell_m, n_s, cracks.t0_m, cracks.cell_m, n_t)
+    seen = cracks.area_m2 > 0
+    return SurfaceGrid(spec, {"cracked_share": np.where(seen, cracks.counted_share(), np.nan),
+                              "crack_length_m": np.where(seen, cracks.length_m, np.nan)})
 
 
 def world_coordinates(frame: RoadFrame, xy_unit_m: float):

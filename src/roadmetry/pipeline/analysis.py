@@ -4,6 +4,7 @@ deformation regions, profiles and sections, each a function of the grids (and th
 steps before it) returning a typed result.
 
 Steps (each timed in the run's log): ``lanes`` (:mod:`roadmetry.surface.lanes`),
+``cracks`` (given by the run: :mod:`roadmetry.pipeline.cracking`, on the points),
 ``reference`` (:mod:`roadmetry.surface.deviation`; deviation = median height - reference,
 with what stands on the road taken out), ``deformation`` (:mod:`roadmetry.surface.deformation`),
 ``profiles`` (:mod:`roadmetry.measures.profiles`) and ``sections``
@@ -46,7 +47,8 @@ class Analysis:
     deviation and objects on the deviation map's grid, whose stations are
     ``deviation_stations_m`` (the fine grid's where there is one); ``objects``: the 1 m
     cells with an object on the road; ``regions``: the deformation regions;
-    ``transverse`` and ``longitudinal`` profiles; ``sections``: the lane sections.
+    ``transverse`` and ``longitudinal`` profiles; ``sections``: the lane sections;
+    ``cracks``: what the crack step found (None without one).
     """
 
     lanes: LaneLayout
@@ -58,16 +60,26 @@ class Analysis:
     transverse: TransverseProfiles
     longitudinal: LongitudinalProfiles
     sections: SectionTable
+    cracks: object = None
 
 
 def analyse(grids: SurveyGrids, config: RoadmetryConfig, *, survey_passes: int = 1,
-            timers: dict | None = None) -> Analysis:
+            timers: dict | None = None, cracks=None) -> Analysis:
     """Every measure of the survey, step by step (see the module docstring); ``timers``
-    (a dict), when given, gets each step's wall seconds."""
+    (a dict), when given, gets each step's wall seconds. ``cracks``: the crack step, a
+    function of the lanes returning the survey's cracks
+    (:func:`roadmetry.pipeline.cracking.measure_cracks` on the points), whose cracking
+    ratios the sections take; None: none."""
     timers = {} if timers is None else timers
     tick = time.perf_counter()
     lanes, assumed = lanes_of(grids, config)
     timers["lanes"] = time.perf_counter() - tick
+
+    found_cracks = None
+    if cracks is not None:
+        tick = time.perf_counter()
+        found_cracks = cracks(lanes)
+        timers["cracks"] = time.perf_counter() - tick
 
     tick = time.perf_counter()
     coarse, fine, fs = deviation_maps(grids, lanes, config)
@@ -93,12 +105,13 @@ def analyse(grids: SurveyGrids, config: RoadmetryConfig, *, survey_passes: int =
         relative_pass=transverse.relative_pass, longitudinal=longi.tracks, noise=longi.noise,
         noise_source=longi.noise_source,
         fine_stations_m=grids.fine_stations_m, survey_passes=survey_passes,
-        lanes_assumed=assumed)
+        lanes_assumed=assumed,
+        cracks=found_cracks if found_cracks is not None and found_cracks.measured else None)
     sections = measure_sections(inputs, config.profiles, config.sections,
                                 threshold_mm=config.deformation.threshold_mm)
     timers["sections"] = time.perf_counter() - tick
     return Analysis(lanes, assumed, fine, fs, coarse.objects, regions, transverse, longi,
-                    sections)
+                    sections, found_cracks)
 
 
 def lanes_of(grids: SurveyGrids, config: RoadmetryConfig) -> tuple[LaneLayout, bool]:

@@ -35,6 +35,7 @@ from roadmetry.io import CloudReader
 from roadmetry.photo.images import is_image_folder
 from roadmetry.photo.job import run_photo
 from roadmetry.pipeline.analysis import Analysis, analyse
+from roadmetry.pipeline.cracking import measure_cracks
 from roadmetry.pipeline.survey import (
     Survey,
     grid_survey,
@@ -233,7 +234,13 @@ def measure(result: RunResult, config: RoadmetryConfig, folder: Path, *, t0: flo
     grids = align_grids(result.grids, config.align)
     if grids.alignment:
         timers["pass alignment"] = time.perf_counter() - tick
-    found = analyse(grids, config, timers=timers,
+    has_intensity, has_rgb = "intensity_mean" in grids.stats, "red_mean" in grids.stats
+
+    def cracks(lanes):
+        return measure_cracks(survey, grids, lanes, config, scratch=folder / ".cracks",
+                              has_intensity=has_intensity, has_rgb=has_rgb)
+
+    found = analyse(grids, config, timers=timers, cracks=cracks,
                     survey_passes=max(len(survey.path.passes), len(stats["pass_ids"])))
     tw = time.perf_counter()
     written = write_measures(found, grids, survey, folder)
@@ -289,20 +296,30 @@ def measure_tables(found: Analysis, grids: SurveyGrids) -> dict:
             "longitudinal_profiles.csv": out.longitudinal_table(found.longitudinal,
                                                                 found.lanes.n_lanes),
             "lanes.csv": out.lanes_table(found.lanes, s),
-            "deformation_regions.csv": out.regions_table(found.regions)}
+            "deformation_regions.csv": out.regions_table(found.regions),
+            "cracks.csv": out.crack_table(found.cracks) if _cracked(found) else None}
+
+
+def _cracked(found: Analysis) -> bool:
+    return found.cracks is not None and found.cracks.measured
 
 
 def measure_features(found: Analysis, grids: SurveyGrids, survey: Survey) -> dict:
     """The markings and deformation regions on the map, by GeoJSON file name."""
     world = out.world_coordinates(survey.frame, survey.info.xy_unit_m)
     return {"markings.geojson": out.marking_features(found.lanes, grids.stations_m, world),
-            "deformation_regions.geojson": out.region_features(found.regions, world)}
+            "deformation_regions.geojson": out.region_features(found.regions, world)} | \
+        ({"cracks.geojson": out.crack_features(found.cracks, world)} if _cracked(found)
+         else {})
 
 
 def frame_rasters(found: Analysis, grids: SurveyGrids) -> dict:
     """The road-frame rasters of the analysis by file name."""
-    return out.frame_rasters(grids, found.deviation_stations_m, found.deviation.reference_m,
-                             found.deviation.deviation_m)
+    rasters = out.frame_rasters(grids, found.deviation_stations_m,
+                                found.deviation.reference_m, found.deviation.deviation_m)
+    if _cracked(found):
+        rasters["cracking.tif"] = out.cracking_raster(found.cracks)
+    return rasters
 
 
 def memory_view(result: RunResult, config_text: str) -> RunView:
@@ -316,7 +333,7 @@ def memory_view(result: RunResult, config_text: str) -> RunView:
                    config_text, survey.reader.path)
     for name in measure_tables(found, grids):
         view.tables[name] = lambda name=name: _rows(measure_tables(found, grids)[name])
-    for name in ("markings.geojson", "deformation_regions.geojson"):
+    for name in measure_features(found, grids, survey):
         view.features[name] = lambda name=name: measure_features(found, grids, survey)[name]
     for name in frame_rasters(found, grids):
         view.rasters[name] = lambda name=name: stored_grid(frame_rasters(found, grids)[name])
@@ -348,5 +365,6 @@ def analysis_summary(found: Analysis, grids: SurveyGrids) -> dict:
                                     "coverage": round(m.coverage, 3)}
                                    for m in lanes.markings],
                       "deformation_regions": len(found.regions),
-                      "sections": len(found.sections.rows)}
+                      "sections": len(found.sections.rows)} | \
+        ({"cracks": found.cracks.summary()} if found.cracks is not None else {})
 

@@ -201,6 +201,44 @@ def figure_deviation(run: RunView, path: Path) -> bytes:
     return _save(fig, path)
 
 
+def figure_cracks(run: RunView, path: Path) -> bytes | None:
+    """The crack map (the mesh's cells by the share the mesh rule counts cracked) in the
+    road frame, where the cracks were measured."""
+    g = run.raster("cracking.tif")
+    if g is None:
+        return None
+    fig, ax = plt.subplots(figsize=(12, 3.2))
+    sp = g.spec
+    im = ax.imshow(g.stats["cracked_share"].T * 100, origin="lower", aspect="auto",
+                   cmap="Oranges", vmin=0, vmax=100, interpolation="nearest",
+                   extent=(sp.s0_m, sp.s0_m + sp.n_s * sp.cell_s_m, sp.t0_m,
+                           sp.t0_m + sp.n_t * sp.cell_t_m))
+    fig.colorbar(im, ax=ax, label="cell counted cracked, %")
+    for r in run.table("cracks.csv") or []:
+        ax.plot([_f(r["s_start_m"]), _f(r["s_end_m"])], [_f(r["t_start_m"]), _f(r["t_end_m"])],
+                color="k", lw=0.4)
+    ax.set_xlabel("station s, m")
+    ax.set_ylabel("offset t, m")
+    return _save(fig, path)
+
+
+def cracks_text(summary: dict) -> str:
+    """What the report says of the cracks: how they were measured, or why they were not
+    (and that the MCI then takes no cracking)."""
+    c = summary.get("cracks")
+    if not c:
+        return "<p>Cracks were not measured in this run.</p>"
+    if not c.get("measured"):
+        return (f"<p>Cracks not measured: {html.escape(str(c.get('reason', '')))}. The MCI "
+                "is computed with a cracking ratio of 0 (rut depth and flatness only).</p>")
+    return (f"<p>Cracks measured from the points' {html.escape(str(c['source']))} at "
+            f"{c['pixel_mm']} mm a pixel ({html.escape(str(c['method']))}; the narrowest "
+            f"crack such points show is about {c['min_width_mm']} mm wide): "
+            f"{c['cracks']} crack lines, {c['length_m']} m in all; each section's cracking "
+            f"ratio by the {c['mesh_cell_m']} m mesh rule (crack_ratio_pct) is the C of its "
+            "MCI.</p>")
+
+
 def figure_compare(run: RunView, path: Path) -> bytes | None:
     """The scatter of a comparison with a reference survey, if ``compare/`` holds one."""
     rows = run.table("compare/heights.csv")
@@ -233,6 +271,7 @@ RANK_COLUMNS = (("lane", "lane", None), ("s_start_m", "from, m", None),
                 ("mri_m_per_km", "MRI, m/km", (1, 6)),
                 ("deformation_area_pct", "deformed, %", (0, 30)),
                 ("dh_mm", "dH, mm", (0, 20)), ("distress_level_pct", "distress, %", (0, 30)),
+                ("crack_ratio_pct", "cracking, %", (0, 30)),
                 ("mci", "MCI", (10, 3)), ("flags", "flags", None))
 
 
@@ -339,6 +378,9 @@ def write_report(run: RunView, out_html, figures_dir) -> list[str]:
     images["transverse.png"] = figure_transverse(run, sections, figures_dir / "transverse.png")
     images["deviation.png"] = figure_deviation(run, figures_dir / "deviation.png")
     compare = figure_compare(run, figures_dir / "compare.png")
+    crack_map = figure_cracks(run, figures_dir / "cracks.png")
+    if crack_map is not None:
+        images["cracks.png"] = crack_map
 
     def img(name, caption):
         data = base64.b64encode(images[name]).decode("ascii")
@@ -370,7 +412,11 @@ def write_report(run: RunView, out_html, figures_dir) -> list[str]:
         parts.append("<p>No reference survey compared with this one.</p>")
     parts += ["<h2>Deviation and deformation regions</h2>",
               img("deviation.png", FIGURES[3][1]),
-              "<h2>Sections ranked by level of distress</h2>", ranking_table(sections),
+              "<h2>Cracking</h2>", cracks_text(s)]
+    if crack_map is not None:
+        parts.append(img("cracks.png", "Crack map: the mesh's cells by the share counted "
+                         "cracked, and each crack found drawn from its start to its end"))
+    parts += ["<h2>Sections ranked by level of distress</h2>", ranking_table(sections),
               "<h2>IRI and the noise in it</h2>",
               iri_noise_table(sections, s.get("profiles", {})),
               "<h2>Quality flags</h2>", flags_table(sections),

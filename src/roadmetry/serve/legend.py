@@ -64,6 +64,7 @@ def classes(cfg: MapConfig) -> dict:
         "mci": _classes(cfg.mci_breaks, "", low_is_worse=True, labels=mci_labels),
         "distress_level_pct": _classes(cfg.distress_breaks_pct, "%"),
         "deformation_area_pct": _classes(cfg.distress_breaks_pct, "%"),
+        "crack_ratio_pct": _classes(cfg.distress_breaks_pct, "%"),
         "rut_max_mm_per_year": _classes(cfg.rut_rate_breaks_mm_per_year, "mm/year"),
         "mri_m_per_km_per_year": _classes(cfg.iri_rate_breaks_m_per_km_per_year,
                                           "m/km/year"),

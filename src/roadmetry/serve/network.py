@@ -38,7 +38,7 @@ from roadmetry.network.gpkg_store import from_blob
 #: Section measures a tile carries (and the map can colour by), with their units.
 MEASURES = {"rut_max_mm": "mm", "mri_m_per_km": "m/km", "iri_right_m_per_km": "m/km",
             "iri_left_m_per_km": "m/km", "mci": "", "distress_level_pct": "%",
-            "deformation_area_pct": "%", "cross_slope_pct": "%"}
+            "deformation_area_pct": "%", "cross_slope_pct": "%", "crack_ratio_pct": "%"}
 #: Trend rates per year of a section's place (the ``trends`` layer), by the tile's names.
 RATES = {"rut_max_mm_per_year": "mm/year", "mri_m_per_km_per_year": "m/km/year"}
 #: Measures whose worst value is the smallest.

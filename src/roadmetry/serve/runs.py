@@ -29,7 +29,9 @@ from rasterio.vrt import WarpedVRT
 RASTERS = {"height": ("height_map.tif", "height of the road surface, m", "viridis"),
            "deviation": ("deviation_map.tif", "deviation from the reference surface, m",
                          "RdBu"),
-           "density": ("density_map.tif", "points per m2", "magma")}
+           "density": ("density_map.tif", "points per m2", "magma"),
+           "cracking": ("cracking_map.tif", "share of each 0.5 m cell counted cracked",
+                        "Oranges")}
 
 
 def _csv(path: Path):

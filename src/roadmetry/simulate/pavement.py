@@ -296,3 +296,30 @@ def render_pavement(cracks, *, s_m, t_m, gsd_m: float = 0.002, seed: int = 0,
     img = img * gain * (1 + grad * (cols / max(w - 1, 1) - 0.5))
     img = np.clip(img + rng.normal(0, 0.01, img.shape), 0, 1).astype(np.float32)
     return PavementImage(img, mask, distract & ~mask, s0, t1, gsd_m, sealed)
+
+
+def pavement_cloud(cracks, *, s_m, t_m, spacing_m: float = 0.002, seed: int = 0,
+                   noise_m: float = 0.0005, **render):
+    """A dense cloud of a road patch whose intensity shows its cracks, as a line-scanning
+    pavement sensor or a terrestrial scanner records one: points on a grid ``spacing_m``
+    apart, each jittered within its cell, with the grey of :func:`render_pavement` (drawn
+    at ``spacing_m`` with ``render``'s arguments) at its place (bilinear) as a 16-bit
+    intensity, and heights of a level road with ``noise_m`` of noise, the cracks' grooves
+    taken out (``depth_mm`` of each, V-shaped across their width). Returns the columns
+    (``s``, ``t``, ``z``, ``intensity``) and the rendered patch, whose masks are the
+    truth."""
+    img = render_pavement(cracks, s_m=s_m, t_m=t_m, gsd_m=spacing_m, seed=seed, **render)
+    rng = np.random.default_rng([seed, 7])
+    h, w = img.image.shape
+    cols, rows = np.meshgrid(np.arange(w), np.arange(h))
+    x = cols.ravel() + rng.uniform(0, 1, h * w)   # pixel units, from the patch's corner
+    y = rows.ravel() + rng.uniform(0, 1, h * w)
+    grey = ndimage.map_coordinates(img.image, [y - 0.5, x - 0.5], order=1, mode="nearest")
+    s = img.s0_m + x * spacing_m
+    t = img.t1_m - y * spacing_m
+    z = rng.normal(0.0, noise_m, s.size)
+    for c in cracks:
+        if hasattr(c, "height"):
+            z += c.height(s, t)
+    inten = np.clip(grey * 65535, 0, 65535).astype(np.uint16)
+    return {"s": s, "t": t, "z": z, "intensity": inten}, img

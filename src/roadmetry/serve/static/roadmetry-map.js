@@ -13,7 +13,8 @@ window.roadmetry = { ready: false, state };
 const NAMES = {
   rut_max_mm: "Rut depth", mri_m_per_km: "MRI (mean IRI)", iri_right_m_per_km: "IRI right",
   iri_left_m_per_km: "IRI left", mci: "MCI", distress_level_pct: "Distress level",
-  deformation_area_pct: "Deformation area", rut_max_mm_per_year: "Rut depth change per year",
+  deformation_area_pct: "Deformation area", crack_ratio_pct: "Cracking ratio",
+  rut_max_mm_per_year: "Rut depth change per year",
   mri_m_per_km_per_year: "MRI change per year",
 };
 
@@ -183,7 +184,8 @@ async function openPanel(props) {
     (sec.flags.length ? ` <span class="flag">flags: ${esc(sec.flags.join(", "))}</span>` : "");
   const shown = ["rut_max_mm", "rut_right_mm", "rut_left_mm", "iri_right_m_per_km",
     "iri_left_m_per_km", "mri_m_per_km", "mci", "cross_slope_pct", "deformation_area_pct",
-    "distress_level_pct", "dh_mm", "dv_m3", "flatness_sigma_mm", "points_per_m2", "passes"];
+    "distress_level_pct", "dh_mm", "dv_m3", "flatness_sigma_mm", "crack_ratio_pct",
+    "crack_length_m", "points_per_m2", "passes"];
   let rows = shown.filter((m) => m in sec.measures).map((m) => {
     const v = sec.measures[m].value;
     return `<tr><td>${m}</td><td class="v" data-measure="${m}">${v === null ? "-" : esc(v)}</td>` +
