@@ -78,6 +78,10 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--set", dest="settings", action="append", default=[],
                     help="also run with this setting (KEY=VALUE)")
+    ap.add_argument("--settings-only", action="store_true",
+                    help="only the --set runs, not the default one")
+    ap.add_argument("--all-passes-only", action="store_true",
+                    help="car-roof presets: not the first pass alone")
     a = ap.parse_args(argv)
     from roadmetry.simulate.presets import preset
     from roadmetry.simulate.run import write_iri_truth, write_survey
@@ -98,12 +102,13 @@ def main(argv=None):
         write_iri_truth(sc, sim / "truth" / "iri.csv")
         summary = json.loads((sim / "truth" / "truth.json").read_text())
         runs = [("all passes", sim / "cloud.laz")]
-        if summary["sensor"] == "vlp16":
+        if summary["sensor"] == "vlp16" and not a.all_passes_only:
             single = base / "pass1.laz"
             if not single.exists():
                 one_pass(sim / "cloud.laz", single)
             runs.append(("pass 1", single))
-        for (label, cloud), setting in [(r, st) for st in [None, *a.settings] for r in runs]:
+        settings = a.settings if a.settings_only else [None, *a.settings]
+        for (label, cloud), setting in [(r, st) for st in settings for r in runs]:
             out = base / ("run" if label == "all passes" else "run_pass1")
             if setting:
                 out = out.with_name(out.name + "_" + setting.replace("=", "_").replace(" ", "_"))

@@ -74,7 +74,10 @@ class GridConfig(_Section):
     """The surface grid (car-roof study, section III-C: 1 m x 5 cm cells)."""
 
     cell_s_m: float = Field(1.0, gt=0, description="car-roof study: 1 m along the road")
-    cell_t_m: float = Field(0.05, gt=0, description="car-roof study: 5 cm across")
+    cell_t_m: float = Field(0.05, gt=0, description="car-roof study: 5 cm across (2.5 cm "
+                            "reads a narrow heave beside a deep rut better on a dense "
+                            "multi-pass cloud, and a single-pass one noisier: "
+                            "bench/RESULTS.md)")
     per_pass: bool | None = Field(None, description="also grid each pass apart; default: when "
                                   "the survey has two passes or more")
     pass_source: Literal["auto", "point_source_id", "trajectory", "none"] = Field(
@@ -483,9 +486,11 @@ class CracksConfig(_Section):
                                 "`roadmetry train-cracks`); default: the shipped ones")
     threshold: float = Field(0.5, gt=0, lt=1, description="crack probability from which a "
                              "pixel is a crack (U-Net)")
-    max_gsd_m: float = Field(0.005, gt=0, description="the coarsest pixel the cracks are "
+    max_gsd_m: float = Field(0.002, gt=0, description="the coarsest pixel the cracks are "
                              "measured at; coarser imagery is refused (a crack narrower "
-                             "than about a pixel does not show)")
+                             "than about a pixel does not show, and the shipped model, "
+                             "trained at 2 mm, reads 3.5 mm imagery with a pixel F1 of "
+                             "0.36: bench/RESULTS.md)")
     cell_m: float = Field(0.5, gt=0, description="mesh cell of the cracking ratio "
                           "(practice, an assumption: ../standards)")
     one_crack_share: float = Field(0.6, ge=0, le=1, description="the share of a cell with "
@@ -496,12 +501,12 @@ class CracksConfig(_Section):
                                 "this much of it lies inside")
     min_length_m: float = Field(0.03, gt=0, description="detected pieces shorter than this "
                                 "are dropped")
-    joint_length_m: float = Field(1.0, gt=0, description="a detected line at least this "
-                                  "long (between junctions and ends) ...")
-    joint_straightness_m: float = Field(0.003, ge=0, description="... that strays no more "
-                                        "than this from a straight line (95 % of it) is a "
-                                        "sawn joint, not a crack, and is dropped (an "
-                                        "assumption: cracks wander; 0: none dropped)")
+    joint_length_m: float = Field(1.0, gt=0, description="straight pieces of detected line "
+                                  "that line up over this much or more are a sawn joint, "
+                                  "not a crack, and are dropped (an assumption: cracks "
+                                  "wander)")
+    joint_straightness_m: float = Field(0.003, ge=0, description="... each and all of them "
+                                        "within this of their line (0: no line dropped)")
     measure: bool = Field(True, description="`roadmetry run` measures the cracks where the "
                           "points are dense enough (their spacing at most max_gsd_m) and "
                           "carry intensity or colour")

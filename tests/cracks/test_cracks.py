@@ -145,3 +145,27 @@ def test_train_cracks_writes_weights_the_cracks_command_takes(tmp_path):
     r = runner.invoke(app, ["cracks", str(png), "--gsd", "0.002", "-o", str(tmp_path / "d"),
                             "--set", f"cracks.weights={tmp_path / 'none.pt'}"])
     assert r.exit_code == 2 and "no crack model weights" in r.stderr
+
+
+def test_a_sawn_joint_cut_by_cracks_is_told_from_a_wandering_crack():
+    from roadmetry.cracks.job import joint_lines
+
+    g = 0.002
+    mask = np.zeros((700, 400), bool)
+    mask[:, 99:102] = True                         # a joint 1.4 m long, 6 mm wide ...
+    for r in (150, 330, 520):
+        mask[r:r + 4, 60:140] = True               # ... crossed by three cracks
+    rows = np.arange(700)
+    wander = (300 + 12 * np.sin(rows / 40.0) + 6 * np.sin(rows / 9.0)).astype(int)
+    for d in (-1, 0, 1):
+        mask[rows, wander + d] = True              # a crack wandering 2-4 cm
+    lines, lengths, _ = centre_lines(mask, gsd_m=g)
+    joints = joint_lines(lines, lengths, gsd_m=g)
+    cols = [np.mean(lines[k][:, 0]) for k in joints]
+    assert joints and all(95 < c < 106 for c in cols)
+    assert sum(lengths[k] for k in joints) > 1.0   # the joint's pieces, most of its 1.4 m
+    # a joint shorter than a metre stays (it may be a straight crack)
+    short = mask[:400]
+    lines, lengths, _ = centre_lines(short, gsd_m=g)
+    assert joint_lines(lines, lengths, gsd_m=g) == []
+

@@ -73,17 +73,17 @@ def centre_lines(mask: np.ndarray, *, gsd_m: float, min_length_m: float = 0.03):
     return lines, np.array(lengths), np.array(widths)
 
 
-def joint_lines(lines, lengths, *, gsd_m: float, length_m: float = 0.5,
-                straightness_m: float = 0.004, min_piece_m: float = 0.05) -> list[int]:
+def joint_lines(lines, lengths, *, gsd_m: float, length_m: float = 1.0,
+                straightness_m: float = 0.003, min_piece_m: float = 0.03) -> list[int]:
     """Which centre lines are sawn joints: straight pieces (at least ``min_piece_m`` long,
-    straying at most ``straightness_m`` from their line) lying on one straight line (their
-    directions within 2 degrees, their distances from the origin within
-    ``straightness_m``) that together are at least ``length_m`` long. Crossing cracks
-    break a joint's centre line into pieces; a crack wanders and its pieces do not line
-    up."""
+    straying at most ``straightness_m`` from their own line) that lie on one straight line
+    (every point of each within ``straightness_m`` of the line fitted through them all,
+    each piece's direction within 10 degrees of it), reach over ``length_m`` or more along
+    it and cover 60 % of that reach or more. Crossing cracks break a joint's centre line
+    into pieces; a crack wanders and its pieces do not line up."""
     if straightness_m <= 0:
         return []
-    cand, theta, rho = [], [], []
+    cand, pts, dirs = [], {}, {}
     for k, (p, n) in enumerate(zip(lines, lengths)):
         if n < min_piece_m or len(p) < 3:
             continue
@@ -92,21 +92,34 @@ def joint_lines(lines, lengths, *, gsd_m: float, length_m: float = 0.5,
         _, _, vt = np.linalg.svd(c, full_matrices=False)
         if np.percentile(np.abs(c @ vt[1]), 95) > straightness_m:
             continue
-        a = float(np.arctan2(vt[0, 1], vt[0, 0]) % np.pi)
         cand.append(k)
-        theta.append(a)
-        rho.append(float(-np.sin(a) * xy[:, 0].mean() + np.cos(a) * xy[:, 1].mean()))
-    out = set()
-    for i in range(len(cand)):
-        same = []
-        for j in range(len(cand)):
-            d = abs(theta[i] - theta[j])
-            wraps = d > np.pi / 2  # near 0 and near 180 degrees: one direction, rho flipped
-            if min(d, np.pi - d) <= np.deg2rad(2.0) and \
-                    abs(rho[i] - (-rho[j] if wraps else rho[j])) <= straightness_m:
-                same.append(j)
-        if sum(lengths[cand[j]] for j in same) >= length_m:
-            out.update(cand[j] for j in same)
+        pts[k], dirs[k] = xy, vt[0]
+    cand.sort(key=lambda k: -lengths[k])
+    out: set = set()
+    cos_tol = np.cos(np.deg2rad(10.0))
+    for k in cand:
+        if k in out:
+            continue
+        group = [k]
+        for _ in range(3):  # grow the group on its line, fit the line again
+            xy = np.vstack([pts[j] for j in group])
+            centre = xy.mean(axis=0)
+            _, _, vt = np.linalg.svd(xy - centre, full_matrices=False)
+            normal = vt[1]
+            grown = [j for j in cand if j not in out and abs(dirs[j] @ vt[0]) >= cos_tol
+                     and np.abs((pts[j] - centre) @ normal).max() <= straightness_m]
+            if k not in grown:
+                grown.append(k)
+            if set(grown) == set(group):
+                break
+            group = grown
+        # a joint: its pieces reach over length_m along the line and cover most of it (a
+        # joint is cut only where cracks cross it)
+        along = np.concatenate([(pts[j] - centre) @ vt[0] for j in group])
+        extent = float(along.max() - along.min())
+        covered = sum(lengths[j] for j in group)
+        if extent >= length_m and covered >= 0.6 * extent:
+            out.update(group)
     return sorted(out)
 
 

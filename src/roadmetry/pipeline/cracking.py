@@ -143,13 +143,14 @@ def measure_cracks(survey: Survey, grids: SurveyGrids, lanes: LaneLayout,
         return CrackSurvey(False, "cracks.measure is off", spacing)
     if not (has_intensity or has_rgb):
         return CrackSurvey(False, "the points carry neither intensity nor colour", spacing)
-    if not np.isfinite(spacing) or spacing > cc.max_gsd_m:
+    # the pixel: the spacing to 0.1 mm (never under 1 mm)
+    gsd = max(round(float(spacing) * 1e4) / 1e4, 1e-3) if np.isfinite(spacing) else np.nan
+    if not np.isfinite(gsd) or gsd > cc.max_gsd_m + 1e-9:
         return CrackSurvey(False, f"the points lie {1000 * spacing:.1f} mm apart on the "
                            f"lanes; cracks narrower than about that do not show, and the "
                            f"detector needs {1000 * cc.max_gsd_m:.1f} mm or finer "
                            "(cracks.max_gsd_m): image the road, or give a denser cloud",
                            spacing)
-    gsd = max(np.ceil(spacing * 1e4 - 1e-3) / 1e4, 1e-3)  # to 0.1 mm, never under 1 mm
     # the mesh starts at the lanes' right edge (its median), so that lanes a whole number
     # of cells wide are whole cells, and reaches past wherever an edge runs further out
     right = np.nanmin(lanes.edges_m, axis=1)
