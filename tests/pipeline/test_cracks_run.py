@@ -103,6 +103,14 @@ def test_crack_layer_table_and_map(dense):
     page = (out / "report.html").read_text(encoding="utf-8")
     assert "Cracks measured from the points' intensity" in page
     assert (out / "figures" / "cracks.png").is_file()
+    # rendered again from the run's files: the same crack layer, map and section
+    (out / "figures" / "cracks.png").unlink()
+    result = CliRunner().invoke(app, ["report", str(out), "--overwrite"])
+    assert result.exit_code == 0, result.output
+    assert (out / "figures" / "cracks.png").is_file()
+    assert "cracking_map.tif" in result.output
+    _, _, again, _ = pyogrio.raw.read(out / "survey.gpkg", layer="cracks")
+    assert len(again) == len(lines)
 
 
 def test_a_crack_tile_off_the_mesh_is_refused(tmp_path):

@@ -16,8 +16,9 @@ def report(folder: Annotated[Path, typer.Argument(help="a finished `roadmetry ru
            map_cell: Annotated[float, typer.Option("--map-cell", help="cell of the rasters "
                                                    "in the survey's CRS, m")] = 0.25,
            overwrite: Overwrite = False):
-    """Render survey.gpkg, height_map.tif, deviation_map.tif, density_map.tif,
-    report.html and figures/*.png again from the run's outputs.
+    """Render survey.gpkg, height_map.tif, deviation_map.tif, density_map.tif (and
+    cracking_map.tif where the cracks were measured), report.html and figures/*.png again
+    from the run's outputs.
 
     Example: roadmetry report out/demo --overwrite
     """

@@ -158,7 +158,7 @@ def open_run(folder) -> RunView:
     for p in sorted(folder.glob("*.geojson")):
         view.features[p.name] = \
             lambda p=p: json.loads(p.read_text(encoding="utf-8"))["features"]
-    for name in ("height.tif", "deviation.tif", "density.tif"):
+    for name in ("height.tif", "deviation.tif", "density.tif", "cracking.tif"):
         if (folder / name).exists():
             view.rasters[name] = lambda p=folder / name: read_grid_tiff(p)
     return view

@@ -19,6 +19,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -143,14 +144,19 @@ def measure_cracks(survey: Survey, grids: SurveyGrids, lanes: LaneLayout,
         return CrackSurvey(False, "cracks.measure is off", spacing)
     if not (has_intensity or has_rgb):
         return CrackSurvey(False, "the points carry neither intensity nor colour", spacing)
+    if not np.isfinite(spacing):
+        return CrackSurvey(False, "no points on the lanes", spacing)
     # the pixel: the spacing to 0.1 mm (never under 1 mm)
-    gsd = max(round(float(spacing) * 1e4) / 1e4, 1e-3) if np.isfinite(spacing) else np.nan
-    if not np.isfinite(gsd) or gsd > cc.max_gsd_m + 1e-9:
+    gsd = max(round(float(spacing) * 1e4) / 1e4, 1e-3)
+    if gsd > cc.max_gsd_m + 1e-9:
         return CrackSurvey(False, f"the points lie {1000 * spacing:.1f} mm apart on the "
                            f"lanes; cracks narrower than about that do not show, and the "
                            f"detector needs {1000 * cc.max_gsd_m:.1f} mm or finer "
                            "(cracks.max_gsd_m): image the road, or give a denser cloud",
                            spacing)
+    if cc.method == "unet" and importlib.util.find_spec("torch") is None:
+        return CrackSurvey(False, "the U-Net needs torch (pip install 'roadmetry[gpu]'); or "
+                           "--set cracks.method=ridge", spacing)
     # the mesh starts at the lanes' right edge (its median), so that lanes a whole number
     # of cells wide are whole cells, and reaches past wherever an edge runs further out
     right = np.nanmin(lanes.edges_m, axis=1)
@@ -170,8 +176,12 @@ def measure_cracks(survey: Survey, grids: SurveyGrids, lanes: LaneLayout,
     try:
         for chunk, s, t in frame_chunks(survey, config):
             keep = (t >= t0) & (t < t0 + n_t * cc.cell_m) & (s >= 0) & (s < length)
-            # the pavement's points only: not a vehicle's roof, a kerb's top or a wall
-            keep &= np.abs(chunk.z - surface(s, t)) <= cc.max_height_m
+            # the pavement's points only: not a vehicle's roof, a kerb's top or a wall (each
+            # point's height as it was gridded: less its laser's bias)
+            z = chunk.z
+            if grids.rings is not None and "ring" in chunk.attrs:
+                z = z - grids.rings.of(chunk.attrs["ring"])
+            keep &= np.abs(z - surface(s, t)) <= cc.max_height_m
             if not keep.any():
                 continue
             a = chunk.attrs

@@ -430,7 +430,7 @@ def write_report(run: RunView, out_html, figures_dir) -> list[str]:
 
 #: What a run's export writes (besides the figures).
 EXPORTS = ("survey.gpkg", "height_map.tif", "deviation_map.tif", "density_map.tif",
-           "report.html")
+           "cracking_map.tif", "report.html")
 
 
 def export_run(run: RunView, folder, *, geopackage: bool = True, report: bool = True,
