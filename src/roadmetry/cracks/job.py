@@ -27,7 +27,7 @@ from scipy import ndimage
 
 from roadmetry.config import CracksConfig
 from roadmetry.cracks import ridge
-from roadmetry.cracks.mesh import MeshRatio, mesh_ratio, skeleton
+from roadmetry.cracks.mesh import MeshCells, MeshRatio, mesh_cells, skeleton
 from roadmetry.errors import InputError
 from roadmetry.export.files import atomic_file, check_output
 
@@ -35,13 +35,15 @@ from roadmetry.export.files import atomic_file, check_output
 @dataclass
 class CrackMap:
     """A crack map: probability and mask (the image's pixels), the centre lines (pixel
-    coordinates: column, row; lengths in m, widths in mm), the mesh ratio."""
+    coordinates: column, row; lengths in m, widths in mm), the mesh's cells (from the
+    image's row 0 and column 0) and their ratio."""
 
     probability: np.ndarray
     mask: np.ndarray
     lines: list
     length_m: np.ndarray
     width_mm: np.ndarray
+    cells: MeshCells
     cracking: MeshRatio
 
 
@@ -207,10 +209,10 @@ def find_cracks(image: np.ndarray, *, gsd_m: float, cfg: CracksConfig | None = N
                               [widths[k] for k in joints], gsd_m)
         lines, lengths, widths = centre_lines(mask, gsd_m=gsd_m,
                                               min_length_m=cfg.min_length_m)
-    ratio = mesh_ratio(mask, gsd_m=gsd_m, valid=valid, cell_m=cfg.cell_m,
-                       one_share=cfg.one_crack_share, more_share=cfg.more_cracks_share,
+    cells = mesh_cells(mask, gsd_m=gsd_m, valid=valid, cell_m=cfg.cell_m,
                        min_branch_m=cfg.min_branch_m)
-    return CrackMap(prob, mask, lines, lengths, widths, ratio)
+    return CrackMap(prob, mask, lines, lengths, widths, cells,
+                    cells.ratio(cfg.one_crack_share, cfg.more_cracks_share))
 
 
 # -- files -------------------------------------------------------------------------------

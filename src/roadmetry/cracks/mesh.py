@@ -164,20 +164,34 @@ class MeshRatio:
     more_crack_cells: int
 
 
+def counted_share(branches: np.ndarray, one_share: float = 0.6,
+                  more_share: float = 1.0) -> np.ndarray:
+    """The share of each mesh cell the mesh rule counts cracked, from the cracks in it."""
+    return np.where(branches >= 2, more_share, np.where(branches == 1, one_share, 0.0))
+
+
 @dataclass(frozen=True)
 class MeshCells:
     """Per mesh cell of a crack mask: the cracks in it (branches of the centre lines at
     least ``min_branch_m`` long inside it), its valid area (m2) and the centre lines'
-    length inside it (m)."""
+    length inside it (m); and the centre lines' whole length (m)."""
 
     branches: np.ndarray
     area_m2: np.ndarray
     length_m: np.ndarray
+    total_length_m: float
 
     def counted_share(self, one_share: float = 0.6, more_share: float = 1.0) -> np.ndarray:
         """The share of each cell the mesh rule counts cracked."""
-        return np.where(self.branches >= 2, more_share,
-                        np.where(self.branches == 1, one_share, 0.0))
+        return counted_share(self.branches, one_share, more_share)
+
+    def ratio(self, one_share: float = 0.6, more_share: float = 1.0) -> MeshRatio:
+        """The cracking of the cells together (:class:`MeshRatio`)."""
+        area = float(self.area_m2.sum())
+        cracked = float((self.counted_share(one_share, more_share) * self.area_m2).sum())
+        return MeshRatio(100.0 * cracked / area if area else float("nan"), cracked,
+                         self.total_length_m, area, int((self.branches == 1).sum()),
+                         int((self.branches >= 2).sum()))
 
 
 def mesh_cells(mask: np.ndarray, *, gsd_m: float, valid: np.ndarray | None = None,
@@ -198,7 +212,7 @@ def mesh_cells(mask: np.ndarray, *, gsd_m: float, valid: np.ndarray | None = Non
     for i, j in zip(*np.nonzero(branches)):
         length[i, j] = _length_px(np.ascontiguousarray(
             sk[i * cell_px:(i + 1) * cell_px, j * cell_px:(j + 1) * cell_px])) * gsd_m
-    return MeshCells(branches, area, length)
+    return MeshCells(branches, area, length, float(_length_px(sk) * gsd_m))
 
 
 def mesh_ratio(mask: np.ndarray, *, gsd_m: float, valid: np.ndarray | None = None,
@@ -208,13 +222,5 @@ def mesh_ratio(mask: np.ndarray, *, gsd_m: float, valid: np.ndarray | None = Non
     start a mesh cell) over the ``valid`` pixels (default all): each ``cell_m`` cell
     counts ``one_share`` of its area with one crack, ``more_share`` with two or more (see
     the module's text)."""
-    mask = np.asarray(mask, bool)
-    valid = np.ones_like(mask) if valid is None else np.asarray(valid, bool)
-    cells = mesh_cells(mask, gsd_m=gsd_m, valid=valid, cell_m=cell_m,
-                       min_branch_m=min_branch_m)
-    share = cells.counted_share(one_share, more_share)
-    area = float(valid.sum() * gsd_m ** 2)
-    cracked = float((share * cells.area_m2).sum())
-    return MeshRatio(100.0 * cracked / area if area else float("nan"), cracked,
-                     float(_length_px(skeleton(mask & valid)) * gsd_m), area,
-                     int((cells.branches == 1).sum()), int((cells.branches >= 2).sum()))
+    return mesh_cells(mask, gsd_m=gsd_m, valid=valid, cell_m=cell_m,
+                      min_branch_m=min_branch_m).ratio(one_share, more_share)

@@ -28,12 +28,12 @@ import numpy as np
 
 from roadmetry.config import RoadmetryConfig
 from roadmetry.cracks.job import find_cracks
-from roadmetry.cracks.mesh import mesh_cells
+from roadmetry.cracks.mesh import counted_share
 from roadmetry.cracks.raster import point_image
-from roadmetry.pipeline.survey import Survey, frame_chunks
+from roadmetry.pipeline.survey import Survey, frame_chunks, gridded_z
 from roadmetry.road.windows import WindowStore
 from roadmetry.surface.lanes import LaneLayout
-from roadmetry.surface.survey_grid import SurveyGrids
+from roadmetry.surface.survey_grid import SurveyGrids, spec_of
 
 
 @dataclass
@@ -66,11 +66,6 @@ class CrackSurvey:
     line_length_m: list = field(default_factory=list)
     line_width_mm: list = field(default_factory=list)
 
-    @property
-    def min_width_mm(self) -> float:
-        """The narrowest crack the points can show: about their spacing, mm."""
-        return 1000.0 * self.spacing_m
-
     def section(self, s0: float, s1: float, t0: float, t1: float) -> tuple[float, float]:
         """(cracking ratio %, crack length m) of the area s0..s1 x t0..t1: the mesh cells
         it covers, each by the share of it inside (NaN, NaN where not measured or not
@@ -90,8 +85,7 @@ class CrackSurvey:
 
     def counted_share(self) -> np.ndarray:
         """The share of each mesh cell the mesh rule counts cracked."""
-        return np.where(self.branches >= 2, self.more_share,
-                        np.where(self.branches == 1, self.one_share, 0.0))
+        return counted_share(self.branches, self.one_share, self.more_share)
 
     def summary(self) -> dict:
         """What summary.json and the report say of the cracks."""
@@ -119,9 +113,8 @@ def _overlap(starts, width, a, b):
 def point_spacing_m(grids: SurveyGrids, lanes: LaneLayout) -> float:
     """The points' spacing on the lanes: 1 / sqrt(median points per m2 of the filled 1 m
     cells between the outer lane edges); NaN without any."""
-    s, t = grids.stations_m, grids.t_m
-    cell = (float(s[1] - s[0]) if len(s) > 1 else 1.0) * (float(t[1] - t[0]) if len(t) > 1
-                                                          else 0.05)
+    t = grids.t_m
+    spec = spec_of(grids.stations_m, t)
     count = np.asarray(grids.stats["count"], dtype=np.float64)
     lo = np.nanmin(lanes.edges_m, axis=1)
     hi = np.nanmax(lanes.edges_m, axis=1)
@@ -129,7 +122,7 @@ def point_spacing_m(grids: SurveyGrids, lanes: LaneLayout) -> float:
     filled = count[inside & (count > 0)]
     if filled.size == 0:
         return float("nan")
-    density = float(np.median(filled)) / cell
+    density = float(np.median(filled)) / (spec.cell_s_m * spec.cell_t_m)
     return 1.0 / np.sqrt(density)
 
 
@@ -176,12 +169,8 @@ def measure_cracks(survey: Survey, grids: SurveyGrids, lanes: LaneLayout,
     try:
         for chunk, s, t in frame_chunks(survey, config):
             keep = (t >= t0) & (t < t0 + n_t * cc.cell_m) & (s >= 0) & (s < length)
-            # the pavement's points only: not a vehicle's roof, a kerb's top or a wall (each
-            # point's height as it was gridded: less its laser's bias)
-            z = chunk.z
-            if grids.rings is not None and "ring" in chunk.attrs:
-                z = z - grids.rings.of(chunk.attrs["ring"])
-            keep &= np.abs(z - surface(s, t)) <= cc.max_height_m
+            # the pavement's points only: not a vehicle's roof, a kerb's top or a wall
+            keep &= np.abs(gridded_z(chunk, grids) - surface(s, t)) <= cc.max_height_m
             if not keep.any():
                 continue
             a = chunk.attrs
@@ -204,14 +193,12 @@ def measure_cracks(survey: Survey, grids: SurveyGrids, lanes: LaneLayout,
 def _surface_height(grids: SurveyGrids):
     """A function of (s, t) giving the median height of the 1 m cell each point lies in
     (NaN outside the grid or in an empty cell)."""
-    s, t = grids.stations_m, grids.t_m
+    spec = spec_of(grids.stations_m, grids.t_m)
     z = grids.stats["z_median_m"]
-    ds = float(s[1] - s[0]) if len(s) > 1 else 1.0
-    dt = float(t[1] - t[0]) if len(t) > 1 else 0.05
 
     def at(ss, tt):
-        i = np.floor((ss - (s[0] - ds / 2)) / ds).astype(np.int64)
-        j = np.floor((tt - (t[0] - dt / 2)) / dt).astype(np.int64)
+        i = np.floor((ss - spec.s0_m) / spec.cell_s_m).astype(np.int64)
+        j = np.floor((tt - spec.t0_m) / spec.cell_t_m).astype(np.int64)
         ok = (i >= 0) & (i < z.shape[0]) & (j >= 0) & (j < z.shape[1])
         out = np.full(len(ss), np.nan)
         out[ok] = z[i[ok], j[ok]]
@@ -240,8 +227,7 @@ def _tile(out: CrackSurvey, k: int, cols: dict, cc, n_t: int, net) -> None:
     grey = np.where(np.isfinite(grey), grey, float(np.nanmedian(grey[valid])))
     cm = find_cracks(grey, gsd_m=gsd, cfg=cc, valid=valid, net=net)
     # rows run along t, columns along s: the mesh's (s, t) cells are its transposed ones
-    cells = mesh_cells(cm.mask, gsd_m=gsd, valid=valid, cell_m=cell,
-                       min_branch_m=cc.min_branch_m)
+    cells = cm.cells
     n = c1 - c0
     out.branches[c0:c1] = cells.branches.T[:n, :n_t]
     out.area_m2[c0:c1] = cells.area_m2.T[:n, :n_t]

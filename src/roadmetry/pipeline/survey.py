@@ -610,6 +610,14 @@ def write_frame_points(survey: Survey, config: RoadmetryConfig, path, *, compres
     return written
 
 
+def gridded_z(chunk, grids: SurveyGrids) -> np.ndarray:
+    """A chunk's heights as they were gridded: less each point's laser bias where the
+    lasers were calibrated (``grids.rings``)."""
+    if grids.rings is not None and "ring" in chunk.attrs:
+        return chunk.z - grids.rings.of(chunk.attrs["ring"])
+    return chunk.z
+
+
 def write_point_deviation(survey: Survey, grids: SurveyGrids, reference_m, stations_m,
                           config: RoadmetryConfig, path) -> int:
     """Every point in the frame with station_m, offset_m and deviation_m (z minus the
@@ -620,9 +628,7 @@ def write_point_deviation(survey: Survey, grids: SurveyGrids, reference_m, stati
     corr = grids.alignment
 
     def add(chunk, s, t):
-        z = chunk.z
-        if grids.rings is not None and "ring" in chunk.attrs:  # as it was gridded
-            z = z - grids.rings.of(chunk.attrs["ring"])
+        z = gridded_z(chunk, grids)
         if corr:  # a point of an aligned pass: moved as its pass's grids were
             pid = pass_ids(chunk, survey, config.grid.pass_source)
             t = np.array(t, dtype=float)
