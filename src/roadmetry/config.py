@@ -224,7 +224,7 @@ class DeformationConfig(_Section):
     rut_window_m: float = Field(20.0, gt=0, description="running median along the road that "
                                 "separates ruts (along the road) from local deformation")
     depth_window_m: float = Field(0.25, gt=0, description="a region's maximum depth is the "
-                                  "deepest mean of its cells over squares this wide (a "
+                                  "deepest median of its cells over squares this wide (a "
                                   "measuring foot; the deepest single cell is its deepest "
                                   "noise)")
 

@@ -23,6 +23,9 @@ def test_dh_sums_deformations_over_all_cells():
     # cells beyond 10 mm: 15, 30, 12 mm; over the 5 valid cells
     assert dh_m(dev, 0.010) == pytest.approx((0.015 + 0.030 + 0.012) / 5)
     assert np.isnan(dh_m(np.array([np.nan]), 0.01))
+    # the deformed cells given (those in a deformation region: the 12 mm cell was noise)
+    region = np.array([False, False, True, True, False, False])
+    assert dh_m(dev, 0.010, region) == pytest.approx((0.015 + 0.030) / 5)
 
 
 def test_rank_worst_first_nan_last():

@@ -265,6 +265,14 @@ def test_real_amsterdam_tile(tmp_path):
     ruts = np.array([_f(r["rut_max_mm"]) for r in straight])
     assert np.all((slopes < 0) & (slopes > -5.0))  # falling 2-4 % to the gutter
     assert np.all((ruts >= 0.0) & (ruts <= 30.0))
+    # its first 20 m read sound: the fine cells' noise (2 mm near the scanner, 9-11 mm at
+    # the far gutter, heavy-tailed) put 9-19 % of these sections' cells beyond 10 mm one
+    # by one, and 18 small "potholes", "depressions" and heaves there
+    first = [r for r in rows if float(r["s_end_m"]) <= 20]
+    assert len(first) == 4 and all(_f(r["deformation_area_pct"]) <= 1.0 for r in first)
+    regions = json.loads((out / "deformation_regions.geojson").read_text())["features"]
+    assert min(f["properties"]["s_m"] for f in regions) > 20.0
+    assert len(regions) <= 35  # 67 one cell at a time
     for name in ("deviation.tif", "deformation_regions.geojson", "longitudinal_lane1.erd"):
         assert (out / name).exists()
     bad = runner.invoke(app, ["run", str(AMSTERDAM), "--path", str(AMSTERDAM_PATH), "--crs",

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from roadmetry.simulate.surface import Depression, RoadSurface, Rut, VerticalCurve
-from roadmetry.surface.deformation import find_regions
+from roadmetry.surface.deformation import cell_noise, deformation_regions, find_regions
 from roadmetry.surface.reference import (
     level_rotation,
     quadric_fit,
@@ -230,3 +230,33 @@ def test_region_depth_is_a_measuring_foot_not_the_deepest_noise():
     raw = find_regions(z, s, t, threshold_m=0.010, along_road=False, depth_window_m=0.01)
     one_cell = max(r.max_depth_mm for r in raw)  # one cell: its deepest noise
     assert one_cell > 33.0 and one_cell - 30 > 3 * abs(bowl.max_depth_mm - 30)
+
+
+def test_noisy_cells_judged_by_the_median_around_them():
+    # a real street's fine cells (12.5 x 5 cm) hold 1 to 8 points, and their noise is
+    # heavy-tailed and grows away from the scanner: here Student's t with 3 degrees of
+    # freedom whose robust scale grows across the road from 3 to 15 mm. One by one its
+    # cells cross a 10 mm threshold in clusters (about a hundred false "potholes",
+    # "depressions" and heaves); judged by the median of as many cells about them as
+    # their noise asks, only the 30 mm settlement (R 2 m) is left, its area and depth
+    # as they are
+    surface = RoadSurface(vertical=(VerticalCurve(0, 0),), cross_slope_pct=0.0, length_m=60,
+                          depressions=(Depression(30, -1.5, 2.0, 30, irregularity=0.0),))
+    s = np.arange(0.0625, 60, 0.125)
+    t = np.round(np.arange(-3.475, 3.5, 0.05), 3)
+    sigma = np.interp(t, [-3.5, 3.5], [0.003, 0.015])[None, :]
+    rng = np.random.default_rng(0)
+    # Student's t(3): median |x| 0.765, so its robust scale (1.4826 x the MAD) is 1.134
+    z = surface.height(s[:, None], t[None, :]) + sigma / 1.134 * rng.standard_t(3, (len(s), len(t)))
+    noise = cell_noise(z, s, t)
+    # the robust scale of differences between cells of t(3) noise, over sqrt(2), is 1.12
+    # times that of the noise itself (over eight seeds: 1.08-1.18)
+    assert np.median(noise[:, :10]) == pytest.approx(1.12 * np.mean(sigma[0, :10]), rel=0.08)
+    assert np.median(noise[:, -10:]) == pytest.approx(1.12 * np.mean(sigma[0, -10:]), rel=0.08)
+    regions = deformation_regions(z, s, t, threshold_m=0.010)
+    assert [r.kind for r in regions] == ["depression"]
+    r10 = 2.0 * np.arccos(2 * 10 / 30 - 1) / np.pi
+    assert regions[0].area_m2 == pytest.approx(np.pi * r10 ** 2, rel=0.1)
+    assert regions[0].max_depth_mm == pytest.approx(30.0, rel=0.15)  # 6 mm noise there
+    one_by_one = find_regions(z, s, t, threshold_m=0.010, along_road=False)
+    assert len(one_by_one) > 50

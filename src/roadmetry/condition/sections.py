@@ -10,7 +10,11 @@ Per lane and section (default 10 m and 100 m):
   pass's stations') over the square root of the number of passes (NaN with one pass);
 * IRI of both wheel paths (m/km) and MRI, with the valid length (:mod:`roadmetry.measures.iri`);
 * cross slope (%) by least squares over the lane's absolute heights;
-* deformation: the share of the lane's cells beyond the deviation threshold; the SfM
+* deformation: the share of the lane's cells that are deformed: those in a deformation
+  region where the regions are given (beyond the deviation threshold as the regions
+  judge it, on noisy cells by the median around them:
+  :func:`roadmetry.surface.deformation.detection_map`; a cell of noise is not a
+  deformation), else every cell beyond the threshold; the SfM
   study's eqs. 3-5: dH = the sum of the individual deformations (the absolute
   deviations of the deformed cells) over the number of cells of the surface,
   dv = dH x area, and the level of distress = dv / (area x 0.1 m) x 100 %, which is
@@ -67,12 +71,16 @@ def distress_level_pct(dv_m3: float, area_m2: float) -> float:
     return float(100.0 * dv_m3 / (area_m2 * DISTRESS_DEPTH_M))
 
 
-def dh_m(dev, threshold_m: float) -> float:
-    """SfM study eq. 3: the deformed cells' absolute deviations summed, over all cells."""
-    d = np.abs(dev[np.isfinite(dev)])
+def dh_m(dev, threshold_m: float, deformed=None) -> float:
+    """SfM study eq. 3: the deformed cells' absolute deviations summed, over all cells;
+    the deformed cells those beyond ``threshold_m``, or the cells ``deformed`` (a mask
+    of ``dev``'s shape) where given."""
+    ok = np.isfinite(dev)
+    d = np.abs(dev[ok])
     if d.size == 0:
         return float("nan")
-    return float(d[d >= threshold_m].sum() / d.size)
+    hit = d >= threshold_m if deformed is None else np.asarray(deformed)[ok]
+    return float(d[hit].sum() / d.size)
 
 
 def rank(values, *, worst: str = "max") -> np.ndarray:
@@ -98,7 +106,8 @@ class SectionInputs:
     their noise's statistics, (rows, stations) (the noise's IRI: the RMS of the rows'),
     measured from the passes' differences or beside the line (``noise_source``,
     :class:`roadmetry.measures.profiles.LongitudinalProfiles`); the deviation map ``deviation_m`` at ``deviation_stations_m`` x ``t_m`` with its object
-    cells ``objects_fine``; ``cracks``: the survey's cracks on their mesh
+    cells ``objects_fine`` and its cells in a deformation region, ``deformed`` (None:
+    every cell beyond the threshold counts); ``cracks``: the survey's cracks on their mesh
     (:class:`roadmetry.pipeline.cracking.CrackSurvey`: its ``section(s0, s1, t0, t1)``
     gives an area's cracking ratio and crack length), None where not measured.
     """
@@ -122,6 +131,7 @@ class SectionInputs:
     survey_passes: int = 1
     lanes_assumed: bool = False
     cracks: object = None
+    deformed: np.ndarray | None = None
 
 
 @dataclass
@@ -226,7 +236,9 @@ def _section(m: SectionInputs, k: int, a, b, length, tracks, pc: ProfilesConfig,
     sigma = _section_sigma(m, k, frows, pc.longitudinal_dx_m)
     cells = rows[:, None] & in_lane[None, :]
     area = (b - a) * (hi - lo)
-    defo, dh, dv = _section_deformation(m.deviation_m[frows][:, in_lane], area, thr)
+    defo, dh, dv = _section_deformation(
+        m.deviation_m[frows][:, in_lane], area, thr,
+        None if m.deformed is None else m.deformed[frows][:, in_lane])
     density = float(m.count[cells].sum() / area) if area > 0 else np.nan
     seen = sum(1 for c in m.pass_counts.values() if c[cells].sum() > 0)
     flags += _flags(m, cells, frows, in_lane, density=density, seen=seen, sc=sc)
@@ -327,11 +339,13 @@ def _section_sigma(m: SectionInputs, k: int, frows, dx: float) -> float:
     return max(sig) if sig else np.nan
 
 
-def _section_deformation(d, area: float, thr: float):
-    """(deformed share %, dH m, dv m3) of the section's deviations ``d``."""
+def _section_deformation(d, area: float, thr: float, deformed=None):
+    """(deformed share %, dH m, dv m3) of the section's deviations ``d``; the deformed
+    cells those beyond ``thr``, or ``deformed`` where given."""
     valid_d = np.isfinite(d)
-    defo = float(100 * np.mean(np.abs(d[valid_d]) >= thr)) if valid_d.any() else np.nan
-    dh = dh_m(d, thr)
+    hit = np.abs(d) >= thr if deformed is None else deformed
+    defo = float(100 * np.mean(hit[valid_d])) if valid_d.any() else np.nan
+    dh = dh_m(d, thr, deformed)
     dv = dh * area if np.isfinite(dh) else np.nan
     return defo, dh, dv
 

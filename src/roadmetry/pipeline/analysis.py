@@ -29,7 +29,7 @@ from roadmetry.measures.profiles import (
     point_values,
     relative_rows,
 )
-from roadmetry.surface.deformation import Region, deformation_regions
+from roadmetry.surface.deformation import Region, deformation_regions, region_mask
 from roadmetry.surface.deviation import Deviation, deviation
 from roadmetry.surface.lanes import LaneLayout, find_lanes
 from roadmetry.surface.survey_grid import SurveyGrids
@@ -105,7 +105,7 @@ def analyse(grids: SurveyGrids, config: RoadmetryConfig, *, survey_passes: int =
         relative_pass=transverse.relative_pass, longitudinal=longi.tracks, noise=longi.noise,
         noise_source=longi.noise_source,
         fine_stations_m=grids.fine_stations_m, survey_passes=survey_passes,
-        lanes_assumed=assumed,
+        lanes_assumed=assumed, deformed=region_mask(regions, fine.deviation_m.shape),
         cracks=found_cracks if found_cracks is not None and found_cracks.measured else None)
     sections = measure_sections(inputs, config.profiles, config.sections,
                                 threshold_mm=config.deformation.threshold_mm)

@@ -11,7 +11,9 @@
   and for the 10 m section profiles the rut depths are measured on;
 * deformation, as a road manager asks of each settlement and pothole 10 mm deep or
   more whose area deeper than the threshold is 1 m2 or more: was it found (a region
-  covers its deepest point), how deep (the region's maximum depth against the
+  covers its deepest point; of several, such as a rut's and its own for a settlement
+  in a wheel path, the one with the largest intersection over union stands for it),
+  how deep (the region's maximum depth against the
   depression's), how large (the region's area against the truth's area deeper than the
   threshold) and how well outlined (intersection over union; the share with 0.5 or
   more). Found-or-not is scored by the deepest point, not by the outline alone: even
@@ -220,7 +222,12 @@ def _deformation(scenario, run, threshold_m):
     for dep, poly, counts in truth:
         x, y = al.to_world(np.array([dep.station_m]), np.array([dep.offset_m]))
         deepest = shapely.Point(float(x[0]), float(y[0]))
-        hit = next((i for i, g in enumerate(found) if g.buffer(0.01).covers(deepest)), None)
+        # a settlement in a rutted wheel path lies in the rut's region too (the deformation
+        # along the road, hundreds of m2): of the regions over its deepest point, the one
+        # most like it (the largest intersection over union) stands for it
+        over = [i for i, g in enumerate(found) if g.buffer(0.01).covers(deepest)]
+        hit = max(over, key=lambda i: found[i].intersection(poly).area /
+                  found[i].union(poly).area, default=None)
         if not counts:
             small.append(hit is not None)
             continue

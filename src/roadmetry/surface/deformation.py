@@ -73,13 +73,19 @@ POTHOLE_DEPTH_M = 0.025
 #: surroundings (stage 3 of the clustering).
 POTHOLE_SIZE_M = 1.5
 
-#: A region's maximum depth is the deepest of its cells' means over squares this wide (m):
+#: A region's maximum depth is the deepest of its cells' medians over squares this wide (m):
 #: a measuring foot of 25 cm, not the deepest single cell (see :func:`window_depth`).
 DEPTH_WINDOW_M = 0.25
 
 #: The share of a depth window its region's cells must fill.
 WINDOW_SHARE = 0.5
 POTHOLE_AREA_M2 = 1.0
+
+#: The deformation threshold stands at least this many times above the noise of the cells
+#: it is applied to (see :func:`detection_map`).
+NOISE_RATIO = 4.0
+#: The blocks (along, across; m) a deviation map's noise is estimated in.
+NOISE_BLOCK_M = (5.0, 0.5)
 
 
 @dataclass
@@ -97,6 +103,14 @@ class Region:
     width_m: float
     cells: np.ndarray  # (k, 2) grid indices (i, j)
     polygon: object = None  # shapely geometry in (s, t)
+
+
+def region_mask(regions, shape) -> np.ndarray:
+    """The cells (a mask of ``shape``) in any of ``regions``."""
+    mask = np.zeros(shape, dtype=bool)
+    for r in regions:
+        mask[r.cells[:, 0], r.cells[:, 1]] = True
+    return mask
 
 
 def split_along(dev, stations, *, window_m: float = 20.0):
@@ -137,7 +151,8 @@ def deformation_regions(dev, stations, t_centres, *, rut_window_m: float = 20.0,
     (see the module docstring), numbered together."""
     along, local = split_along(dev, stations, window_m=rut_window_m)
     out = find_regions(along, stations, t_centres, along_road=True, **kw)
-    out += find_regions(local, stations, t_centres, along_road=False, **kw)
+    out += find_regions(local, stations, t_centres, along_road=False,
+                        noise_m=cell_noise(local, stations, t_centres), **kw)
     for k, r in enumerate(out, start=1):
         r.id = k
     return out
@@ -146,18 +161,26 @@ def deformation_regions(dev, stations, t_centres, *, rut_window_m: float = 20.0,
 def find_regions(dev, stations, t_centres, *, threshold_m: float = 0.010,
                  eps_m: float = 0.15, min_samples: int = 4, min_area_m2: float = 0.25,
                  wheel_paths=None, along_road: bool | None = None,
-                 depth_window_m: float = DEPTH_WINDOW_M) -> list[Region]:
+                 depth_window_m: float = DEPTH_WINDOW_M,
+                 noise_m=0.0) -> list[Region]:
     """Regions of ``dev`` (n_s, n_t; deviation in m, NaN off the road), each region's
-    maximum depth the deepest of its cells' means over ``depth_window_m`` squares
-    (:func:`window_depth`). ``wheel_paths``:
+    maximum depth the deepest of its cells' medians over ``depth_window_m`` squares
+    (:func:`window_depth`). ``noise_m``: the cells' noise (a number or one per cell,
+    :func:`cell_noise`), by which a cell is judged on its own deviation or on the
+    median of a few cells about it, up to a square of ``min_area_m2`` (and no smaller
+    than the measuring foot; :func:`detection_map`). ``wheel_paths``:
     (n_s, m) offsets of the wheel paths per station, for telling ruts apart;
     ``along_road`` True: every sinking region is a rut, every rising one shoving; False:
     never a rut; None: classed by shape."""
     ds = float(stations[1] - stations[0]) if len(stations) > 1 else 1.0
     dt = float(t_centres[1] - t_centres[0])
     regions: list[Region] = []
+    foot = (max(1, int(round(depth_window_m / ds))), max(1, int(round(depth_window_m / dt))))
+    side = max(depth_window_m, float(np.sqrt(min_area_m2)))
+    judged = detection_map(dev, threshold_m=threshold_m, noise_m=noise_m,
+                           most=(max(1, int(round(side / ds))), max(1, int(round(side / dt)))))
     for sign in (-1, 1):
-        mask = np.nan_to_num(sign * dev, nan=0.0) >= threshold_m
+        mask = np.nan_to_num(sign * judged, nan=0.0) >= threshold_m
         ii, jj = np.nonzero(mask)
         if len(ii) < min_samples:
             continue
@@ -192,11 +215,13 @@ def find_regions(dev, stations, t_centres, *, threshold_m: float = 0.010,
             k[idx] = True
             area = k.sum() * ds * dt
             depth = np.abs(z[k])
+            cells = np.column_stack([ii[k], jj[k]])
+            # a measuring foot's depth, not the deepest cell's noise
+            deepest = window_depth(sign * dev, cells, size=foot)
             # small regions are noise unless deep: a pothole is small and deep
             if area < min_area_m2 and not (area >= SMALL_AREA_M2 and
-                                           depth.max() >= POTHOLE_DEPTH_M):
+                                           deepest >= POTHOLE_DEPTH_M):
                 continue
-            cells = np.column_stack([ii[k], jj[k]])
             boxes = [shapely.box(stations[a] - ds / 2, t_centres[b] - dt / 2,
                                  stations[a] + ds / 2, t_centres[b] + dt / 2) for a, b in cells]
             poly = shapely.union_all(boxes)
@@ -210,10 +235,8 @@ def find_regions(dev, stations, t_centres, *, threshold_m: float = 0.010,
             elif n_part >= len(parts):
                 kind = "pothole"
             else:
-                kind = _classify(sign, area, depth, length, width,
+                kind = _classify(sign, area, depth, deepest, length, width,
                                  near if along_road is None else 0.0, ring)
-            deepest = window_depth(sign * dev, cells, size=(
-                max(1, int(round(depth_window_m / ds))), max(1, int(round(depth_window_m / dt)))))
             regions.append(Region(len(regions) + 1, kind, sign, float(area),
                                   1000 * deepest, 1000 * float(depth.mean()),
                                   float(depth.sum() * ds * dt), sc, tc, length, width, cells,
@@ -221,17 +244,104 @@ def find_regions(dev, stations, t_centres, *, threshold_m: float = 0.010,
     return regions
 
 
+def cell_noise(dev, stations, t_centres, *, block_m=NOISE_BLOCK_M) -> np.ndarray:
+    """The white noise of each cell of a deviation map ``dev`` (n_s, n_t; m, NaN: none):
+    the robust scale of the differences between cells side by side across the road
+    over sqrt(2), in blocks of ``block_m`` (along, across; the whole map's where a
+    block holds fewer than 20 differences). The road's own shape changes little from
+    one cell to the next; the noise of a cell's few points does, and it is not the same
+    everywhere: on a real street's 12.5 x 5 cm cells 2 mm near the scanner (4 points a
+    cell) and 9-11 mm at the far kerb (1-2 points), against 1 mm on a dense simulated
+    cloud."""
+    dev = np.asarray(dev, dtype=float)
+    n_s, n_t = dev.shape
+    out = np.full(dev.shape, np.nan)
+    if n_t < 2:
+        return np.zeros(dev.shape)
+    d = np.diff(dev, axis=1)
+
+    def scale(x):
+        x = x[np.isfinite(x)]
+        return 1.4826 * float(np.median(np.abs(x - np.median(x)))) / np.sqrt(2.0) \
+            if x.size >= 20 else np.nan
+
+    whole = scale(d)
+    ds = float(stations[1] - stations[0]) if n_s > 1 else 1.0
+    dt = float(t_centres[1] - t_centres[0])
+    na, nb = max(1, int(round(block_m[0] / ds))), max(2, int(round(block_m[1] / dt)))
+    for i0 in range(0, n_s, na):
+        for j0 in range(0, n_t, nb):
+            out[i0:i0 + na, j0:j0 + nb] = scale(d[i0:i0 + na, j0:j0 + nb])
+    return np.where(np.isfinite(out), out, 0.0 if np.isnan(whole) else whole)
+
+
+def detection_map(dev, *, threshold_m: float, noise_m, most=(1, 1)):
+    """The deviation each cell of ``dev`` is judged by against ``threshold_m``: its own
+    where the threshold stands ``NOISE_RATIO`` times above the cell's noise ``noise_m``
+    (a number, or one per cell: :func:`cell_noise`) or more; else the median (NaN
+    ignored; NaN where the cell has none) over the smallest box of cells about it that
+    brings the noise there (the median of k cells has pi / 2 k times a cell's noise
+    variance), at most ``most`` cells (along, across). With 4 mm cells under a 10 mm
+    threshold (2.5 times their noise) a cell's noise alone crosses it once in 160
+    cells; a real street's cells, of 1 to 8 points and heavy-tailed noise (a mixed
+    pixel, a stray return below the road), cross it in clusters, and its fine grid reads
+    speckled with small deep "potholes" and heaves. A median is not moved by one such
+    cell, where a mean over four is by a quarter of it."""
+    noise = np.broadcast_to(np.asarray(noise_m, dtype=float), np.shape(dev))
+    if threshold_m <= 0 or not (NOISE_RATIO * noise > threshold_m).any():
+        return dev
+    need = np.pi / 2 * (NOISE_RATIO * noise / threshold_m) ** 2
+    # the box for each need: widen its shorter side (in cells), each up to ``most``
+    boxes = [(1, 1)]
+    while boxes[-1][0] < most[0] or boxes[-1][1] < most[1]:
+        a, b = boxes[-1]
+        boxes.append((a, b + 1) if (b <= a and b < most[1]) or a >= most[0] else (a + 1, b))
+    cells = np.array([a * b for a, b in boxes])
+    pick = np.minimum(np.searchsorted(cells, need), len(boxes) - 1)
+    size = np.array(boxes)[pick]
+    return box_median(np.ascontiguousarray(dev, dtype=np.float64),
+                      np.ascontiguousarray(size[..., 0]), np.ascontiguousarray(size[..., 1]))
+
+
+@numba.njit(parallel=True, cache=True)
+def box_median(z, a, b):
+    """The median of ``z`` (n, m) over the box of ``a[i, j]`` x ``b[i, j]`` cells about
+    each cell (an even side reaching one cell further back than forward), NaN ignored;
+    NaN where ``z`` is."""
+    n, m = z.shape
+    out = np.full((n, m), np.nan)
+    for i in numba.prange(n):
+        buf = np.empty(int(a[i].max() * b[i].max()))
+        for j in range(m):
+            if z[i, j] != z[i, j]:
+                continue
+            if a[i, j] * b[i, j] == 1:
+                out[i, j] = z[i, j]
+                continue
+            k = 0
+            for p in range(max(0, i - a[i, j] // 2), min(n, i - a[i, j] // 2 + a[i, j])):
+                for q in range(max(0, j - b[i, j] // 2), min(m, j - b[i, j] // 2 + b[i, j])):
+                    v = z[p, q]
+                    if v == v:
+                        buf[k] = v
+                        k += 1
+            out[i, j] = np.median(buf[:k])
+    return out
+
+
 def window_depth(depth, cells, *, size) -> float:
-    """The deepest mean of ``depth`` (m, positive down for a sinking region) over a
-    window of ``size`` cells (along, across) centred on a cell of the region ``cells``
+    """The deepest median of ``depth`` (m, positive down for a sinking region) over a
+    window of ``size`` cells (along, across) about a cell of the region ``cells``
     ((k, 2) indices), taking only the region's own cells, where they fill at least
     ``WINDOW_SHARE`` of the window; the deepest cell where no window is so full (a region
     narrower than the window).
 
     A fine cell holds a few points: the deepest cell of a region of hundreds is its
-    deepest noise (on a 6 mm drone cloud some 10 mm too deep), where the mean of a
-    window's cells has its noise down by the square root of their points; a settlement's
-    bottom, and a pothole's, are flat over a window of 25 cm."""
+    deepest noise (on a 6 mm drone cloud some 10 mm too deep), where the median of a
+    window's cells has its noise down by nearly the square root of their points and
+    is not moved by one stray cell (on heavy-tailed noise the deepest mean of 30 mm
+    bowls read 33-37 mm, the deepest median 31-33); a settlement's bottom, and a
+    pothole's, are flat over a window of 25 cm."""
     i, j = cells[:, 0], cells[:, 1]
     a, b = max(0, i.min() - size[0]), max(0, j.min() - size[1])
     mask = np.zeros((i.max() - a + size[0] + 1, j.max() - b + size[1] + 1))
@@ -239,11 +349,12 @@ def window_depth(depth, cells, *, size) -> float:
     mask[i - a, j - b] = 1.0
     vals[i - a, j - b] = np.nan_to_num(depth[i, j])
     den = ndimage.uniform_filter(mask, size=size, mode="constant")
-    num = ndimage.uniform_filter(vals, size=size, mode="constant")
     full = (mask > 0) & (den >= WINDOW_SHARE - 1e-9)
     if not full.any():
         return float(np.nanmax(depth[i, j]))
-    return float((num[full] / den[full]).max())
+    med = box_median(np.where(mask > 0, vals, np.nan), np.full(mask.shape, size[0]),
+                     np.full(mask.shape, size[1]))
+    return float(med[full].max())
 
 
 def pit_depth(dev, stations, t_centres, *, size_m: float = POTHOLE_SIZE_M):
@@ -331,10 +442,10 @@ def _near_wheel_path(cells, stations, t_centres, wheel_paths):
     return float(np.mean(d <= 0.5))
 
 
-def _classify(sign, area, depth, length, width, near, ring):
+def _classify(sign, area, depth, deepest, length, width, near, ring):
     if sign > 0:
         return "heave"
-    if area < 1.0 and depth.max() >= 0.025 and ring < 0.3 * depth.mean():
+    if area < 1.0 and deepest >= 0.025 and ring < 0.3 * depth.mean():
         return "pothole"
     if near >= 0.7 and ((length >= 3.0 and length >= 2 * width) or width < 1.0):
         return "rut"
