@@ -244,6 +244,9 @@ class SectionsConfig(_Section):
     min_points_per_m2: float = Field(100.0, ge=0, description="flag low point density below")
     max_pass_spread_mm: float = Field(3.0, ge=0, description="flag rut depths whose passes "
                                       "disagree by more (standard deviation)")
+    max_gap_pct: float = Field(5.0, ge=0, le=100, description="flag gaps: a section whose "
+                               "fine stations (between its first and last with a height) "
+                               "have none across the lane in more than this share")
     object_height_m: float = Field(0.05, gt=0, description="cells standing this far above "
                                    "the reference are an object on the road (a vehicle, "
                                    "debris); the pavement itself never does: heave and raised "

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from roadmetry.condition.sections import dh_m, distress_level_pct, rank
+from roadmetry.condition.sections import dh_m, distress_level_pct, gap_share, rank
 
 # SfM study, Table 5: sections of 1000, 200, 250 and 300 m; the volumes dv (m3) and the
 # levels of distress (%) as published; the surface areas follow from the road widths
@@ -26,6 +26,15 @@ def test_dh_sums_deformations_over_all_cells():
     # the deformed cells given (those in a deformation region: the 12 mm cell was noise)
     region = np.array([False, False, True, True, False, False])
     assert dh_m(dev, 0.010, region) == pytest.approx((0.015 + 0.030) / 5)
+
+
+def test_gap_share_counts_empty_rows_inside_the_covered_span():
+    d = np.full((10, 4), 0.001)
+    d[:2] = np.nan  # before the cloud begins: not a gap
+    d[4, :] = np.nan  # a row empty across the lane
+    d[6, 1:] = np.nan  # a row with one height: not empty
+    assert gap_share(d) == pytest.approx(1 / 8)
+    assert gap_share(np.full((3, 2), np.nan)) == 0.0
 
 
 def test_rank_worst_first_nan_last():

@@ -273,6 +273,10 @@ def test_real_amsterdam_tile(tmp_path):
     regions = json.loads((out / "deformation_regions.geojson").read_text())["features"]
     assert min(f["properties"]["s_m"] for f in regions) > 20.0
     assert len(regions) <= 35  # 67 one cell at a time
+    # through the corner the cloud comes in strips 2 m long with 1 m gaps, 30-70 mm apart
+    # in height: those sections (and no straight one) flagged
+    gappy = {(r["lane"], float(r["s_start_m"])) for r in rows if "gaps" in r["flags"]}
+    assert gappy == {("1", 40.0), ("1", 50.0), ("1", 60.0), ("2", 50.0), ("2", 60.0)}
     for name in ("deviation.tif", "deformation_regions.geojson", "longitudinal_lane1.erd"):
         assert (out / name).exists()
     bad = runner.invoke(app, ["run", str(AMSTERDAM), "--path", str(AMSTERDAM_PATH), "--crs",

@@ -29,7 +29,11 @@ Flags (``;``-separated): ``low_density`` (fewer points per m2 than the setting),
 markings found; fixed or default lane edges), ``object_on_road`` (cells standing more
 than ``object_height_m`` above the reference: a vehicle or an object the ground filter
 left; the car-roof study's failure case), ``passes_disagree`` (per-pass rut depths
-spread more than the setting), ``no_profile`` (too few heights for a rut depth).
+spread more than the setting), ``no_profile`` (too few heights for a rut depth),
+``gaps`` (more than ``max_gap_pct`` of the section's fine stations, between its first
+and last with a height, have none across the lane: the cloud comes in strips there, as a
+mobile-mapping scanner's lines through a tight turn, and strips recorded apart need not
+agree in height; on the real Amsterdam corner they step by 30-70 mm).
 """
 
 from __future__ import annotations
@@ -361,7 +365,19 @@ def _flags(m: SectionInputs, cells, frows, in_lane, *, density: float, seen: int
         flags.append("lanes_assumed")
     if m.objects[cells].any() or m.objects_fine[frows][:, in_lane].any():
         flags.append("object_on_road")
+    if gap_share(m.deviation_m[frows][:, in_lane]) > sc.max_gap_pct / 100.0:
+        flags.append("gaps")
     return flags
+
+
+def gap_share(d) -> float:
+    """The share of the rows of ``d`` (a section's fine stations across its lane) without
+    a height, between its first and last row with one (0 with fewer than two)."""
+    has = np.isfinite(d).any(axis=1)
+    idx = np.flatnonzero(has)
+    if idx.size < 2:
+        return 0.0
+    return float(np.mean(~has[idx[0]:idx[-1] + 1]))
 
 
 def _section_mci(rut_max_mm: float, sigma_mm: float, crack_pct: float = np.nan) -> float:
