@@ -382,6 +382,13 @@ class PhotoConfig(_Section):
                                                       "torch on cuda")
     resolution_m: float = Field(0.015, gt=0, description="fused cloud: one point per cell of "
                                 "this size in plan (the drone study's cloud is about 1.5 cm)")
+    orthophoto: bool = Field(True, description="write orthophoto.tif, a true orthophoto of "
+                             "the pavement (roadmetry.photo.ortho)")
+    ortho_gsd_m: float | None = Field(None, gt=0, description="the orthophoto's pixel; "
+                                      "default: the images' median ground sampling distance")
+    ortho_cell_m: float = Field(0.03, gt=0, description="the orthophoto's surface model: the "
+                                "fused cloud's mean height per cell of this size (empty cells "
+                                "take their nearest neighbour's within 3 cells)")
     height_m: float = Field(15.0, gt=0, description="flight height above the pavement, for "
                             "the first guess of the pavement's level when no ground control "
                             "lies under an image (drone study: 15 m)")

@@ -24,7 +24,7 @@ from roadmetry.photo.camera import read_cameras
 from roadmetry.simulate.imagery import world_to_frame
 from roadmetry.simulate.presets import photo_street_short
 from roadmetry.simulate.run import write_survey
-from roadmetry.simulate.score import photo_cloud
+from roadmetry.simulate.score import photo_cloud, photo_ortho
 
 PIL = pytest.importorskip("PIL.Image")
 DETECTOR = DATA / "detector" / "vehicles-yolov8n.pt"
@@ -147,6 +147,27 @@ def test_fused_cloud_with_true_poses(survey, photo):
     las = laspy.read(photo / "cloud.laz")
     assert las.header.parse_crs().to_epsg() == 28992
     assert np.asarray(las.red).max() > 0
+
+
+def test_true_orthophoto_with_the_vehicles_removed(survey, photo):
+    # the orthophoto at the images' 5 mm, each pixel from the views that see it on the
+    # fused surface: the pavement's true colour (its material's and the renderer's grain;
+    # the images add shadows, vignetting, blur and noise) at r 0.98 (0.977 when written),
+    # and under the moving cars, taken from the views where they were elsewhere, 0.94
+    import rasterio
+
+    sc, _ = survey
+    with rasterio.open(photo / "orthophoto.tif") as src:
+        assert src.crs.to_epsg() == 28992 and src.count == 4
+        assert src.res == pytest.approx((0.005, 0.005), abs=1e-4)
+    score = photo_ortho(sc, photo / "orthophoto.tif")
+    assert score["seen_pct"] >= 99.0, score
+    assert score["grey_r"] >= 0.95, score
+    assert score["grey_mad"] <= 4.0, score  # grey levels of 255
+    assert score["under_moving_pixels"] > 100_000
+    assert score["under_moving_grey_r"] >= 0.9, score
+    summary = json.loads((photo / "photo_summary.json").read_text())
+    assert summary["orthophoto_gsd_m"] == pytest.approx(0.005, abs=1e-4)
 
 
 def test_photo_refuses_bad_input(survey, tmp_path):

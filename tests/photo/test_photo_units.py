@@ -239,3 +239,54 @@ def test_feature_masks_for_colmap_one_per_image(tmp_path):
     # COLMAP takes no feature where the mask is 0; an image without a mask file is skipped
     assert (a == 0).sum() == 6 and (a[1:3, 2:5] == 0).all() and (a[~m] == 255).all()
     assert (b == 255).all() and b.shape == (6, 8)
+
+
+def test_orthophoto_is_the_ground_colour_where_each_view_is_masked_in_part(tmp_path):
+    # two cameras over a ramp z = 0.05 x (not a plane at the fit's level: each pixel is
+    # lifted onto the surface model before it is projected), each image the ground's
+    # colour f(x, y) where its pixels' rays meet the ramp; the first image's left half
+    # masked, the second's right half: every orthophoto pixel seen by one view at least
+    import rasterio
+
+    from roadmetry.photo.ortho import surface_model, write_orthophoto
+
+    def f(x, y):
+        return np.stack([100 + 60 * np.sin(2 * np.pi * x / 0.8), 120 + 50 * np.cos(
+            2 * np.pi * y / 0.6), np.full_like(x, 90.0)], axis=-1)
+
+    cams, imgs, masks = [], [], []
+    for k, cx in enumerate((1.5, 2.5)):
+        cam = Camera(400, 300, 500.0, 500.0, 200.0, 150.0).with_pose(look_down(0.0),
+                                                                    [cx, 1.5, 5.0])
+        uu, vv = np.meshgrid(np.arange(400) + 0.5, np.arange(300) + 0.5)
+        d = cam.rays(np.column_stack([uu.ravel(), vv.ravel()]))
+        lam = -cam.C[2] / (d[:, 2] - 0.05 * d[:, 0]) + 0.05 * cam.C[0] / (d[:, 2] - 0.05 * d[:, 0])
+        X = cam.C + lam[:, None] * d
+        np.testing.assert_allclose(X[:, 2], 0.05 * X[:, 0], atol=1e-9)
+        imgs.append(np.clip(f(X[:, 0], X[:, 1]), 0, 255).reshape(300, 400, 3).round()
+                    .astype(np.uint8))
+        m = np.zeros((300, 400), bool)
+        m[:, :200] = k == 0  # the first camera's left half, the second's right half
+        m[:, 200:] = k == 1
+        masks.append(m)
+        cams.append(cam)
+    gx, gy = np.meshgrid(np.arange(1.0, 3.0, 0.01), np.arange(0.8, 2.2, 0.01))
+    xyz = np.column_stack([gx.ravel(), gy.ravel(), 0.05 * gx.ravel()])
+    z, x0, y0 = surface_model(xyz, 0.05, fill_m=0.1)
+    assert np.nanmax(np.abs(z - 0.05 * (x0 + 0.05 * (np.arange(z.shape[0])[:, None] + 0.5)
+                                        - 0.0025))) < 0.003
+    out = tmp_path / "ortho.tif"
+    info = write_orthophoto(out, xyz, cams, imgs, masks, gsd_m=0.01, cell_m=0.05,
+                            fill_m=0.1, crs="EPSG:28992", tile_px=64)
+    with rasterio.open(out) as src:
+        bands = src.read().astype(float)
+        tr = src.transform
+    h, w = bands.shape[1:]
+    cols, rows = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+    x, y = tr.c + cols * tr.a, tr.f + rows * tr.e
+    seen = bands[3] > 0
+    inner = seen & (x > 1.1) & (x < 2.9) & (y > 0.9) & (y < 2.1)
+    assert inner.sum() > 0.9 * ((x > 1.1) & (x < 2.9) & (y > 0.9) & (y < 2.1)).sum()
+    err = np.abs(np.moveaxis(bands[:3], 0, -1) - f(x, y))[inner]
+    assert np.median(err) < 1.0 and np.percentile(err, 99) < 4.0  # interpolation, rounding
+    assert info["orthophoto_px"] == [w, h]

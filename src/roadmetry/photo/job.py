@@ -19,7 +19,9 @@ used),
 or the mean of the two middle strips, every metre, carried on half a footprint past the
 first and last exposures; x, y),
 ``quality.csv`` (per image: pixels matched, median confidence, neighbours, base plane
-source, pixels masked), ``photo_summary.json`` (images, GSD and overlaps achieved, points, density,
+source, pixels masked), ``orthophoto.tif`` (with ``photo.orthophoto``, the default: a
+true orthophoto of the pavement at the images' ground sampling distance, vehicles left
+out where other views see the road: :mod:`roadmetry.photo.ortho`), ``photo_summary.json`` (images, GSD and overlaps achieved, points, density,
 seconds per stage) and ``config.yaml``.
 """
 
@@ -46,6 +48,7 @@ from roadmetry.photo.exif import user_crs
 from roadmetry.photo.flight import check_survey, footprint
 from roadmetry.photo.images import list_images, read_gcps, read_image
 from roadmetry.photo.mvs_torch import device_of
+from roadmetry.photo.ortho import write_orthophoto
 from roadmetry.photo.sfm import reconstruct
 
 
@@ -174,6 +177,14 @@ def run_photo(images: Path, out_dir: Path, config: RoadmetryConfig, *, poses=Non
                "seconds": {k: round(v, 2) for k, v in timers.items()}}
     with atomic_dir(out_dir, overwrite=overwrite) as tmp:
         write_cloud(tmp / "cloud.laz", xyz, rgb, count, crs=crs)
+        if pc.orthophoto:
+            tick = time.perf_counter()
+            gsd = pc.ortho_gsd_m or check["gsd_mm_median"] / 1000.0
+            summary |= write_orthophoto(tmp / "orthophoto.tif", xyz, cams, imgs, vehicle,
+                                        gsd_m=gsd, cell_m=pc.ortho_cell_m,
+                                        fill_m=3 * pc.ortho_cell_m,
+                                        crs=None if crs is None else user_crs(crs).to_wkt())
+            summary["seconds"]["orthophoto"] = round(time.perf_counter() - tick, 2)
         write_cameras(cams, tmp / "cameras.csv")
         c0 = cams[0]
         along = min(c0.width, c0.height) * c0.gsd_mm(ground_z) / 1000.0

@@ -25,7 +25,8 @@
   roughness) by half the threshold or more.
 
 :func:`photo_cloud` scores a cloud reconstructed from rendered drone images against the
-noise-free surface (height error, completeness, points left on vehicles).
+noise-free surface (height error, completeness, points left on vehicles);
+:func:`photo_ortho` an orthophoto from them against the pavement's true colour.
 """
 
 from __future__ import annotations
@@ -36,11 +37,20 @@ from pathlib import Path
 
 import laspy
 import numpy as np
+import rasterio
 import shapely
 
 from roadmetry.road.frame import RoadFrame
-from roadmetry.simulate.imagery import moving_world, plan_cameras, world_to_frame
+from roadmetry.simulate.imagery import (
+    gcp_targets,
+    grain,
+    moving_world,
+    plan_cameras,
+    world_to_frame,
+)
 from roadmetry.simulate.objects import footprint_mask, place
+from roadmetry.simulate.sensors import RGB
+from roadmetry.simulate.surface import MARKING
 
 
 def _rows(path):
@@ -365,3 +375,56 @@ def photo_cloud(scenario, cloud, *, cell_m: float = 0.05) -> dict:
             "completeness_pct": round(100 * float(hit[open_cells].mean()), 2),
             "raised_points": int((err > 0.05).sum()),
             "raised_pct": round(100 * float(np.mean(err > 0.05)), 4)}
+
+
+def photo_ortho(scenario, ortho, *, seed: int = 0, margin_m: float = 0.3) -> dict:
+    """An orthophoto from rendered drone images (flight ``seed``) against the pavement's
+    true colour (its material's, times the renderer's grain: no shadow, vignetting, blur
+    or noise), in grey levels, over the lanes within the flown stations and ``margin_m``
+    or more from a parked vehicle's outline and from the painted targets: the Pearson r
+    and the median absolute difference (grey levels, after a least-squares gain and
+    offset: the images' exposure is not the truth's), the share of those pixels seen,
+    and the same r over the pixels that a moving vehicle covered in at least one exposure
+    (removed where the others saw the road)."""
+    with rasterio.open(ortho) as src:
+        bands = src.read().astype(float)
+        tr = src.transform
+    h, w = bands.shape[1:]
+    cols, rows = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+    x, y = tr.c + cols.ravel() * tr.a, tr.f + rows.ravel() * tr.e
+    s, t = world_to_frame(scenario.alignment, scenario.length_m, x, y)
+    fl, surf = scenario.flight, scenario.surface
+    s0, s1 = fl.start_m, fl.end_m if fl.end_m is not None else scenario.length_m
+    lo, hi = surf.lane_edges_m[0], surf.lane_edges_m[-1]
+    parked = place([ob for ob in scenario.obstacles if ob.pass_id == 0], surf,
+                   scenario.alignment)
+    on = (s >= s0) & (s <= s1) & (t >= lo) & (t <= hi) & \
+        ~footprint_mask(parked, x, y, margin_m=margin_m)
+    half = fl.gcp_size_m / 2 + margin_m
+    for _, gs, gt in gcp_targets(scenario, fl):
+        on &= ~((np.abs(s - gs) <= half) & (np.abs(t - gt) <= half))
+    mat = surf.material(s[on], t[on])
+    rgb = np.array([RGB[int(m)] for m in mat], dtype=float)
+    paint = mat == MARKING
+    g = grain(s[on], t[on], fl.gsd_mm / 1000.0, seed)
+    truth = (rgb * (1.0 + np.where(paint, 0.25, 1.0) * (g - 1.0))[:, None]).mean(axis=1)
+    grey = bands[:3].reshape(3, -1)[:, on].mean(axis=0)
+    seen = bands[3].reshape(-1)[on] > 0
+    gain, offset = np.polyfit(truth[seen], grey[seen], 1)
+    moving = [k for k, ob in enumerate(scenario.obstacles) if ob.pass_id > 0]
+    under = np.zeros(on.sum(), bool)
+    if moving:
+        _, _, times = plan_cameras(scenario, fl)
+        for when in times:
+            wd = moving_world(scenario, scenario.obstacles, when, fl.traffic_m_s)[moving]
+            under |= footprint_mask(wd, x[on], y[on])
+    under &= seen
+
+    def r(m):
+        return round(float(np.corrcoef(truth[m], grey[m])[0, 1]), 4) if m.sum() > 10 else None
+
+    return {"pixels": int(on.sum()), "seen_pct": round(100 * float(seen.mean()), 2),
+            "grey_r": r(seen),
+            "grey_mad": round(float(np.median(np.abs(grey[seen] - (gain * truth[seen]
+                                                                   + offset)))), 2),
+            "under_moving_pixels": int(under.sum()), "under_moving_grey_r": r(under)}
