@@ -242,3 +242,43 @@ def test_published_survey_presets(name, length, lanes, sensor):
     if name == "rural-1km-uav":
         assert len(sc.surface.cracks) > 50
     assert len(sc.obstacles) > 20
+
+
+def test_drone_images_draw_the_surface_cracks_dark():
+    # the photo street with a 15 mm crack across its flown part: in a rendered image the
+    # pixels on the crack keep 1 - 0.55 of the brightness of the pavement 4 cm beside it
+    # (the grain and the sensor noise around that); without the crack, all of it
+    from dataclasses import replace
+
+    from roadmetry.simulate.imagery import CRACK_DARKNESS, plan_cameras, render
+    from roadmetry.simulate.presets import photo_street_short
+    from roadmetry.simulate.surface import Crack
+
+    sc = photo_street_short(0)
+    crack = Crack(((13.0, -0.3), (16.0, -0.3)), width_mm=15.0, depth_mm=5.0)
+    fl = replace(sc.flight, gcp_every_m=0.0)
+    cams, _, _ = plan_cameras(sc, fl)
+    cam = cams[len(cams) // 2]
+    s = np.linspace(13.2, 15.8, 200)
+    ratios = {}
+    for name, surface in (("crack", replace(sc.surface, cracks=(crack,))),
+                          ("none", sc.surface)):
+        scn = replace(sc, surface=surface, obstacles=())
+        img, _, _ = render(scn, cam, fl, np.zeros((0, 12)), np.zeros((0, 3)), [],
+                           np.random.default_rng(0))
+        grey = img.astype(float).mean(axis=2)
+
+        def at(t):
+            x, y = sc.alignment.to_world(s, np.full_like(s, t))
+            z = surface.height(s, np.full_like(s, t))
+            uv, _ = cam.project(np.column_stack([x, y, z]))
+            ok = (uv[:, 0] > 0) & (uv[:, 0] < cam.width) & (uv[:, 1] > 0) & \
+                (uv[:, 1] < cam.height)
+            return grey[uv[ok, 1].astype(int), uv[ok, 0].astype(int)], ok
+
+        on, ok = at(-0.3)
+        assert ok.sum() > 100
+        beside = 0.5 * (at(-0.26)[0] + at(-0.34)[0])
+        ratios[name] = float(np.median(on / beside))
+    assert ratios["crack"] == pytest.approx(1 - CRACK_DARKNESS, abs=0.1)
+    assert ratios["none"] == pytest.approx(1.0, abs=0.05)

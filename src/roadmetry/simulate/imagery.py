@@ -18,7 +18,8 @@ Appearance: the material's colour (``sensors.RGB``: asphalt, white markings, pat
 curbs, verges; each vehicle its own colour, tops lighter than sides) times an asphalt
 grain of five octaves of value noise from 2 to 100 GSD (so that features exist at every
 scale the matcher looks at) with sparse bright aggregate (a quarter of it on paint:
-markings and targets), shadows of what stands
+markings and targets), the surface's cracks dark over their width (``CRACK_DARKNESS``;
+their polylines and widths are the truth's ``cracks.csv``), shadows of what stands
 between the ground and the sun (dimmed to 45 %), vignetting (``vignetting`` at the
 corners), sensor noise (``noise_dn``), optional radial distortion (``k1``) and motion
 blur along the flight line (``blur_px``). Moving vehicles drive at ``traffic_m_s`` and are
@@ -58,6 +59,9 @@ from roadmetry.simulate.sensors import RGB, station_of
 from roadmetry.simulate.surface import MARKING
 
 GCP_KIND = 250  # material code of a target's black quarters (white: MARKING)
+#: The share of the surface's brightness an open crack takes (as the crack images of
+#: ``roadmetry.simulate.pavement`` draw them).
+CRACK_DARKNESS = 0.55
 
 
 @dataclass(frozen=True)
@@ -326,6 +330,10 @@ def render(scenario, camera: Camera, flight: Flight, world, colours, gcps, rng):
     paint = (mat == MARKING) | (mat == GCP_KIND)
     g = grain(s, t, flight.gsd_mm / 1000.0, flight.seed)
     rgb *= (1.0 + np.where(paint, 0.25, 1.0) * (g - 1.0))[:, None]
+    if surf.cracks:
+        # the surface's cracks are dark over their width (a crack narrower than a pixel
+        # darkens it by the share of its samples on the crack)
+        rgb[surf.cracks_m(s, t) < 0] *= 1.0 - CRACK_DARKNESS
     if on_ob.any():
         k = row[on_ob]
         hit = camera.C + r_ob[on_ob, None] * d[on_ob]
