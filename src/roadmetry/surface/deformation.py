@@ -13,7 +13,10 @@ they are 0.05 m2 or more and 25 mm deep or more (a pothole).
 
 Cells whose deviation exceeds ``threshold`` (down: ruts, settlements, potholes; up:
 heave, shoving) are clustered in two stages, sinking and rising cells apart, and the
-sinking local areas then searched for potholes:
+sinking local areas then searched for potholes. In the local part a cell is judged by its
+own deviation where the threshold stands ``NOISE_RATIO`` times above the cells' noise,
+else by the median of a few cells about it (:func:`cell_noise`, :func:`detection_map`):
+a real street's sparse fine cells cross the threshold by their noise alone.
 
 1. DBSCAN on the cells' (s, t): the connected deformed areas;
 2. within each, DBSCAN on (s, t, w dz) with w chosen as the drone study's eq. 15 asks,
