@@ -349,7 +349,7 @@ def _section_deformation(d, area: float, thr: float, deformed=None):
     valid_d = np.isfinite(d)
     hit = np.abs(d) >= thr if deformed is None else deformed
     defo = float(100 * np.mean(hit[valid_d])) if valid_d.any() else np.nan
-    dh = dh_m(d, thr, deformed)
+    dh = dh_m(d, thr, hit)
     dv = dh * area if np.isfinite(dh) else np.nan
     return defo, dh, dv
 

@@ -30,6 +30,8 @@ from rasterio.transform import from_origin
 from rasterio.windows import Window
 from scipy import ndimage
 
+from roadmetry.photo.flight import footprint
+
 
 def surface_model(xyz, cell_m: float, *, fill_m: float):
     """(heights (nx, ny), x0, y0): the mean height of the points ``xyz`` (n, 3) per cell of
@@ -52,32 +54,6 @@ def surface_model(xyz, cell_m: float, *, fill_m: float):
     return z, x0, y0
 
 
-def _bilinear(img, u, v):
-    """Colours (n, 3) of ``img`` (h, w, 3) at pixel positions ``u``, ``v`` (pixel centres
-    at i + 0.5), each inside [0.5, w - 0.5] x [0.5, h - 0.5]."""
-    x, y = u - 0.5, v - 0.5
-    x0 = np.clip(np.floor(x).astype(np.int64), 0, img.shape[1] - 2)
-    y0 = np.clip(np.floor(y).astype(np.int64), 0, img.shape[0] - 2)
-    fx, fy = (x - x0)[:, None], (y - y0)[:, None]
-    a = img[y0, x0].astype(np.float32)
-    b = img[y0, x0 + 1].astype(np.float32)
-    c = img[y0 + 1, x0].astype(np.float32)
-    d = img[y0 + 1, x0 + 1].astype(np.float32)
-    return (a * (1 - fx) + b * fx) * (1 - fy) + (c * (1 - fx) + d * fx) * fy
-
-
-def footprints(cams, ground_z: float, margin_m: float) -> np.ndarray:
-    """(n, 4) x_min, y_min, x_max, y_max of each camera's footprint on the level plane at
-    ``ground_z``, grown by ``margin_m`` (the relief, a tilted view)."""
-    out = []
-    for c in cams:
-        corners = np.array([[0, 0], [c.width, 0], [c.width, c.height], [0, c.height]], float)
-        g = c.ground_points(corners, ground_z)
-        out.append([g[:, 0].min() - margin_m, g[:, 1].min() - margin_m,
-                    g[:, 0].max() + margin_m, g[:, 1].max() + margin_m])
-    return np.array(out)
-
-
 def write_orthophoto(path: Path, xyz, cams, imgs, masks, *, gsd_m: float, cell_m: float,
                      fill_m: float, crs=None, tile_px: int = 512) -> dict:
     """Write the true orthophoto of the fused pavement ``xyz`` from ``cams`` and their
@@ -88,7 +64,10 @@ def write_orthophoto(path: Path, xyz, cams, imgs, masks, *, gsd_m: float, cell_m
     x_max, y_max = zx0 + z.shape[0] * cell_m, zy0 + z.shape[1] * cell_m
     width = int(np.ceil((x_max - x_min) / gsd_m))
     height = int(np.ceil((y_max - y_min) / gsd_m))
-    boxes = footprints(cams, float(np.nanmedian(z)), margin_m=1.0)
+    # each image's footprint on the pavement's level, grown by 1 m (the relief, a tilted
+    # view): x_min, y_min, x_max, y_max
+    ground_z = float(np.nanmedian(z))
+    boxes = np.array([footprint(c, ground_z).buffer(1.0).bounds for c in cams])
     profile = {"driver": "GTiff", "width": width, "height": height, "count": 4,
                "dtype": "uint8", "crs": crs, "transform": from_origin(x_min, y_max, gsd_m, gsd_m),
                "tiled": True, "blockxsize": 256, "blockysize": 256, "compress": "deflate",
@@ -138,7 +117,10 @@ def _tile(z, zx0, zy0, cell_m, xs, ys, cams, imgs, masks, boxes):
         if not inside.any():
             continue
         col = np.full((len(P), 3), np.nan, np.float32)
-        col[inside] = _bilinear(img[..., :3], u[inside], v[inside])
+        at = [v[inside] - 0.5, u[inside] - 0.5]  # pixel centres at i + 0.5: bilinear
+        for band in range(3):
+            col[inside, band] = ndimage.map_coordinates(img[..., band], at, order=1,
+                                                        mode="nearest", output=np.float32)
         views.append(col)
     if not views:
         return out.reshape(4, *X.shape), 0

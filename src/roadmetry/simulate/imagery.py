@@ -256,6 +256,14 @@ def grain(s, t, gsd_m, seed):
     return out
 
 
+def grained(rgb, paint, s, t, gsd_m: float, seed: int) -> np.ndarray:
+    """Colours ``rgb`` (n, 3) at road-frame points ``s``, ``t`` with the asphalt's grain
+    (:func:`grain`); ``paint`` (markings, targets) takes a quarter of it: smoother and
+    brighter."""
+    g = grain(s, t, gsd_m, seed)
+    return rgb * (1.0 + np.where(paint, 0.25, 1.0) * (g - 1.0))[:, None]
+
+
 def moving_world(scenario, obstacles, time_s, speed):
     """The obstacles at ``time_s``: moving vehicles (pass_id > 0) driven along their lane
     (with the road's direction right of the centre, against it left), on the road's
@@ -328,8 +336,7 @@ def render(scenario, camera: Camera, flight: Flight, world, colours, gcps, rng):
         rgb[inside] = share[:, None] * (25, 25, 25) + (1 - share[:, None]) * RGB[MARKING]
     # asphalt takes the full grain; paint (markings, targets) is smoother and brighter
     paint = (mat == MARKING) | (mat == GCP_KIND)
-    g = grain(s, t, flight.gsd_mm / 1000.0, flight.seed)
-    rgb *= (1.0 + np.where(paint, 0.25, 1.0) * (g - 1.0))[:, None]
+    rgb = grained(rgb, paint, s, t, flight.gsd_mm / 1000.0, flight.seed)
     if surf.cracks:
         # the surface's cracks are dark over their width (a crack narrower than a pixel
         # darkens it by the share of its samples on the crack)

@@ -43,7 +43,7 @@ import shapely
 from roadmetry.road.frame import RoadFrame
 from roadmetry.simulate.imagery import (
     gcp_targets,
-    grain,
+    grained,
     moving_world,
     plan_cameras,
     world_to_frame,
@@ -353,21 +353,14 @@ def photo_cloud(scenario, cloud, *, cell_m: float = 0.05) -> dict:
                + np.floor((t[lanes] - lo) / cell_m).astype(int))
     seen = np.zeros(S.size, bool)
     seen[idx_all[(idx_all >= 0) & (idx_all < S.size)]] = True
-    moving = [k for k, ob in enumerate(scenario.obstacles) if ob.pass_id > 0]
-    under_moving = np.zeros(S.size, bool)
-    if moving:
-        _, _, times = plan_cameras(scenario, fl)
-        for when in times:
-            w = moving_world(scenario, scenario.obstacles, when, fl.traffic_m_s)[moving]
-            under_moving |= footprint_mask(w, cx, cy)
-    under_moving &= open_cells
+    under = under_moving(scenario, cx, cy) & open_cells
     under_parked = footprint_mask(world, cx, cy)
 
     def share(cells):
         return round(100 * float(seen[cells].mean()), 2) if cells.any() else None
 
     return {"road_points": int(on.sum()),
-            "completeness_under_moving_pct": share(under_moving),
+            "completeness_under_moving_pct": share(under),
             "completeness_under_parked_pct": share(under_parked),
             "height_mean_mm": round(1000 * float(err.mean()), 3),
             "height_rmse_mm": round(1000 * float(np.sqrt(np.mean(err ** 2))), 3),
@@ -375,6 +368,20 @@ def photo_cloud(scenario, cloud, *, cell_m: float = 0.05) -> dict:
             "completeness_pct": round(100 * float(hit[open_cells].mean()), 2),
             "raised_points": int((err > 0.05).sum()),
             "raised_pct": round(100 * float(np.mean(err > 0.05)), 4)}
+
+
+def under_moving(scenario, x, y) -> np.ndarray:
+    """Whether each point (x, y) lies under a moving vehicle in at least one of the
+    flight's exposures."""
+    moving = [k for k, ob in enumerate(scenario.obstacles) if ob.pass_id > 0]
+    out = np.zeros(np.shape(x), bool)
+    if moving:
+        fl = scenario.flight
+        _, _, times = plan_cameras(scenario, fl)
+        for when in times:
+            w = moving_world(scenario, scenario.obstacles, when, fl.traffic_m_s)[moving]
+            out |= footprint_mask(w, x, y)
+    return out
 
 
 def photo_ortho(scenario, ortho, *, seed: int = 0, margin_m: float = 0.3) -> dict:
@@ -405,20 +412,11 @@ def photo_ortho(scenario, ortho, *, seed: int = 0, margin_m: float = 0.3) -> dic
         on &= ~((np.abs(s - gs) <= half) & (np.abs(t - gt) <= half))
     mat = surf.material(s[on], t[on])
     rgb = np.array([RGB[int(m)] for m in mat], dtype=float)
-    paint = mat == MARKING
-    g = grain(s[on], t[on], fl.gsd_mm / 1000.0, seed)
-    truth = (rgb * (1.0 + np.where(paint, 0.25, 1.0) * (g - 1.0))[:, None]).mean(axis=1)
+    truth = grained(rgb, mat == MARKING, s[on], t[on], fl.gsd_mm / 1000.0, seed).mean(axis=1)
     grey = bands[:3].reshape(3, -1)[:, on].mean(axis=0)
     seen = bands[3].reshape(-1)[on] > 0
     gain, offset = np.polyfit(truth[seen], grey[seen], 1)
-    moving = [k for k, ob in enumerate(scenario.obstacles) if ob.pass_id > 0]
-    under = np.zeros(on.sum(), bool)
-    if moving:
-        _, _, times = plan_cameras(scenario, fl)
-        for when in times:
-            wd = moving_world(scenario, scenario.obstacles, when, fl.traffic_m_s)[moving]
-            under |= footprint_mask(wd, x[on], y[on])
-    under &= seen
+    under = under_moving(scenario, x[on], y[on]) & seen
 
     def r(m):
         return round(float(np.corrcoef(truth[m], grey[m])[0, 1]), 4) if m.sum() > 10 else None
